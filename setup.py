@@ -1,0 +1,35 @@
+"""ament_python package: ``colcon build`` installs the node executables to lib/weightlift_ros."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "weightlift_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="weightlift_ros developers",
+    maintainer_email="weightlift@example.org",
+    description="The robot weightlifter of Rosenstein & Barto (2001) as a ROS 2 node graph",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "weightlift = weightlift_ros.cli:main",
+            "simulator = weightlift_ros.nodes.simulator:main",
+            "controller = weightlift_ros.nodes.controller:main",
+            "learner = weightlift_ros.nodes.learner:main",
+            "replay = weightlift_ros.nodes.replay:main",
+        ],
+    },
+)

@@ -1,0 +1,72 @@
+"""A learning run's output folder (docs/output.md): ``run_NNN/config.json``, one JSON line per
+finished trial in ``trials.jsonl``, ``summary.json`` at the end, and - from the ROS learner - one
+rosbag2 folder per trial under ``bags/``.
+
+A trial's line is appended and flushed to disk only when the trial is finished, so a crash loses at
+most the trial in flight; a torn last line (a crash mid-write) is dropped on reading.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+
+class RunFolder:
+    def __init__(self, root: str | os.PathLike[str], run: int) -> None:
+        self.run = run
+        self.path = Path(root) / f"run_{run:03d}"
+
+    @property
+    def trials_file(self) -> Path:
+        return self.path / "trials.jsonl"
+
+    def bag_path(self, trial: int) -> Path:
+        return self.path / "bags" / f"trial_{trial:05d}"
+
+    def create(self, config: dict[str, Any]) -> None:
+        """Make the folder, or check that an existing one was made with the same configuration."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        cfg = self.path / "config.json"
+        if cfg.exists():
+            old = json.loads(cfg.read_text(encoding="utf-8"))
+            if old != json.loads(json.dumps(config)):
+                raise ValueError(f"{self.path}: holds a run with another configuration; "
+                                 f"choose another output folder to start afresh")
+            return
+        tmp = cfg.with_suffix(".tmp")
+        tmp.write_text(json.dumps(config, indent=2, sort_keys=True), encoding="utf-8")
+        os.replace(tmp, cfg)
+
+    def records(self) -> list[dict[str, Any]]:
+        if not self.trials_file.exists():
+            return []
+        out = []
+        with open(self.trials_file, encoding="utf-8") as f:
+            for line in f:
+                try:
+                    out.append(json.loads(line))
+                except json.JSONDecodeError:
+                    break           # a torn last line from a crash
+        return out
+
+    def truncate_to(self, records: list[dict[str, Any]]) -> None:
+        """Rewrite the file with exactly these records (drops a torn tail before appending)."""
+        tmp = self.trials_file.with_suffix(".tmp")
+        with open(tmp, "w", encoding="utf-8") as f:
+            for r in records:
+                f.write(json.dumps(r) + "\n")
+        os.replace(tmp, self.trials_file)
+
+    def append(self, record: dict[str, Any]) -> None:
+        with open(self.trials_file, "a", encoding="utf-8") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        tmp = self.path / "summary.tmp"
+        tmp.write_text(json.dumps(summary, indent=2, sort_keys=True), encoding="utf-8")
+        os.replace(tmp, self.path / "summary.json")
