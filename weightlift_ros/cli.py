@@ -10,6 +10,7 @@ import argparse
 import importlib
 import json
 import math
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -18,11 +19,12 @@ from typing import Any, NoReturn
 
 from .config import ConfigError
 from .model import World
-from .motor_program import MotorProgram
+from .motor_program import MotorProgram, coupling
 from .noise import SensorNoise
 
 # Modules that add their own sub-commands: each has ``register(subparsers)``.
-EXTENSIONS = ("weightlift_ros.bagtools", "weightlift_ros.graph", "weightlift_ros.experiments")
+EXTENSIONS = ("weightlift_ros.bagtools", "weightlift_ros.graph", "weightlift_ros.experiments",
+              "weightlift_ros.calibration")
 
 CAPACITY_STEP = 0.05
 PAYLOAD_RANGE = (0.0, 100.0)
@@ -37,15 +39,22 @@ def fail(msg: str) -> NoReturn:
     raise SystemExit(2)
 
 
-def payload_arg(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--payload: expected a number in kg, got {s!r}") from None
-    if not (math.isfinite(v) and PAYLOAD_RANGE[0] <= v <= PAYLOAD_RANGE[1]):
-        raise argparse.ArgumentTypeError(
-            f"--payload: {s} is outside the allowed range [{PAYLOAD_RANGE[0]:g}, {PAYLOAD_RANGE[1]:g}] kg")
-    return v
+def payload_type(name: str) -> Callable[[str], float]:
+    """An argparse type for a payload in kg; errors name the option ``name``."""
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number in kg, got {s!r}") from None
+        if not (math.isfinite(v) and PAYLOAD_RANGE[0] <= v <= PAYLOAD_RANGE[1]):
+            raise argparse.ArgumentTypeError(
+                f"{name}: {s} is outside the allowed range "
+                f"[{PAYLOAD_RANGE[0]:g}, {PAYLOAD_RANGE[1]:g}] kg")
+        return v
+    return parse
+
+
+payload_arg = payload_type("--payload")
 
 
 def _positive_int(name: str, lo: int, hi: int) -> Callable[[str], int]:
@@ -124,7 +133,8 @@ def cmd_trial(args: argparse.Namespace) -> int:
     program = policy_from(world, args.policy)
     trial = run_trial(world, program, args.payload, noise_from(args))
     r = trial.result
-    obj = {**r.as_dict(), "payload": args.payload, "policy": args.policy}
+    obj = {**r.as_dict(), "payload": args.payload, "policy": args.policy,
+           "coupling": coupling(program.gains)}
     emit(args, obj, f"{r.outcome}: cost {r.cost:.3f} Nm*s after {r.duration:.3f} s "
                     f"(effort {r.effort:.3f} Nm*s) at {args.payload:g} kg")
     return 0
@@ -187,14 +197,20 @@ def cmd_learn(args: argparse.Namespace) -> int:
     noise = noise_from(args)
     from .trial import imitation_program
 
+    from .parallel import run_many, run_noise, specs
+
     program = imitation_program(world)
     out = Path(args.out) if args.out else None
     t0 = time.monotonic()
     results = []
-    for run in range(args.runs):
+    if args.workers > 1:
+        # run r: seed + r and its own noise seed, on a process pool (weightlift_ros/parallel.py)
+        results = [r.summary for r in run_many(
+            specs(world, schedule, args.runs, args.seed, program, noise, out), args.workers)]
+    for run in range(args.runs if args.workers == 1 else 0):
         progress = Progress(sys.stderr, label="")
-        s = learn_run(world, schedule, args.seed + run, run, out, program=program, noise=noise,
-                      progress=progress)
+        s = learn_run(world, schedule, args.seed + run, run, out, program=program,
+                      noise=run_noise(noise, run), progress=progress)
         results.append(s)
     wall = time.monotonic() - t0
     pays = [s["max_payload"] for s in results]
@@ -204,7 +220,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
                "end_reasons": [s["end_reason"] for s in results], "out": str(out) if out else None}
     emit(args, summary, "\n".join(
         [f"run {i}: max payload {p} kg after {s['trials']} trials ({s['end_reason']})"
-         for i, (p, s) in enumerate(zip(pays, results))]
+         for i, (p, s) in enumerate(zip(pays, results, strict=True))]
         + [f"{args.runs} run(s), {trials} trials in {wall:.1f} s ({trials / max(wall, 1e-9):.0f} trials/s)"]))
     return 0
 
@@ -212,12 +228,20 @@ def cmd_learn(args: argparse.Namespace) -> int:
 class Parser(argparse.ArgumentParser):
     """argparse, but a usage error is the one line that names the field (exit code 2)."""
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse takes "-inf" or "-0.1,0.2" for an option and says only "expected one argument";
+        # read them as values, so that the type check can name the allowed range
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
     def error(self, message: str) -> NoReturn:
         message = message.replace("argument --", "--")
         # "--payload: --payload: ..." when our own type function named the field already
         head, _, rest = message.partition(": ")
         if rest.startswith(head + ":"):
             message = rest
+        if message.startswith("unrecognized arguments"):
+            message += " (the allowed options: weightlift COMMAND --help)"
         fail(message)
 
 
@@ -240,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("capacity", help=f"heaviest payload a fixed policy lifts, to {CAPACITY_STEP} kg")
     add_world_args(p)
     p.add_argument("--policy", default="imitation")
-    p.add_argument("--max-payload", type=payload_arg, default=20.0)
+    p.add_argument("--max-payload", type=payload_type("--max-payload"), default=20.0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_capacity)
 
@@ -249,8 +273,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=_positive_int("--runs", 1, 10000), default=1)
     p.add_argument("--seed", type=_positive_int("--seed", 0, 2**62), default=1)
     p.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
-    p.add_argument("--max-payload", type=payload_arg, default=None, help="cap the schedule (kg)")
+    p.add_argument("--max-payload", type=payload_type("--max-payload"), default=None,
+                   help="cap the schedule (kg)")
     p.add_argument("--out", default=None, help="output folder (resumes a run found there)")
+    p.add_argument("--workers", type=_positive_int("--workers", 1, 64), default=1,
+                   help="processes running runs in parallel (results do not depend on it)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_learn)
 

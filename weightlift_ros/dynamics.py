@@ -17,7 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .jit import njit
+from .geometry import link_sincos
+from .jit import leaf
 from .model import (
     P_G,
     P_L1,
@@ -31,7 +32,7 @@ from .model import (
 )
 
 
-@njit
+@leaf
 def _rnea(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float, c3: float,
           w1: float, w2: float, w3: float, a1: float, a2: float, a3: float,
           gy: float, payload: float) -> tuple[float, float, float]:
@@ -87,28 +88,140 @@ def _rnea(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: flo
     return n1, n2, n3
 
 
-@njit
-def accelerations(model: FloatArray, q: FloatArray, qd: FloatArray, tau: FloatArray,
-                  payload: float) -> tuple[float, float, float]:
-    """Joint accelerations qdd = M(q)^-1 (tau - h(q, qd))."""
-    p1 = q[0]
-    p2 = p1 + q[1]
-    p3 = p2 + q[2]
-    s1 = math.sin(p1)
-    c1 = math.cos(p1)
-    s2 = math.sin(p2)
-    c2 = math.cos(p2)
-    s3 = math.sin(p3)
-    c3 = math.cos(p3)
+@leaf
+def _bias(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float, c3: float,
+          w1: float, w2: float, w3: float, gy: float, payload: float) -> tuple[float, float, float]:
+    """Walker & Orin's bias pass: :func:`_rnea` with zero accelerations, written out without the
+    terms that are then exactly zero. Every remaining operation is _rnea's, in _rnea's order, so
+    the result is bit for bit the same (test_kernel pins it) at a third of the work."""
+    l1 = model[P_L1]
+    l2 = model[P_L2]
+    l3 = model[P_L3]
+    m1 = model[P_M1]
+    m2 = model[P_M2]
+    m3 = model[P_M3]
+    ax = 0.0
+    ay = gy
+    h1 = 0.5 * l1
+    acx1 = ax - w1 * w1 * h1 * s1
+    acy1 = ay + w1 * w1 * h1 * c1
+    ax = ax - w1 * w1 * l1 * s1
+    ay = ay + w1 * w1 * l1 * c1
+    h2 = 0.5 * l2
+    acx2 = ax - w2 * w2 * h2 * s2
+    acy2 = ay + w2 * w2 * h2 * c2
+    ax = ax - w2 * w2 * l2 * s2
+    ay = ay + w2 * w2 * l2 * c2
+    h3 = 0.5 * l3
+    acx3 = ax - w3 * w3 * h3 * s3
+    acy3 = ay + w3 * w3 * h3 * c3
+    ax = ax - w3 * w3 * l3 * s3
+    ay = ay + w3 * w3 * l3 * c3
+    fx = payload * ax
+    fy = payload * ay
+    gx3 = m3 * acx3
+    gy3 = m3 * acy3
+    n3 = h3 * (s3 * gy3 + c3 * gx3) + l3 * (s3 * fy + c3 * fx)
+    fx = fx + gx3
+    fy = fy + gy3
+    gx2 = m2 * acx2
+    gy2 = m2 * acy2
+    n2 = h2 * (s2 * gy2 + c2 * gx2) + l2 * (s2 * fy + c2 * fx) + n3
+    fx = fx + gx2
+    fy = fy + gy2
+    gx1 = m1 * acx1
+    gy1 = m1 * acy1
+    n1 = h1 * (s1 * gy1 + c1 * gx1) + l1 * (s1 * fy + c1 * fx) + n2
+    return n1, n2, n3
+
+
+@leaf
+def _mass_matrix(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float,
+                 c3: float, payload: float) -> tuple[float, float, float, float, float, float]:
+    """The lower triangle (m11, m21, m31, m22, m32, m33) of the mass matrix: Walker & Orin's unit
+    acceleration passes of :func:`_rnea` (zero velocity, no gravity, joint j accelerated), written
+    out without the exactly-zero terms and without the upper-triangle outputs nobody reads.
+    Same operations in the same order as _rnea, hence bit for bit the same numbers."""
+    l1 = model[P_L1]
+    l2 = model[P_L2]
+    l3 = model[P_L3]
+    m1 = model[P_M1]
+    m2 = model[P_M2]
+    m3 = model[P_M3]
+    h1 = 0.5 * l1
+    h2 = 0.5 * l2
+    h3 = 0.5 * l3
+    i1 = m1 * l1 * l1 / 12.0
+    i2 = m2 * l2 * l2 / 12.0
+    i3 = m3 * l3 * l3 / 12.0
+    # column 1: every link accelerated
+    acx1 = h1 * c1
+    acy1 = h1 * s1
+    ax = l1 * c1
+    ay = l1 * s1
+    acx2 = ax + h2 * c2
+    acy2 = ay + h2 * s2
+    ax = ax + l2 * c2
+    ay = ay + l2 * s2
+    acx3 = ax + h3 * c3
+    acy3 = ay + h3 * s3
+    ax = ax + l3 * c3
+    ay = ay + l3 * s3
+    fx = payload * ax
+    fy = payload * ay
+    gx3 = m3 * acx3
+    gy3 = m3 * acy3
+    m31 = i3 + h3 * (s3 * gy3 + c3 * gx3) + l3 * (s3 * fy + c3 * fx)
+    fx = fx + gx3
+    fy = fy + gy3
+    gx2 = m2 * acx2
+    gy2 = m2 * acy2
+    m21 = i2 + h2 * (s2 * gy2 + c2 * gx2) + l2 * (s2 * fy + c2 * fx) + m31
+    fx = fx + gx2
+    fy = fy + gy2
+    gx1 = m1 * acx1
+    gy1 = m1 * acy1
+    m11 = i1 + h1 * (s1 * gy1 + c1 * gx1) + l1 * (s1 * fy + c1 * fx) + m21
+    # column 2: links 2 and 3 accelerated
+    acx2 = h2 * c2
+    acy2 = h2 * s2
+    ax = l2 * c2
+    ay = l2 * s2
+    acx3 = ax + h3 * c3
+    acy3 = ay + h3 * s3
+    ax = ax + l3 * c3
+    ay = ay + l3 * s3
+    fx = payload * ax
+    fy = payload * ay
+    gx3 = m3 * acx3
+    gy3 = m3 * acy3
+    m32 = i3 + h3 * (s3 * gy3 + c3 * gx3) + l3 * (s3 * fy + c3 * fx)
+    fx = fx + gx3
+    fy = fy + gy3
+    gx2 = m2 * acx2
+    gy2 = m2 * acy2
+    m22 = i2 + h2 * (s2 * gy2 + c2 * gx2) + l2 * (s2 * fy + c2 * fx) + m32
+    # column 3: link 3 accelerated
+    gx3 = m3 * (h3 * c3)
+    gy3 = m3 * (h3 * s3)
+    fx = payload * (l3 * c3)
+    fy = payload * (l3 * s3)
+    m33 = i3 + h3 * (s3 * gy3 + c3 * gx3) + l3 * (s3 * fy + c3 * fx)
+    return m11, m21, m31, m22, m32, m33
+
+
+@leaf
+def accelerations_sc(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float,
+                     c3: float, qd: FloatArray, tau: FloatArray,
+                     payload: float) -> tuple[float, float, float]:
+    """:func:`accelerations` for a configuration given by
+    :func:`weightlift_ros.geometry.link_sincos` (the compiled trial shares those with the
+    contact test)."""
     w1 = qd[0]
     w2 = w1 + qd[1]
     w3 = w2 + qd[2]
-    g = model[P_G]
-    b1, b2, b3 = _rnea(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, 0.0, 0.0, 0.0, g, payload)
-    # unit acceleration of joint j accelerates every link distal to it
-    m11, m21, m31 = _rnea(model, s1, c1, s2, c2, s3, c3, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, payload)
-    m12, m22, m32 = _rnea(model, s1, c1, s2, c2, s3, c3, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, payload)
-    m13, m23, m33 = _rnea(model, s1, c1, s2, c2, s3, c3, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, payload)
+    b1, b2, b3 = _bias(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, model[P_G], payload)
+    m11, m21, m31, m22, m32, m33 = _mass_matrix(model, s1, c1, s2, c2, s3, c3, payload)
     r1 = tau[0] - b1
     r2 = tau[1] - b2
     r3 = tau[2] - b3
@@ -128,11 +241,20 @@ def accelerations(model: FloatArray, q: FloatArray, qd: FloatArray, tau: FloatAr
     return x1, x2, x3
 
 
-@njit
-def step_inplace(model: FloatArray, integrator: int, dt: float, q: FloatArray, qd: FloatArray,
-                 tau: FloatArray, payload: float) -> None:
-    """One Euler step of length dt; integrator 0 = explicit, 1 = semi-implicit in velocity."""
-    a1, a2, a3 = accelerations(model, q, qd, tau, payload)
+@leaf
+def accelerations(model: FloatArray, q: FloatArray, qd: FloatArray, tau: FloatArray,
+                  payload: float) -> tuple[float, float, float]:
+    """Joint accelerations qdd = M(q)^-1 (tau - h(q, qd))."""
+    s1, c1, s2, c2, s3, c3 = link_sincos(q)
+    return accelerations_sc(model, s1, c1, s2, c2, s3, c3, qd, tau, payload)
+
+
+@leaf
+def step_sc(model: FloatArray, integrator: int, dt: float, q: FloatArray, qd: FloatArray,
+            tau: FloatArray, payload: float, s1: float, c1: float, s2: float, c2: float,
+            s3: float, c3: float) -> None:
+    """:func:`step_inplace` with q's :func:`~weightlift_ros.geometry.link_sincos` given."""
+    a1, a2, a3 = accelerations_sc(model, s1, c1, s2, c2, s3, c3, qd, tau, payload)
     if integrator == 0:
         q[0] += dt * qd[0]
         q[1] += dt * qd[1]
@@ -147,6 +269,14 @@ def step_inplace(model: FloatArray, integrator: int, dt: float, q: FloatArray, q
         q[0] += dt * qd[0]
         q[1] += dt * qd[1]
         q[2] += dt * qd[2]
+
+
+@leaf
+def step_inplace(model: FloatArray, integrator: int, dt: float, q: FloatArray, qd: FloatArray,
+                 tau: FloatArray, payload: float) -> None:
+    """One Euler step of length dt; integrator 0 = explicit, 1 = semi-implicit in velocity."""
+    s1, c1, s2, c2, s3, c3 = link_sincos(q)
+    step_sc(model, integrator, dt, q, qd, tau, payload, s1, c1, s2, c2, s3, c3)
 
 
 @lru_cache(maxsize=1)

@@ -134,7 +134,8 @@ class Task:
         return cls(
             start=(start[0], start[1], start[2]),
             goal=(goal[0], goal[1], goal[2]),
-            goal_position_tolerance=math.radians(_float(t, "goal_position_tolerance_deg", "task", 0.0, 180.0)),
+            goal_position_tolerance=math.radians(
+                _float(t, "goal_position_tolerance_deg", "task", 0.0, 180.0)),
             goal_velocity_tolerance=_float(t, "goal_velocity_tolerance", "task", 0.0, 100.0),
             max_duration_ns=round(_float(t, "max_duration", "task", 0.0, 3600.0) * 1e9),
             failure_cost=_float(t, "failure_cost", "task", 0.0, 1e9),

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .jit import njit
+from .jit import leaf
 from .model import FloatArray, World
 
 # Validation ranges: one place, used by the core, the CLI and the controller node's descriptors.
@@ -29,7 +29,7 @@ TORQUE_LIMIT_RANGE = (0.0, 1e4)
 MAX_CONTROLLERS = 8
 
 
-@njit
+@leaf
 def pd_torque(t: float, q: FloatArray, qd: FloatArray, targets: FloatArray, gains: FloatArray,
               switch_times: FloatArray, final_target: FloatArray, kp: float, kv: float,
               tau_max: float, out: FloatArray) -> int:
@@ -57,6 +57,10 @@ def pd_torque(t: float, q: FloatArray, qd: FloatArray, targets: FloatArray, gain
 
 
 def _check(name: str, a: FloatArray, lo: float, hi: float) -> None:
+    # fast path (a program is built per trial): min/max propagate NaN, so this passes exactly
+    # when every value is finite and in [lo, hi]
+    if a.size == 0 or (lo <= a.min() and a.max() <= hi):
+        return
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name}: every value must be finite")
     bad = (a < lo) | (a > hi)

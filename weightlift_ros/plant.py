@@ -10,12 +10,12 @@ import numpy as np
 
 from .dynamics import step_inplace
 from .geometry import step_event
-from .jit import njit
+from .jit import leaf
 from .model import EVENT_NONE, FloatArray, World, event_name
 from .noise import NoiseStream, SensorNoise
 
 
-@njit
+@leaf
 def saturate(tau: FloatArray, limit: float, out: FloatArray) -> None:
     out[0] = min(limit, max(-limit, tau[0]))
     out[1] = min(limit, max(-limit, tau[1]))

@@ -12,14 +12,14 @@ from typing import Any
 
 import numpy as np
 
-from .jit import njit
+from .jit import leaf
 from .model import EVENT_NONE, FloatArray, Task, event_name, seconds
 
 GOAL = "goal"
 TIMEOUT = "timeout"
 
 
-@njit
+@leaf
 def in_goal(task: FloatArray, q: FloatArray, qd: FloatArray) -> bool:
     """Every |q_j - goal_j| <= position tolerance and every |qd_j| <= velocity tolerance."""
     tp = task[3]
@@ -28,7 +28,7 @@ def in_goal(task: FloatArray, q: FloatArray, qd: FloatArray) -> bool:
             and abs(qd[0]) <= tv and abs(qd[1]) <= tv and abs(qd[2]) <= tv)
 
 
-@njit
+@leaf
 def effort_increment(tau: FloatArray, dt: float) -> float:
     """The effort integrand sum_j |tau_j| times the sample interval (Nm*s)."""
     return (abs(tau[0]) + abs(tau[1]) + abs(tau[2])) * dt

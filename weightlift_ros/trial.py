@@ -106,7 +106,12 @@ def imitate(world: World, via_points: FloatArray | None = None, record: bool = F
     """Run the imitation trial with no payload."""
     policy = ImitationPolicy(world, via_points)
     trial = run_trial(world, policy, 0.0, record=record)
-    return Imitation(policy.switch_times, trial, tuple(range(len(policy.targets))))
+    times = list(policy.switch_times)
+    if trial.result.success and len(times) == len(policy.targets) - 1:
+        # The goal region ends the trial before the goal controller's error fell below a threshold
+        # that is tighter than the goal tolerance: entering the goal is its convergence.
+        times.append(trial.result.duration)
+    return Imitation(times, trial, tuple(range(len(policy.targets))))
 
 
 def imitation_program(world: World, via_points: FloatArray | None = None) -> MotorProgram:

@@ -1,0 +1,113 @@
+"""Shared test fixtures. ROS traffic stays on loopback: every process a test starts gets
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID that no other running test holds."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("PYTHONUNBUFFERED", "1")
+
+REPO = Path(__file__).resolve().parent.parent
+_LOCK_DIR = Path("/tmp/weightlift_ros_test_domains")
+# FastDDS maps a domain to UDP ports 7400 + 250 * id + ...; ids up to 232 stay below 65535.
+_DOMAINS = range(120, 232)
+
+
+def _allocate_domain() -> tuple[int, IO[str]]:
+    """An exclusive domain id, held (by an flock) until the returned file is closed; a test
+    process that dies releases it."""
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    start = os.getpid() % len(_DOMAINS)
+    for i in range(len(_DOMAINS)):
+        d = _DOMAINS[(start + i) % len(_DOMAINS)]
+        f = open(_LOCK_DIR / f"{d}.lock", "w")  # noqa: SIM115 - held for the test's life
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        return d, f
+    raise RuntimeError("no free ROS_DOMAIN_ID for this test")
+
+
+@pytest.fixture
+def ros_domain() -> Iterator[int]:
+    """A fresh ROS_DOMAIN_ID, also set in this process's environment for in-process rclpy."""
+    d, f = _allocate_domain()
+    old = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(d)
+    try:
+        yield d
+    finally:
+        if old is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = old
+        f.close()
+
+
+@pytest.fixture
+def ros_env(ros_domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(ros_domain)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class Processes:
+    """Real processes started by a test, each logged to a file, all stopped at teardown."""
+
+    def __init__(self, env: dict[str, str], logdir: Path) -> None:
+        self.env = env
+        self.logdir = logdir
+        self.procs: list[tuple[str, subprocess.Popen[bytes], Path]] = []
+
+    def start(self, name: str, argv: list[str], cwd: Path | None = None) -> subprocess.Popen[bytes]:
+        log = self.logdir / f"{name}.log"
+        with open(log, "wb") as out:
+            p = subprocess.Popen(argv, env=self.env, cwd=cwd or REPO, stdout=out,
+                                 stderr=subprocess.STDOUT, start_new_session=True)
+        self.procs.append((name, p, log))
+        return p
+
+    def start_module(self, name: str, module: str, *args: str) -> subprocess.Popen[bytes]:
+        return self.start(name, [sys.executable, "-m", module, *args])
+
+    def log(self, name: str) -> str:
+        for n, _, path in self.procs:
+            if n == name:
+                return path.read_text(errors="replace")
+        raise KeyError(name)
+
+    def stop_all(self, timeout: float = 10.0) -> None:
+        for _, p, _ in self.procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+        deadline = time.monotonic() + timeout
+        for _, p, _ in self.procs:
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+@pytest.fixture
+def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
+    procs = Processes(ros_env, tmp_path)
+    try:
+        yield procs
+    finally:
+        procs.stop_all()

@@ -1,0 +1,156 @@
+"""The installed layout: ``colcon build`` (colcon-core, colcon-ros and colcon-python-setup-py from
+PyPI) of a copy of the package, checked through ``ament_index_python`` the way ``ros2 run`` and
+``ros2 launch`` find things on a real install."""
+
+from __future__ import annotations
+
+import ast
+import os
+import py_compile
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+PACKAGE = "weightlift_ros"
+EXECUTABLES = ("simulator", "controller", "learner", "replay")
+NODE_NAMES = {"simulator": "arm_simulator", "controller": "motor_program", "learner": "learner"}
+COLCON = Path(sys.executable).parent / "colcon"
+
+
+def _copy_sources(dst: Path) -> None:
+    """The files a checkout has (no venv, no build output, no bags)."""
+    skip = {".venv", ".git", "build", "install", "log", "bags", "out", ".pytest_cache",
+            ".mypy_cache", ".ruff_cache", ".hypothesis", "__pycache__"}
+
+    def ignore(_d: str, names: list[str]) -> set[str]:
+        return {n for n in names if n in skip or n.endswith((".egg-info", ".nbi", ".nbc", ".pyc"))}
+
+    shutil.copytree(REPO, dst, ignore=ignore)
+
+
+@pytest.fixture(scope="module")
+def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    if not COLCON.exists():
+        pytest.fail(f"{COLCON} missing: install requirements-dev.txt (colcon-core, colcon-ros)")
+    ws = tmp_path_factory.mktemp("ws")
+    _copy_sources(ws / "src" / PACKAGE)
+    env = dict(os.environ)
+    env.pop("AMENT_PREFIX_PATH", None)
+    r = subprocess.run(
+        [str(COLCON), "--log-base", str(ws / "log"), "build", "--base-paths", str(ws / "src"),
+         "--build-base", str(ws / "build"), "--install-base", str(ws / "install")],
+        cwd=ws, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return ws / "install"
+
+
+def _ament_env(install: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    prefix = install / PACKAGE
+    env["AMENT_PREFIX_PATH"] = str(prefix)
+    site = next((prefix / "lib").glob("python3*/site-packages"))
+    env["PYTHONPATH"] = str(site)
+    env.pop("WEIGHTLIFT_CONFIG_DIR", None)
+    env["NUMBA_DISABLE_JIT"] = "1"          # a quick run of the installed copy, no compile
+    return env
+
+
+def _index_probe(install: Path, code: str) -> str:
+    r = subprocess.run([sys.executable, "-c", code], env=_ament_env(install), capture_output=True,
+                       text=True, timeout=60, cwd=install)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip()
+
+
+def test_package_is_indexed_with_share_and_executables(install: Path) -> None:
+    out = _index_probe(install, (
+        "from ament_index_python.packages import get_package_prefix, get_package_share_directory,"
+        " get_packages_with_prefixes\n"
+        f"print(get_package_prefix('{PACKAGE}'))\n"
+        f"print(get_package_share_directory('{PACKAGE}'))\n"
+        f"print('{PACKAGE}' in get_packages_with_prefixes())\n"))
+    prefix, share, listed = out.splitlines()
+    assert Path(prefix) == install / PACKAGE and listed == "True"
+    share_dir = Path(share)
+    assert (share_dir / "package.xml").is_file()
+    configs = {p.name for p in (share_dir / "config").glob("*.yaml")}
+    assert {"arm.yaml", "arena.yaml", "learning.yaml", "learning_short.yaml",
+            "graph_lockstep.yaml", "graph_realtime.yaml"} <= configs
+    assert configs == {p.name for p in (REPO / "config").glob("*.yaml")}
+    assert (share_dir / "launch" / "weightlift.launch.py").is_file()
+    lib = Path(prefix) / "lib" / PACKAGE
+    for exe in EXECUTABLES:
+        f = lib / exe
+        assert f.is_file(), f"{f} missing"
+        assert os.access(f, os.X_OK), f"{f} is not executable"
+
+
+def test_installed_executables_run(install: Path) -> None:
+    env = _ament_env(install)
+    lib = install / PACKAGE / "lib" / PACKAGE
+    r = subprocess.run([str(lib / "replay"), "--help"], env=env, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0 and "--verify" in r.stdout, r.stderr
+    # The installed CLI finds config/ through the ament index (not the source checkout).
+    r = subprocess.run([str(lib / "weightlift"), "trial", "--policy", "imitation", "--json"],
+                       env=env, capture_output=True, text=True, timeout=120, cwd=install)
+    assert r.returncode == 0, r.stderr
+    assert '"outcome": "goal"' in r.stdout
+    r = subprocess.run([sys.executable, "-c", "import weightlift_ros, sys; print(weightlift_ros.__file__)"],
+                       env=env, capture_output=True, text=True, timeout=60, cwd=install)
+    assert str(install) in r.stdout
+
+
+def _launch_calls(path: Path) -> list[dict[str, object]]:
+    """The keyword arguments of every ``Node(...)`` call in a launch file, literals only."""
+    tree = ast.parse(path.read_text())
+    constants = {}                       # module-level NAME = "literal"
+    for st in tree.body:
+        if isinstance(st, ast.Assign) and len(st.targets) == 1 and isinstance(st.targets[0], ast.Name):
+            try:
+                constants[st.targets[0].id] = ast.literal_eval(st.value)
+            except ValueError:
+                pass
+    calls = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "Node":
+            kw: dict[str, object] = {}
+            for k in node.keywords:
+                if k.arg is None:
+                    continue
+                if isinstance(k.value, ast.Name) and k.value.id in constants:
+                    kw[k.arg] = constants[k.value.id]
+                    continue
+                try:
+                    kw[k.arg] = ast.literal_eval(k.value)
+                except ValueError:
+                    kw[k.arg] = None
+            calls.append(kw)
+    return calls
+
+
+def test_launch_file_names_what_is_installed(install: Path, tmp_path: Path) -> None:
+    share = install / PACKAGE / "share" / PACKAGE
+    launch = share / "launch" / "weightlift.launch.py"
+    py_compile.compile(str(launch), cfile=str(tmp_path / "launch.pyc"), doraise=True)
+    calls = _launch_calls(launch)
+    assert {c["executable"] for c in calls} == set(NODE_NAMES)
+    for c in calls:
+        assert c["package"] == "weightlift_ros"
+        assert c["name"] == NODE_NAMES[str(c["executable"])]
+        assert (install / PACKAGE / "lib" / PACKAGE / str(c["executable"])).is_file()
+    text = launch.read_text()
+    assert "get_package_share_directory" in text and "LaunchDescription" in text
+    for arg in ("mode", "schedule", "output_dir"):
+        assert f'DeclareLaunchArgument("{arg}"' in text
+    # The files its defaults resolve to are installed, and name the nodes it starts.
+    for mode in ("lockstep", "realtime"):
+        doc = yaml.safe_load((share / "config" / f"graph_{mode}.yaml").read_text())
+        assert doc["arm_simulator"]["ros__parameters"]["mode"] == mode
+        assert set(doc) <= {"/**", *NODE_NAMES.values()}
+    assert (share / "config" / "learning_short.yaml").is_file()

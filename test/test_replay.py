@@ -1,0 +1,122 @@
+"""``replay``: a bag's topics published with their recorded timing and /clock; ``--verify``
+re-drives a real lockstep simulator process with the recorded commands."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from test.test_bag import CUSTOM, WORLD, synthetic_messages
+from weightlift_ros import bag
+from weightlift_ros.trial import imitation_program
+
+pytestmark = pytest.mark.ros
+
+REPLAY = [sys.executable, "-c", "import sys; from weightlift_ros.nodes.replay import main; sys.exit(main())"]
+
+
+@pytest.fixture(scope="module")
+def lockstep_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    """A lockstep trial bag made from the in-process trial at 0.5 kg (payload in custom_data)."""
+    msgs, _, tr = synthetic_messages(imitation_program(WORLD), 0.5)
+    path = bag.write_bag(tmp_path_factory.mktemp("replay") / "trial_00000", msgs, custom_data=CUSTOM)
+    return path, tr
+
+
+def _run(env: dict[str, str], *args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*REPLAY, *args], env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
+                                                ros_env: dict[str, str]) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from weightlift_ros.nodes import common
+
+    path, tr = lockstep_bag
+    rclpy.init()
+    got: list[int] = []
+    clock: list[int] = []
+    t_first: list[float] = []
+    try:
+        node = rclpy.create_node("replay_probe")
+        def on_state(m: Any) -> None:
+            if not t_first:
+                t_first.append(time.monotonic())
+            got.append(bag.stamp_ns(m.header.stamp))
+
+        def on_clock(m: Any) -> None:
+            clock.append(bag.stamp_ns(m.clock))
+
+        node.create_subscription(JointState, bag.JOINT_STATES, on_state, common.JOINT_STATES_QOS)
+        node.create_subscription(Clock, "/clock", on_clock, common.CLOCK_QOS)
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        spin = threading.Thread(target=ex.spin, daemon=True)
+        spin.start()
+        rate = 4.0
+        t0 = time.monotonic()
+        r = _run(ros_env, str(path), "--rate", str(rate), "--json", "--wait-for-subscribers", "30")
+        t_end = time.monotonic()
+        time.sleep(0.3)
+        ex.shutdown(timeout_sec=1.0)
+        spin.join(2.0)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+    assert r.returncode == 0, r.stderr
+    counts = json.loads(r.stdout)
+    n = len(tr.t)
+    assert counts[bag.JOINT_STATES] == n + 2 and counts[bag.COMMANDS] == n - 1
+    # every sample, in order (the re-sent sample 0 included), none lost
+    assert got[:3] == [got[0]] * 3 and got[2:] == sorted(set(got))
+    assert len(got) == n + 2
+    # /clock walks the recorded times; the playback took the recorded duration / rate
+    assert clock and clock == sorted(clock) and clock[-1] == got[-1]
+    recorded = (n - 1) * WORLD.arm.dt
+    assert t_first and recorded / rate * 0.8 < t_end - t_first[0] < recorded / rate + 5.0
+    assert t_end - t0 >= recorded / rate
+
+
+def test_verify_reproduces_a_lockstep_bag(lockstep_bag: tuple[Path, Any], ros_env: dict[str, str]) -> None:
+    path, tr = lockstep_bag
+    r = _run(ros_env, str(path), "--verify", "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["steps"] == len(tr.t) - 1
+    assert out["max_deviation"] <= 1e-12 and out["ok"] is True
+
+
+def test_verify_notices_another_trajectory(lockstep_bag: tuple[Path, Any], ros_env: dict[str, str],
+                                           tmp_path: Path) -> None:
+    """The same commands at another payload (the bag claims 0 kg; they were computed at 0.5 kg)
+    do not reproduce the recorded samples."""
+    msgs, _, _ = synthetic_messages(imitation_program(WORLD), 0.5)
+    wrong = bag.write_bag(tmp_path / "trial_00000", msgs,
+                          custom_data={**CUSTOM, "weightlift_ros.payload": "0.0"})
+    r = _run(ros_env, str(wrong), "--verify", "--json")
+    assert r.returncode == 1, r.stdout + r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["max_deviation"] > 1e-3 and out["ok"] is False
+
+
+def test_verify_refuses_a_realtime_bag(lockstep_bag: tuple[Path, Any], ros_env: dict[str, str],
+                                       tmp_path: Path) -> None:
+    msgs, _, _ = synthetic_messages(imitation_program(WORLD), 0.0)
+    rt = bag.write_bag(tmp_path / "trial_00000", msgs,
+                       custom_data={**CUSTOM, "weightlift_ros.mode": '"realtime"'})
+    r = _run(ros_env, str(rt), "--verify", "--no-spawn", "--timeout", "5")
+    assert r.returncode == 2
+    assert "lockstep" in r.stderr
+    r = _run(ros_env, str(tmp_path / "nothing"))
+    assert r.returncode == 2 and "BAG" in r.stderr

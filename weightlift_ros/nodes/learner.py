@@ -1,0 +1,620 @@
+"""The learner node (node ``learner``): the core's shaping schedule and simple random search, each
+evaluation a real trial over the graph, through nothing but the driver contract
+(docs/interfaces.md):
+
+1. set the driver's ``payload_mass`` and sensor noise (``/arm_simulator/set_parameters``),
+2. ``/arm_simulator/reset`` (its answer names the first sample's stamp),
+3. set the policy (``/motor_program/set_parameters_atomically``),
+4. clear the recording, ``/motor_program/start_trial``,
+5. judge live (:class:`weightlift_ros.task.TrialJudge`) from ``/joint_states``, the driver's
+   ``/diagnostics`` events and t = 0 from ``/motor_program/trial_start``, until decided,
+6. ``/motor_program/stop``; the final judgement is :func:`weightlift_ros.task.judge_stream` over
+   exactly the recorded messages (the reading ``weightlift evaluate`` makes of the bag),
+7. write the trial's bag, publish ``/learner/trials``, append the record to ``trials.jsonl``.
+
+The initial motor program is the imitation trial's, run in-process on the core model
+(:func:`weightlift_ros.trial.imitation_program`) from the same ``arm_file``/``arena_file``: the
+imitation trial is a demonstration, not a search step, and computing it in-process keeps the
+learner's starting point identical to the in-process runner's.
+
+Resume: with the same ``output_dir`` and ``run``, the records in ``trials.jsonl`` are replayed
+(:meth:`ShapingRun.replay`) and learning continues at the first unfinished trial. A trial counts as
+finished once its line is in ``trials.jsonl``; its bag was renamed into place just before.
+
+The learning loop runs in the main thread and waits on service futures; the executor spins in a
+thread of its own, so no service call can deadlock it.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header
+from std_srvs.srv import Trigger
+
+from .. import bag as bagmod
+from ..config import ConfigError
+from ..learn import run_config
+from ..model import World
+from ..motor_program import MotorProgram
+from ..noise import SensorNoise
+from ..records import RunFolder
+from ..shaping import ShapingRun, ShapingSchedule, TrialRequest
+from ..task import TrialJudge, TrialResult
+from ..trial import imitation_program
+from . import common
+
+DRIVER = "/arm_simulator"
+CONTROLLER = "/motor_program"
+# The learner's own reader queues: deep, so that a burst (the lockstep driver runs as fast as it
+# can) never overwrites a sample or command before the learner took it. A reader's depth does not
+# affect QoS compatibility with the writer's.
+READER_DEPTH = 20000
+
+
+def deep(profile: QoSProfile) -> QoSProfile:
+    return QoSProfile(history=profile.history, depth=READER_DEPTH, reliability=profile.reliability,
+                      durability=profile.durability)
+
+
+class LearnerError(RuntimeError):
+    pass
+
+
+class Interrupted(Exception):
+    pass
+
+
+class LostSamples(LearnerError):
+    def __init__(self, msg: str, judged: tuple[TrialResult, TrialRecording]) -> None:
+        super().__init__(msg)
+        self.judged = judged
+
+
+# --- parameters -----------------------------------------------------------------------------
+SCHEDULE_DOUBLES = {
+    "schedule.payload_start": (0.0, 0.0, 100.0, "first payload, kg"),
+    "schedule.payload_step": (0.25, 1e-3, 100.0, "payload added after each payload's phases, kg"),
+    "schedule.max_payload": (20.0, 0.0, 100.0, "the schedule's cap, kg"),
+    "srs.alpha": (0.3, 0.0, 1.0, "SRS step toward the best / test point"),
+    "srs.beta": (0.0, 0.0, 1.0, "SRS probability of stepping toward the test point"),
+    "srs.timing.sigma": (0.10, 0.0, 1e3, "timing phase initial search size sigma, s"),
+    "srs.timing.sigma_min": (0.01, 0.0, 1e3, "timing phase minimum sigma, s"),
+    "srs.timing.gamma": (0.95, 0.0, 1.0, "timing phase sigma decay"),
+    "srs.pd.sigma": (0.05, 0.0, 1e3, "PD phase initial search size sigma (rad, gain)"),
+    "srs.pd.sigma_min": (0.01, 0.0, 1e3, "PD phase minimum sigma"),
+    "srs.pd.gamma": (0.99, 0.0, 1.0, "PD phase sigma decay"),
+}
+SCHEDULE_INTS = {
+    "schedule.timing_trials": (50, 1, 1_000_000, "evaluations per timing phase"),
+    "schedule.pd_trials": (200, 1, 1_000_000, "evaluations per PD phase"),
+}
+OTHER_DOUBLES = {
+    "noise_q_std": (0.0, 0.0, 1.0, "sensor noise std on measured q, rad (sent to the driver)"),
+    "noise_qd_std": (0.0, 0.0, 1.0, "sensor noise std on measured qd, rad/s (sent to the driver)"),
+    "service_timeout": (10.0, 0.1, 600.0, "s to wait for one service answer"),
+    "startup_timeout": (60.0, 0.1, 3600.0, "s to wait for the driver and controller services"),
+    "trial_timeout": (60.0, 0.1, 3600.0, "wall-clock s a trial may take before it is retried"),
+    "settle_time": (0.02, 0.0, 5.0, "s of quiet (lockstep) or s (realtime) to record after stop"),
+}
+OTHER_INTS = {
+    "seed": (1, 0, 2**62, "seed of the search"),
+    "run": (0, 0, 999, "run index: output_dir/run_NNN"),
+    "noise_seed": (0, 0, 2**62, "trial k's driver noise seed is noise_seed + k"),
+    "trial_retries": (2, 0, 100, "retries of a trial that timed out or lost its services"),
+    "max_trials": (0, 0, 10**9, "stop after this many trials in this process (0: no limit)"),
+}
+OTHER_STRINGS = {
+    "optimizer": ("srs", "the optimizer of both phases"),
+    "output_dir": ("bags", "output folder (run_NNN/ below it); reused to resume"),
+    "arm_file": ("arm.yaml", "arm/task parameter file of the judge and the imitation trial"),
+    "arena_file": ("arena.yaml", "arena parameter file of the imitation trial"),
+}
+
+
+def _nest(flat: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        d = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = value
+    return out
+
+
+def record_topics(value: Any) -> tuple[str, ...]:
+    """``record``: true (every recorded topic), false (no bags) or a list of topic names."""
+    if isinstance(value, bool):
+        return bagmod.RECORDED if value else ()
+    if isinstance(value, (list, tuple)) and all(isinstance(t, str) for t in value):
+        bad = [t for t in value if t not in bagmod.RECORDED]
+        if bad:
+            raise ConfigError(f"record: unknown topic(s) {bad}; allowed: true, false or a list "
+                              f"from {list(bagmod.RECORDED)}")
+        return tuple(t for t in bagmod.RECORDED if t in value)
+    raise ConfigError(f"record: expected true, false or a list of topics from "
+                      f"{list(bagmod.RECORDED)}, got {value!r}")
+
+
+def status_of(req: TrialRequest, rec: dict[str, Any], extra: dict[str, Any]) -> DiagnosticStatus:
+    """A trial's ``/learner/trials`` message: its record as key/values (floats exact, via repr)."""
+    def text(v: Any) -> str:
+        if isinstance(v, float):
+            return repr(v)
+        if isinstance(v, (dict, list)):
+            return json.dumps(v)
+        return str(v)
+
+    prog = req.program.to_json()
+    values = {"run": rec["run"], "trial": rec["trial"], "payload": rec["payload"],
+              "phase": rec["phase"], "phase_trial": rec["phase_trial"], "sigma": rec["sigma"],
+              "cost": rec["cost"], "outcome": rec["outcome"], "duration": rec["duration"],
+              "effort": rec["effort"], "steps": rec["steps"], "best_cost": rec["best_cost"],
+              "coupling": rec["coupling"], **{k: prog[k] for k in (
+                  "via_points", "goal", "gains", "switch_times", "final_target", "kp", "kv",
+                  "torque_limit")}, **extra}
+    return DiagnosticStatus(
+        level=DiagnosticStatus.OK if rec["outcome"] == "goal" else DiagnosticStatus.WARN,
+        name=f"learner: run {rec['run']} trial {rec['trial']}",
+        message=f"{rec['outcome']}, cost {rec['cost']:.6f}",
+        hardware_id="",
+        values=[KeyValue(key=k, value=text(v)) for k, v in values.items()])
+
+
+def policy_parameters(program: MotorProgram) -> list[Parameter]:
+    """The controller's policy parameters (docs/interfaces.md) for one motor program."""
+    d = program.to_json()
+
+    def flat(key: str) -> list[float]:
+        return [float(x) for x in program_array(d[key])]
+
+    return [
+        Parameter("via_points", Parameter.Type.DOUBLE_ARRAY, flat("via_points")),
+        Parameter("goal", Parameter.Type.DOUBLE_ARRAY, flat("goal")),
+        Parameter("gains", Parameter.Type.DOUBLE_ARRAY, flat("gains")),
+        Parameter("switch_times", Parameter.Type.DOUBLE_ARRAY, flat("switch_times")),
+        Parameter("final_target", Parameter.Type.DOUBLE_ARRAY, flat("final_target")),
+        Parameter("kp", Parameter.Type.DOUBLE, float(program.kp)),
+        Parameter("kv", Parameter.Type.DOUBLE, float(program.kv)),
+        Parameter("torque_limit", Parameter.Type.DOUBLE, float(program.torque_limit)),
+    ]
+
+
+def program_array(v: Any) -> list[float]:
+    if isinstance(v, list):
+        out: list[float] = []
+        for x in v:
+            out.extend(program_array(x))
+        return out
+    return [float(v)]
+
+
+# --- recording and live judgement -----------------------------------------------------------
+class TrialRecording:
+    """The messages of one trial as they arrive (executor thread), the stream they make and the
+    live judgement. Everything is appended under one lock; the learning loop only reads."""
+
+    def __init__(self, task: Any, topics: tuple[str, ...], not_before_ns: int, dt_ns: int) -> None:
+        self.task = task
+        self.topics = topics
+        self.messages: list[tuple[str, int, bytes]] = []
+        self.stream = bagmod.TrialStream(not_before_ns=not_before_ns, dt_ns=dt_ns)
+        self.clock_ns = not_before_ns       # the newest sample stamp seen: the sim clock
+        self.judge: TrialJudge | None = None
+        self._next = 0
+        self.live: TrialResult | None = None
+        self.decided = threading.Event()
+        self.started = threading.Event()
+        self.missing = 0
+        self.commands = 0
+        self.last_add = time.monotonic()
+        self.lock = threading.Lock()
+
+    def add(self, topic: str, data: bytes) -> None:
+        self.last_add = time.monotonic()
+        with self.lock:
+            if topic == bagmod.JOINT_STATES:
+                new = self.stream.add(topic, data)
+                if new:
+                    self.clock_ns = self.stream.stamps[-1]
+                log_time = self.stream.stamps[-1] if self.stream.stamps else self.clock_ns
+            else:
+                if topic in bagmod.JUDGED:
+                    self.stream.add(topic, data)
+                log_time = self.clock_ns
+            if topic in self.topics or topic in bagmod.JUDGED:
+                self.messages.append((topic, log_time, data))
+            if topic == bagmod.COMMANDS:
+                self.commands += 1
+            if self.stream.t0_ns is not None:
+                self.started.set()
+                self._poll()
+
+    def _poll(self) -> None:
+        if self.live is not None:
+            return
+        s = self.stream
+        assert s.t0_ns is not None
+        if self.judge is None:
+            self.judge = TrialJudge(self.task, s.t0_ns)
+        t0 = s.t0_ns
+        while self._next < len(s.stamps):
+            i = self._next
+            self._next += 1
+            stamp = s.stamps[i]
+            if stamp < t0:
+                continue
+            events = [e for e in s.events if t0 <= e[0] <= stamp]
+            name = min(events)[1] if events else None
+            r = self.judge.update(stamp, s.q[i], s.qd[i], s.effort[i], name)
+            if r is not None:
+                self.live = r
+                self.decided.set()
+                return
+
+    def recorded(self) -> list[tuple[str, int, bytes]]:
+        with self.lock:
+            return [m for m in self.messages if m[0] in self.topics]
+
+
+# --- the node -------------------------------------------------------------------------------
+class Learner(Node):
+    def __init__(self, stop: threading.Event | None = None) -> None:
+        super().__init__("learner")
+        self.stop_event = stop or threading.Event()
+        self._declare()
+        self.world = World.load(self.p("arm_file"), self.p("arena_file"))
+        self.schedule = ShapingSchedule.from_params(self._schedule_params())
+        self.record = record_topics(self.get_parameter("record").value)
+        self.noise = SensorNoise(self.p("noise_q_std"), self.p("noise_qd_std"),
+                                 self.p("noise_seed")).validate()
+        self.folder = RunFolder(self.p("output_dir"), self.p("run"))
+        self._recording: TrialRecording | None = None
+        self.mode = "unknown"
+
+        subscribed = set(bagmod.JUDGED) | set(self.record)
+        qos = {bagmod.JOINT_STATES: deep(common.JOINT_STATES_QOS),
+               bagmod.COMMANDS: deep(common.COMMANDS_QOS),
+               bagmod.DIAGNOSTICS: deep(common.DIAGNOSTICS_QOS),
+               bagmod.TRIAL_START: common.TRIAL_START_QOS}
+        types = {bagmod.JOINT_STATES: JointState, bagmod.COMMANDS: Float64MultiArray,
+                 bagmod.DIAGNOSTICS: DiagnosticArray, bagmod.TRIAL_START: Header}
+        self._subs = [self.create_subscription(types[t], t, self._on(t), qos[t], raw=True)
+                      for t in sorted(subscribed) if t in types]
+        self.trials_pub = self.create_publisher(DiagnosticStatus, bagmod.TRIALS, common.TRIALS_QOS)
+        self.reset_cli = self.create_client(Trigger, f"{DRIVER}/reset")
+        self.driver_set = self.create_client(SetParameters, f"{DRIVER}/set_parameters")
+        self.driver_get = self.create_client(GetParameters, f"{DRIVER}/get_parameters")
+        self.policy_set = self.create_client(SetParametersAtomically,
+                                             f"{CONTROLLER}/set_parameters_atomically")
+        self.start_cli = self.create_client(Trigger, f"{CONTROLLER}/start_trial")
+        self.stop_cli = self.create_client(Trigger, f"{CONTROLLER}/stop")
+
+    # parameters
+    def _declare(self) -> None:
+        for name, (default, lo, hi, text) in {**SCHEDULE_DOUBLES, **OTHER_DOUBLES}.items():
+            self.declare_parameter(name, float(default), common.float_descriptor(text, lo, hi))
+        for name, (idefault, ilo, ihi, text) in {**SCHEDULE_INTS, **OTHER_INTS}.items():
+            self.declare_parameter(name, int(idefault), common.int_descriptor(text, ilo, ihi))
+        for name, (sdefault, text) in OTHER_STRINGS.items():
+            self.declare_parameter(name, sdefault, common.string_descriptor(text))
+        self.declare_parameter("record", True, ParameterDescriptor(
+            dynamic_typing=True, description="true, false or a list of topics to record"))
+        self.declare_parameter("verbose", False, ParameterDescriptor(
+            type=ParameterType.PARAMETER_BOOL, description="log every trial"))
+        self.declare_parameter("retry_lost_samples", True, ParameterDescriptor(
+            type=ParameterType.PARAMETER_BOOL,
+            description="lockstep: run a trial again if the transport lost samples"))
+
+    def p(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _schedule_params(self) -> dict[str, Any]:
+        flat = {k: self.p(k) for k in {**SCHEDULE_DOUBLES, **SCHEDULE_INTS}}
+        flat["optimizer"] = self.p("optimizer")
+        return _nest(flat)
+
+    # recording
+    def _on(self, topic: str) -> Callable[[bytes], None]:
+        def callback(data: bytes) -> None:
+            rec = self._recording
+            if rec is not None:
+                rec.add(topic, data)
+        return callback
+
+    # service calls from the learning loop
+    def _wait(self, future: Any, what: str, timeout: float) -> Any:
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        deadline = time.monotonic() + timeout
+        while not done.wait(0.05):
+            if self.stop_event.is_set():
+                raise Interrupted
+            if time.monotonic() > deadline:
+                raise LearnerError(f"{what}: no answer within {timeout:g} s")
+        exc = future.exception()
+        if exc is not None:
+            raise LearnerError(f"{what}: {exc}")
+        return future.result()
+
+    def call(self, client: Any, request: Any, what: str) -> Any:
+        return self._wait(client.call_async(request), what, self.p("service_timeout"))
+
+    def trigger(self, client: Any, what: str) -> str:
+        res = self.call(client, Trigger.Request(), what)
+        if not res.success:
+            raise LearnerError(f"{what} refused: {res.message}")
+        return str(res.message)
+
+    def wait_for_graph(self) -> None:
+        deadline = time.monotonic() + self.p("startup_timeout")
+        clients = [self.reset_cli, self.driver_set, self.policy_set, self.start_cli, self.stop_cli]
+        for c in clients:
+            while not c.wait_for_service(timeout_sec=0.2):
+                if self.stop_event.is_set():
+                    raise Interrupted
+                if time.monotonic() > deadline:
+                    raise LearnerError(f"service {c.srv_name} not available within "
+                                       f"{self.p('startup_timeout'):g} s (is the graph running?)")
+
+    def driver_mode(self) -> str:
+        """The simulator's ``mode`` parameter if it has one (a real driver has none)."""
+        if not self.driver_get.wait_for_service(timeout_sec=1.0):
+            return "unknown"
+        try:
+            res = self.call(self.driver_get, GetParameters.Request(names=["mode"]), "get mode")
+        except LearnerError:
+            return "unknown"
+        if res.values and res.values[0].type == ParameterType.PARAMETER_STRING:
+            return str(res.values[0].string_value)
+        return "unknown"
+
+    def set_driver(self, payload: float, noise_seed: int) -> None:
+        params = [Parameter("payload_mass", Parameter.Type.DOUBLE, float(payload)),
+                  Parameter("noise_q_std", Parameter.Type.DOUBLE, float(self.noise.q_std)),
+                  Parameter("noise_qd_std", Parameter.Type.DOUBLE, float(self.noise.qd_std)),
+                  Parameter("noise_seed", Parameter.Type.INTEGER, int(noise_seed))]
+        res = self.call(self.driver_set, SetParameters.Request(
+            parameters=[p.to_parameter_msg() for p in params]), "set driver parameters")
+        for prm, r in zip(params, res.results, strict=True):
+            if not r.successful:
+                raise LearnerError(f"driver rejected {prm.name}: {r.reason}")
+
+    def set_policy(self, program: MotorProgram) -> None:
+        msgs: list[ParameterMsg] = [p.to_parameter_msg() for p in policy_parameters(program)]
+        res = self.call(self.policy_set, SetParametersAtomically.Request(parameters=msgs),
+                        "set policy")
+        if not res.result.successful:
+            raise LearnerError(f"controller rejected the policy: {res.result.reason}")
+
+    # one trial
+    def run_trial(self, req: TrialRequest) -> tuple[TrialResult, TrialRecording]:
+        noise_seed = self.noise.seed + req.trial
+        self.set_driver(req.payload, noise_seed)
+        msg = self.trigger(self.reset_cli, "reset")
+        try:
+            t0_reset = int(msg.split("t0_ns=", 1)[1].split()[0])
+        except (IndexError, ValueError):
+            raise LearnerError(f"reset: expected 't0_ns=<stamp>' in the answer, got {msg!r}") from None
+        self.set_policy(req.program)
+        rec = TrialRecording(self.world.task, self.record, t0_reset, self.world.arm.dt_ns)
+        self._recording = rec
+        try:
+            self.trigger(self.start_cli, "start_trial")
+            deadline = time.monotonic() + self.p("trial_timeout")
+            while not rec.decided.wait(0.02):
+                if self.stop_event.is_set():
+                    raise Interrupted
+                if time.monotonic() > deadline:
+                    state = "started" if rec.started.is_set() else "no trial_start seen"
+                    raise LearnerError(f"trial {req.trial}: not decided within "
+                                       f"{self.p('trial_timeout'):g} s ({state}, "
+                                       f"{len(rec.stream.stamps)} samples)")
+        finally:
+            try:
+                self.trigger(self.stop_cli, "stop")
+            except (LearnerError, Interrupted):
+                if not self.stop_event.is_set():
+                    raise
+            self._settle(rec)
+            self._recording = None
+        with rec.lock:
+            result = rec.stream.judge(self.world.task)
+        if result is None:
+            raise LearnerError(f"trial {req.trial}: the recorded stream is undecided")
+        assert rec.stream.t0_ns is not None
+        lost_samples = rec.stream.missing_samples(rec.stream.t0_ns + round(result.duration * 1e9))
+        lost_commands = 0
+        if self.mode == "lockstep" and bagmod.COMMANDS in self.record:
+            # Lockstep: one command per sample from t = 0 on, none for the last one.
+            samples = sum(1 for st in rec.stream.stamps if st >= rec.stream.t0_ns)
+            lost_commands = abs(samples - 1 - rec.commands)
+        rec.missing = lost_samples + lost_commands
+        if rec.missing and self.mode == "lockstep" and self.p("retry_lost_samples"):
+            # The transport lost samples (a reliable writer keeps only 100): a lockstep trial is
+            # deterministic, so run it again rather than judge a stream with a hole in it.
+            raise LostSamples(f"trial {req.trial}: messages lost in transport ({lost_samples} "
+                              f"samples, {lost_commands} commands)",
+                              (result, rec))
+        return result, rec
+
+    def _settle(self, rec: TrialRecording) -> None:
+        """Keep recording after stop until what was sent before it has been taken: in lockstep
+        until the streams are quiet for ``settle_time`` (the executor may still be working
+        through a backlog), otherwise (a driver that streams on) for ``settle_time``."""
+        settle = self.p("settle_time")
+        t_stop = time.monotonic()
+        if self.mode != "lockstep":
+            time.sleep(settle)
+            return
+        limit = t_stop + max(2.0, 20 * settle)
+        while not self.stop_event.is_set():
+            now = time.monotonic()
+            if now - rec.last_add >= settle or now > limit:
+                return
+            time.sleep(min(settle, 0.005) or 0.001)
+
+    def write_bag(self, req: TrialRequest, rec: TrialRecording, status: DiagnosticStatus,
+                  custom: dict[str, str]) -> Path | None:
+        if not self.record:
+            return None
+        msgs = rec.recorded()
+        if bagmod.TRIALS in self.record:
+            msgs.append((bagmod.TRIALS, rec.clock_ns, bytes(serialize_message(status))))
+        return bagmod.write_bag(self.folder.bag_path(req.trial), msgs, self.record, custom)
+
+    # the run
+    def learn(self) -> dict[str, Any]:
+        program = imitation_program(self.world)
+        noise = self.noise if self.noise.enabled else None
+        config = run_config(self.world, self.schedule, self.p("seed"), program, noise)
+        config["evaluator"] = "ros_graph"
+        self.folder.create(config)
+        done = self.folder.records()
+        shaping = ShapingRun(self.schedule, program, self.p("seed"), self.p("run"),
+                             self.world.task.failure_cost)
+        shaping.replay(done)
+        self.folder.truncate_to(done)
+        bagmod.remove_partials(self.folder.path / "bags")
+        log = self.get_logger()
+        if done:
+            log.info(f"resuming run {shaping.run} at trial {shaping.trial} "
+                     f"({len(done)} finished trials in {self.folder.trials_file})")
+        self.wait_for_graph()
+        mode = self.mode = self.driver_mode()
+        log.info(f"run {shaping.run}: driver mode {mode}, recording "
+                 f"{', '.join(self.record) if self.record else 'nothing'}, "
+                 f"output {self.folder.path}")
+        # A controller still armed by a learner that died mid-trial would drive the next trial's
+        # first samples: stop it, and let any command in flight arrive before the first reset.
+        self.trigger(self.stop_cli, "stop")
+        time.sleep(max(self.p("settle_time"), 0.05))
+        t_start = time.monotonic()
+        here = 0
+        max_trials = self.p("max_trials")
+        while not self.stop_event.is_set():
+            if max_trials and here >= max_trials:
+                break
+            req = shaping.ask()
+            if req is None:
+                break
+            t_trial = time.monotonic()
+            result, rec = self._with_retries(req)
+            payload, lifted_before = req.payload, shaping.lifted_here
+            record = shaping.tell(req, result)
+            record.update({"t0_ns": rec.stream.t0_ns, "samples": len(rec.stream.stamps),
+                           "lost_messages": rec.missing,
+                           "noise_seed": self.noise.seed + req.trial if noise else None,
+                           "wall_time": time.monotonic() - t_trial})
+            extra = {"t0_ns": rec.stream.t0_ns, "mode": mode,
+                     "noise_seed": self.noise.seed + req.trial}
+            status = status_of(req, record, extra)
+            custom = {f"weightlift_ros.{k}": json.dumps(v) for k, v in {
+                "run": req.run, "trial": req.trial, "payload": req.payload, "phase": req.phase,
+                "mode": mode, "noise_q_std": self.noise.q_std, "noise_qd_std": self.noise.qd_std,
+                "noise_seed": self.noise.seed + req.trial,
+                "not_before_ns": rec.stream.not_before_ns, "t0_ns": rec.stream.t0_ns}.items()}
+            self.write_bag(req, rec, status, custom)
+            self.trials_pub.publish(status)
+            self.folder.append(record)
+            here += 1
+            if self.p("verbose"):
+                log.info(f"trial {req.trial}: {req.payload:g} kg {req.phase} -> {result.outcome}, "
+                         f"cost {result.cost:.3f}")
+            if rec.missing:
+                log.warning(f"trial {req.trial}: judged with {rec.missing} messages lost in transport")
+            if shaping.payload != payload or shaping.finished:
+                dt = time.monotonic() - t_start
+                log.info(f"run {shaping.run} trial {shaping.trial:6d}  payload {payload:5.2f} kg  "
+                         f"{'lifted' if lifted_before or result.success else 'FAILED'}  "
+                         f"best cost {record['best_cost']:7.2f} Nm*s  "
+                         f"{here / dt if dt > 0 else 0.0:6.2f} trials/s")
+        summary = shaping.summary()
+        summary.update({"wall_time": time.monotonic() - t_start, "trials_this_session": here,
+                        "evaluator": "ros_graph", "mode": mode})
+        if shaping.finished:
+            self.folder.write_summary(summary)
+            log.info(f"learned: max payload {shaping.max_payload} kg after {shaping.trial} trials "
+                     f"({shaping.end_reason}); bags in {self.folder.path / 'bags'}")
+        return summary
+
+    def _with_retries(self, req: TrialRequest) -> tuple[TrialResult, TrialRecording]:
+        tries = self.p("trial_retries") + 1
+        for i in range(tries):
+            try:
+                return self.run_trial(req)
+            except LearnerError as e:
+                if i + 1 >= tries:
+                    if isinstance(e, LostSamples):
+                        return e.judged         # judged as recorded; the record counts the loss
+                    raise
+                self.get_logger().warning(f"{e}; retrying trial {req.trial} ({i + 1}/{tries - 1})")
+        raise AssertionError("unreachable")
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=sys.argv if args is None else args,
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node: Learner | None = None
+    executor = SingleThreadedExecutor()
+    spinner: threading.Thread | None = None
+    code = 0
+    try:
+        try:
+            node = Learner(stop)
+            executor.add_node(node)
+            spinner = threading.Thread(target=executor.spin, name="learner-executor", daemon=True)
+            spinner.start()
+            node.learn()
+        except (ConfigError, ValueError, ParameterException) as e:
+            print(f"learner: error: {e}", file=sys.stderr)
+            code = 2
+    except Interrupted:
+        pass
+    except LearnerError as e:
+        if node is not None:
+            node.get_logger().error(str(e))
+        code = 1
+    finally:
+        if node is not None and stop.is_set():
+            node.get_logger().info("interrupted; finished trials are in "
+                                   f"{node.folder.trials_file}")
+        executor.shutdown(timeout_sec=1.0)
+        if spinner is not None:
+            spinner.join(timeout=2.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+

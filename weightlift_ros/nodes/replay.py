@@ -1,0 +1,295 @@
+"""``replay BAG``: publish a trial bag's topics with their recorded timing, and ``/clock`` from the
+recorded times (for Foxglove / RViz, like ``ros2 bag play --clock``). The messages go out as the
+recorded CDR bytes, each topic with the QoS the bag records for it.
+
+``replay BAG --verify`` re-drives the simulator in lockstep with the recorded commands and reports
+the largest deviation of the re-simulated samples from the recorded ones (0 for a lockstep bag: the
+simulator steps through the same arithmetic). It starts its own lockstep ``simulator`` process in
+the current ROS domain (``--no-spawn``: use a running one, which must be in lockstep mode and not
+be driven by anything else). It sets the trial's payload and noise (from the bag's ``custom_data``)
+through the driver's standard parameter services, resets it, then answers each re-simulated sample
+with the next recorded command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .. import bag as bagmod
+from . import common
+
+DRIVER = "/arm_simulator"
+
+
+class ReplayError(RuntimeError):
+    pass
+
+
+def msg_class(msgtype: str) -> Any:
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def qos_of(bag: bagmod.Bag, topic: str) -> QoSProfile:
+    """The QoS the bag recorded for ``topic`` (rosbag2 v9 names)."""
+    for t in bag.info["topics_with_message_count"]:
+        meta = t["topic_metadata"]
+        if meta["name"] == topic and meta.get("offered_qos_profiles"):
+            q = meta["offered_qos_profiles"][0]
+            return QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=max(1, int(q.get("depth", 10))),
+                reliability=(ReliabilityPolicy.BEST_EFFORT if q.get("reliability") == "best_effort"
+                             else ReliabilityPolicy.RELIABLE),
+                durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.get("durability") == "transient_local"
+                            else DurabilityPolicy.VOLATILE))
+    return QoSProfile(depth=10)
+
+
+# --- playing ------------------------------------------------------------------------------------
+def play(node: Node, bag: bagmod.Bag, rate: float, clock: bool, topics: Sequence[str] | None,
+         stop: threading.Event, wait_for_subscribers: float = 0.0) -> dict[str, int]:
+    """Publish every message at its recorded time, scaled by ``rate``; returns counts per topic."""
+    types = bag.topics
+    wanted = [t for t in types if topics is None or t in topics]
+    pubs = {t: node.create_publisher(msg_class(types[t]), t, qos_of(bag, t)) for t in wanted}
+    clock_pub = node.create_publisher(Clock, "/clock", common.CLOCK_QOS) if clock else None
+    msgs = sorted(bag.messages(wanted), key=lambda m: m.log_time_ns)
+    counts = dict.fromkeys(wanted, 0)
+    if not msgs:
+        return counts
+    # Let subscribers match before the first message (volatile topics are not re-sent).
+    deadline = time.monotonic() + wait_for_subscribers
+    while (time.monotonic() < deadline and not stop.is_set()
+           and not any(p.get_subscription_count() for p in pubs.values())):
+        time.sleep(0.05)
+    time.sleep(0.5)
+    first = msgs[0].log_time_ns
+    start = time.monotonic()
+    last_clock = None
+    for m in msgs:
+        if stop.is_set():
+            break
+        due = start + (m.log_time_ns - first) * 1e-9 / rate
+        delay = due - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        if clock_pub is not None and m.log_time_ns != last_clock:
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(m.log_time_ns, 1_000_000_000)
+            clock_pub.publish(c)
+            last_clock = m.log_time_ns
+        pubs[m.topic].publish(m.data)
+        counts[m.topic] += 1
+    return counts
+
+
+# --- verifying ----------------------------------------------------------------------------------
+class Verifier:
+    def __init__(self, node: Node, timeout: float) -> None:
+        self.node = node
+        self.timeout = timeout
+        self.samples: queue.Queue[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = queue.Queue()
+        node.create_subscription(JointState, bagmod.JOINT_STATES, self._on_state,
+                                 QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+        self.commands = node.create_publisher(Float64MultiArray, bagmod.COMMANDS, common.COMMANDS_QOS)
+        self.set_cli = node.create_client(SetParameters, f"{DRIVER}/set_parameters")
+        self.reset_cli = node.create_client(Trigger, f"{DRIVER}/reset")
+
+    def _on_state(self, m: JointState) -> None:
+        self.samples.put((bagmod.stamp_ns(m.header.stamp), np.array(m.position),
+                          np.array(m.velocity), np.array(m.effort)))
+
+    def _call(self, client: Any, req: Any, what: str) -> Any:
+        done = threading.Event()
+        fut = client.call_async(req)
+        fut.add_done_callback(lambda _f: done.set())
+        if not done.wait(self.timeout):
+            raise ReplayError(f"{what}: no answer within {self.timeout:g} s")
+        return fut.result()
+
+    def next_sample(self, after_ns: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        deadline = time.monotonic() + self.timeout
+        while True:
+            try:
+                s = self.samples.get(timeout=max(0.01, deadline - time.monotonic()))
+            except queue.Empty:
+                raise ReplayError(f"no sample after {after_ns} ns within {self.timeout:g} s "
+                                  f"(is a lockstep simulator running?)") from None
+            if s[0] > after_ns:
+                return s
+
+    def run(self, bag: bagmod.Bag) -> dict[str, Any]:
+        cd = {k.removeprefix("weightlift_ros."): json.loads(v) for k, v in bag.custom_data.items()
+              if k.startswith("weightlift_ros.")}
+        if cd.get("mode") not in (None, "lockstep", "unknown"):
+            raise ReplayError(f"{bag.path}: recorded in {cd['mode']} mode; --verify needs a lockstep "
+                              f"bag (one command per sample)")
+        missing = [t for t in (bagmod.JOINT_STATES, bagmod.COMMANDS, bagmod.TRIAL_START)
+                   if t not in bag.topics]
+        if missing:
+            raise ReplayError(f"{bag.path}: --verify needs {', '.join(missing)} in the bag")
+        stream = bagmod.TrialStream(not_before_ns=int(cd.get("not_before_ns", 0)))
+        cmds: list[bytes] = []
+        for m in bag.messages((bagmod.JOINT_STATES, bagmod.COMMANDS, bagmod.TRIAL_START)):
+            if m.topic == bagmod.COMMANDS:
+                cmds.append(m.data)
+            else:
+                stream.add(m.topic, m.data)
+        stamps, q, qd, eff = stream.arrays()
+        if stream.t0_ns is None:
+            raise ReplayError(f"{bag.path}: no trial start recorded")
+        j0 = int(np.searchsorted(stamps, stream.t0_ns))
+        if j0 >= len(stamps) or stamps[j0] != stream.t0_ns:
+            raise ReplayError(f"{bag.path}: the start sample {stream.t0_ns} ns is not in the bag")
+        for c in (self.set_cli, self.reset_cli):
+            if not c.wait_for_service(timeout_sec=self.timeout):
+                raise ReplayError(f"service {c.srv_name} not available (is a simulator running?)")
+        params = [Parameter("payload_mass", Parameter.Type.DOUBLE, float(cd.get("payload", 0.0))),
+                  Parameter("noise_q_std", Parameter.Type.DOUBLE, float(cd.get("noise_q_std", 0.0))),
+                  Parameter("noise_qd_std", Parameter.Type.DOUBLE, float(cd.get("noise_qd_std", 0.0))),
+                  Parameter("noise_seed", Parameter.Type.INTEGER, int(cd.get("noise_seed", 0)))]
+        res = self._call(self.set_cli, SetParameters.Request(
+            parameters=[p.to_parameter_msg() for p in params]), "set_parameters")
+        for p, r in zip(params, res.results, strict=True):
+            if not r.successful:
+                raise ReplayError(f"driver rejected {p.name}: {r.reason}")
+        while not self.samples.empty():
+            self.samples.get_nowait()
+        r = self._call(self.reset_cli, Trigger.Request(), "reset")
+        t0 = int(str(r.message).split("t0_ns=", 1)[1].split()[0])
+        s = self.next_sample(t0 - 1)
+        dev = {"q": 0.0, "qd": 0.0, "effort": 0.0}
+
+        def compare(sample: tuple[int, np.ndarray, np.ndarray, np.ndarray], j: int) -> None:
+            dev["q"] = max(dev["q"], float(np.max(np.abs(sample[1] - q[j]))))
+            dev["qd"] = max(dev["qd"], float(np.max(np.abs(sample[2] - qd[j]))))
+            dev["effort"] = max(dev["effort"], float(np.max(np.abs(sample[3] - eff[j]))))
+
+        compare(s, j0)
+        steps = min(len(cmds), len(stamps) - 1 - j0)
+        for k in range(steps):
+            self.commands.publish(cmds[k])
+            s = self.next_sample(s[0])
+            compare(s, j0 + k + 1)
+        return {"bag": str(bag.path), "steps": steps, "max_deviation": max(dev.values()),
+                "max_deviation_q": dev["q"], "max_deviation_qd": dev["qd"],
+                "max_deviation_effort": dev["effort"]}
+
+
+def spawn_simulator(env: dict[str, str]) -> subprocess.Popen[bytes]:
+    argv = [sys.executable, "-c",
+            "import sys; from weightlift_ros.nodes.simulator import main; sys.exit(main())",
+            "--ros-args", "-p", "mode:=lockstep"]
+    return subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+
+
+def stop_process(p: subprocess.Popen[bytes], grace: float = 10.0) -> None:
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGINT)
+        try:
+            p.wait(grace)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bag", metavar="BAG", help="a trial bag folder")
+    ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
+    ap.add_argument("--no-clock", action="store_true", help="do not publish /clock")
+    ap.add_argument("--topics", nargs="+", default=None, help="only these topics")
+    ap.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
+                    help="wait up to S s for a subscriber before playing")
+    ap.add_argument("--verify", action="store_true",
+                    help="re-drive a lockstep simulator with the recorded commands")
+    ap.add_argument("--no-spawn", action="store_true",
+                    help="with --verify: use a running simulator instead of starting one")
+    ap.add_argument("--tolerance", type=float, default=1e-9,
+                    help="with --verify: exit 1 if the deviation exceeds this")
+    ap.add_argument("--timeout", type=float, default=30.0, help="s to wait for services/samples")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    if not (args.rate > 0 and np.isfinite(args.rate)):
+        ap.error(f"--rate: {args.rate} is outside the allowed range (0, inf)")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    raw = list(sys.argv[1:] if argv is None else argv)
+    ros_args = raw[raw.index("--ros-args"):] if "--ros-args" in raw else []
+    args = parse_args(raw[:len(raw) - len(ros_args)])
+    try:
+        bag = bagmod.Bag.open(args.bag)
+    except bagmod.BagError as e:
+        print(f"replay: error: BAG: {e}", file=sys.stderr)
+        return 2
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    sim = spawn_simulator(env) if args.verify and not args.no_spawn else None
+    rclpy.init(args=["replay", *ros_args], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    node = Node("replay")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    code = 0
+    try:
+        if args.verify:
+            out = Verifier(node, args.timeout).run(bag)
+            ok = out["max_deviation"] <= args.tolerance
+            out["ok"] = ok
+            code = 0 if ok else 1
+            print(json.dumps(out) if args.json else
+                  f"verify {bag.path}: {out['steps']} lockstep steps re-simulated, largest deviation "
+                  f"{out['max_deviation']:.3g} (q {out['max_deviation_q']:.3g} rad, qd "
+                  f"{out['max_deviation_qd']:.3g} rad/s, effort {out['max_deviation_effort']:.3g} Nm)"
+                  f" - {'reproduced' if ok else 'NOT reproduced'}", flush=True)
+        else:
+            counts = play(node, bag, args.rate, not args.no_clock, args.topics, stop,
+                          args.wait_for_subscribers)
+            print(json.dumps(counts) if args.json else
+                  "replayed " + ", ".join(f"{n} on {t}" for t, n in counts.items()), flush=True)
+    except (ReplayError, bagmod.BagError) as e:
+        print(f"replay: error: {e}", file=sys.stderr)
+        code = 2
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        spinner.join(timeout=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        if sim is not None:
+            stop_process(sim)
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
