@@ -32,13 +32,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from mujoco_arm import model as mujoco_model  # noqa: E402
+from mujoco_arm import model as mujoco_model
 
-from weightlift_ros.dynamics import forward_dynamics  # noqa: E402
-from weightlift_ros.kernel import Kernel  # noqa: E402
-from weightlift_ros.model import World  # noqa: E402
-from weightlift_ros.motor_program import MotorProgram  # noqa: E402
-from weightlift_ros.trial import imitation_program, run_trial  # noqa: E402
+from weightlift_ros.dynamics import forward_dynamics
+from weightlift_ros.kernel import Kernel
+from weightlift_ros.model import World
+from weightlift_ros.motor_program import MotorProgram
+from weightlift_ros.trial import imitation_program, run_trial
 
 STEPS = 5000
 REPO = Path(__file__).resolve().parent.parent

@@ -31,7 +31,7 @@ def _allocate_domain() -> tuple[int, IO[str]]:
     start = os.getpid() % len(_DOMAINS)
     for i in range(len(_DOMAINS)):
         d = _DOMAINS[(start + i) % len(_DOMAINS)]
-        f = open(_LOCK_DIR / f"{d}.lock", "w")  # noqa: SIM115 - held for the test's life
+        f = open(_LOCK_DIR / f"{d}.lock", "w")  # held for the test's life
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

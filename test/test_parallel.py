@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -34,7 +35,7 @@ def test_specs_seed_each_run_independently() -> None:
     seeds = [s.noise.seed for s in sp if s.noise is not None]
     assert len(set(seeds)) == 4 and seeds[0] == 7
     # trial t of run r uses noise seed + t: the streams of two runs never coincide in a run's life
-    assert min(b - a for a, b in zip(seeds, seeds[1:], strict=False)) >= parallel.NOISE_SEED_STRIDE
+    assert min(b - a for a, b in itertools.pairwise(seeds)) >= parallel.NOISE_SEED_STRIDE
     assert parallel.specs(World.load(), short_schedule(), 2, 5)[0].noise is None
 
 

@@ -38,6 +38,7 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
                                                 ros_env: dict[str, str]) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
@@ -58,13 +59,14 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
         def on_clock(m: Any) -> None:
             clock.append(bag.stamp_ns(m.clock))
 
-        node.create_subscription(JointState, bag.JOINT_STATES, on_state, common.JOINT_STATES_QOS)
+        deep = QoSProfile(depth=20000, reliability=common.JOINT_STATES_QOS.reliability)
+        node.create_subscription(JointState, bag.JOINT_STATES, on_state, deep)
         node.create_subscription(Clock, "/clock", on_clock, common.CLOCK_QOS)
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         spin = threading.Thread(target=ex.spin, daemon=True)
         spin.start()
-        rate = 4.0
+        rate = 2.0
         t0 = time.monotonic()
         r = _run(ros_env, str(path), "--rate", str(rate), "--json", "--wait-for-subscribers", "30")
         t_end = time.monotonic()

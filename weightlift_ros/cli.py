@@ -195,9 +195,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
         schedule = replace(schedule, max_payload=args.max_payload)
     noise = noise_from(args)
-    from .trial import imitation_program
-
     from .parallel import run_many, run_noise, specs
+    from .trial import imitation_program
 
     program = imitation_program(world)
     out = Path(args.out) if args.out else None

@@ -18,12 +18,15 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
+
+import yaml
 
 from .config import ConfigError, resolve
 from .records import RunFolder
@@ -50,14 +53,25 @@ def ros_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
     return env
 
 
-def node_argv(name: str, params_files: Sequence[Path], params: dict[str, str]) -> list[str]:
+def overrides_file(folder: Path, name: str, params: dict[str, Any]) -> Path | None:
+    """A parameter file with this command's settings for node ``name``, passed last: a ``-p``
+    override counts as ``/**`` and loses against a node's own section in a params file, a later
+    params file wins."""
+    if not params:
+        return None
+    folder.mkdir(parents=True, exist_ok=True)
+    f = folder / f"{name}.yaml"
+    f.write_text(yaml.safe_dump({NODES[name][1]: {"ros__parameters": params}}, sort_keys=False))
+    return f
+
+
+def node_argv(name: str, params_files: Sequence[Path | None]) -> list[str]:
     module = NODES[name][0]
     argv = [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())",
             "--ros-args"]
     for f in params_files:
-        argv += ["--params-file", str(f)]
-    for k, v in params.items():
-        argv += ["-p", f"{k}:={v}"]
+        if f is not None:
+            argv += ["--params-file", str(f)]
     return argv
 
 
@@ -83,6 +97,7 @@ class Graph:
         p = subprocess.Popen(argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              stdin=subprocess.DEVNULL, start_new_session=True)
         proc = Proc(name, p)
+        self.say(f"graph: started {name} (pid={p.pid})")
         proc.pump = threading.Thread(target=self._pump, args=(proc,), daemon=True)
         proc.pump.start()
         self.procs[name] = proc
@@ -184,18 +199,20 @@ def cmd_graph(args: argparse.Namespace) -> int:
     env = ros_env()
     graph = Graph(env, quiet=args.quiet)
     folder = RunFolder(out, args.run)
-    sim_params: dict[str, str] = {}
+    sim_params: dict[str, Any] = {}
     if mode is not None:
         sim_params["mode"] = mode
-    learner_params = {"output_dir": str(out), "run": str(args.run)}
+    learner_params: dict[str, Any] = {"output_dir": str(out.resolve()), "run": args.run}
     if args.seed is not None:
-        learner_params["seed"] = str(args.seed)
+        learner_params["seed"] = args.seed
     if args.noise is not None:
-        learner_params.update(noise_q_std=repr(args.noise[0]), noise_qd_std=repr(args.noise[1]))
+        learner_params.update(noise_q_std=float(args.noise[0]), noise_qd_std=float(args.noise[1]))
     if args.noise_seed is not None:
-        learner_params["noise_seed"] = str(args.noise_seed)
+        learner_params["noise_seed"] = args.noise_seed
     if args.no_record:
-        learner_params["record"] = "false"
+        learner_params["record"] = False
+    tmp = tempfile.TemporaryDirectory(prefix="weightlift_graph_")
+    overrides = Path(tmp.name)
     graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), config {config}, "
               f"schedule {schedule}, output {folder.path}")
     interrupted = threading.Event()
@@ -208,9 +225,11 @@ def cmd_graph(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     codes: dict[str, int] = {}
     try:
-        graph.start("simulator", node_argv("simulator", [config], sim_params))
-        graph.start("controller", node_argv("controller", [config], {}))
-        graph.start("learner", node_argv("learner", [config, schedule], learner_params))
+        graph.start("simulator", node_argv("simulator", [
+            config, overrides_file(overrides, "simulator", sim_params)]))
+        graph.start("controller", node_argv("controller", [config]))
+        graph.start("learner", node_argv("learner", [
+            config, schedule, overrides_file(overrides, "learner", learner_params)]))
         next_progress = time.monotonic() + args.progress
         while graph.alive("learner") and not interrupted.is_set():
             for name in ("simulator", "controller"):
@@ -233,6 +252,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
         codes.update(graph.stop(["controller", "simulator"]))
     finally:
         graph.stop()
+        tmp.cleanup()
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)
     wall = time.monotonic() - t0

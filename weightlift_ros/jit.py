@@ -53,7 +53,7 @@ try:
         reference counting. A compiled caller then passes it arrays without two atomic calls per
         array and call, and LLVM inlines it - most of the compiled trial's speed (docs/performance.md).
         A leaf that allocated would fail to compile, loudly."""
-        return _numba.njit(cache=True, nogil=True, _nrt=False)(fn)  # type: ignore[return-value]
+        return _numba.njit(cache=True, nogil=True, _nrt=False)(fn)  # type: ignore[call-overload]
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps a pure install usable

@@ -10,6 +10,7 @@ over runs and one over trials (workers report after each payload).
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import os
 import queue
@@ -62,6 +63,21 @@ class RunResult:
     trace_trials: list[int] = field(default_factory=list)
     trace_coupling: list[float] = field(default_factory=list)
     trace_best_cost: list[float] = field(default_factory=list)
+    # per payload tried: (payload, first trial that lifted it, least successful cost); -1, -1
+    # when nothing lifted it
+    payloads: list[tuple[float, int, float]] = field(default_factory=list)
+
+    def first_lift(self, payload: float) -> int | None:
+        """The first trial (0-based) that lifted at least ``payload``, or None."""
+        ts = [t for p, t, _ in self.payloads if p >= payload - 1e-9 and t >= 0]
+        return min(ts) if ts else None
+
+    def effort_at(self, payload: float) -> float | None:
+        """The least cost of a successful trial at ``payload`` (the learned effort there)."""
+        for p, t, c in self.payloads:
+            if abs(p - payload) < 1e-9 and t >= 0:
+                return c
+        return None
 
     @property
     def max_payload(self) -> float | None:
@@ -79,7 +95,7 @@ class RunResult:
     def as_dict(self) -> dict[str, Any]:
         return {"run": self.run, "seed": self.seed, "label": self.label, "summary": self.summary,
                 "trace_trials": self.trace_trials, "trace_coupling": self.trace_coupling,
-                "trace_best_cost": self.trace_best_cost}
+                "trace_best_cost": self.trace_best_cost, "payloads": self.payloads}
 
 
 def specs(world: World, schedule: ShapingSchedule, runs: int, base_seed: int,
@@ -111,9 +127,15 @@ class _Tracer:
         self.trials: list[int] = []
         self.coupling: list[float] = []
         self.best: list[float] = []
+        self.lifts: dict[float, list[float]] = {}      # payload -> [first trial, least cost]
 
     def __call__(self, req: TrialRequest) -> TrialResult:
         r = self.evaluate(req)
+        lift = self.lifts.setdefault(req.payload, [-1, math.inf])
+        if r.success:
+            if lift[0] < 0:
+                lift[0] = self.offset + req.trial
+            lift[1] = min(lift[1], r.cost)
         if req.phase_trial == 0 or r.cost < self.best_cost:
             self.best_cost = r.cost
             self.best_gains = req.program.gains
@@ -186,6 +208,8 @@ def run_one(spec: RunSpec, q: Any = None) -> RunResult:
         result.trace_trials += tracer.trials
         result.trace_coupling += tracer.coupling
         result.trace_best_cost += tracer.best
+        for p, (t, c) in tracer.lifts.items():
+            result.payloads.append((float(p), int(t), float(c) if t >= 0 else -1.0))
         wall += s["wall_time"]
         done += s["trials"]
         if block == 0:

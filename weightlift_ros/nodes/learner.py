@@ -339,16 +339,19 @@ class Learner(Node):
         def callback(data: bytes) -> None:
             rec = self._recording
             if rec is not None:
-                rec.add(topic, data)
+                try:
+                    rec.add(topic, data)
+                except bagmod.BagError as e:       # a malformed message: say so, keep going
+                    self.get_logger().error(str(e), throttle_duration_sec=5.0)
         return callback
 
     # service calls from the learning loop
-    def _wait(self, future: Any, what: str, timeout: float) -> Any:
+    def _wait(self, future: Any, what: str, timeout: float, interruptible: bool = True) -> Any:
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
         deadline = time.monotonic() + timeout
         while not done.wait(0.05):
-            if self.stop_event.is_set():
+            if interruptible and self.stop_event.is_set():
                 raise Interrupted
             if time.monotonic() > deadline:
                 raise LearnerError(f"{what}: no answer within {timeout:g} s")
@@ -357,11 +360,12 @@ class Learner(Node):
             raise LearnerError(f"{what}: {exc}")
         return future.result()
 
-    def call(self, client: Any, request: Any, what: str) -> Any:
-        return self._wait(client.call_async(request), what, self.p("service_timeout"))
+    def call(self, client: Any, request: Any, what: str, interruptible: bool = True) -> Any:
+        timeout = self.p("service_timeout") if interruptible else min(2.0, self.p("service_timeout"))
+        return self._wait(client.call_async(request), what, timeout, interruptible)
 
-    def trigger(self, client: Any, what: str) -> str:
-        res = self.call(client, Trigger.Request(), what)
+    def trigger(self, client: Any, what: str, interruptible: bool = True) -> str:
+        res = self.call(client, Trigger.Request(), what, interruptible)
         if not res.success:
             raise LearnerError(f"{what} refused: {res.message}")
         return str(res.message)
@@ -432,7 +436,8 @@ class Learner(Node):
                                        f"{len(rec.stream.stamps)} samples)")
         finally:
             try:
-                self.trigger(self.stop_cli, "stop")
+                # Also when interrupted: leave no controller driving the arm.
+                self.trigger(self.stop_cli, "stop", interruptible=not self.stop_event.is_set())
             except (LearnerError, Interrupted):
                 if not self.stop_event.is_set():
                     raise

@@ -59,10 +59,14 @@ def qos_of(bag: bagmod.Bag, topic: str) -> QoSProfile:
         meta = t["topic_metadata"]
         if meta["name"] == topic and meta.get("offered_qos_profiles"):
             q = meta["offered_qos_profiles"][0]
+            reliable = q.get("reliability") != "best_effort"
+            depth = max(1, int(q.get("depth", 10)))
             return QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=max(1, int(q.get("depth", 10))),
-                reliability=(ReliabilityPolicy.BEST_EFFORT if q.get("reliability") == "best_effort"
-                             else ReliabilityPolicy.RELIABLE),
+                # A deeper writer history than recorded: a reliable reader that fell behind
+                # during a kHz burst is repaired from it instead of losing samples. Depth does
+                # not affect QoS compatibility.
+                history=HistoryPolicy.KEEP_LAST, depth=max(depth, 2000) if reliable else depth,
+                reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                 durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.get("durability") == "transient_local"
                             else DurabilityPolicy.VOLATILE))
     return QoSProfile(depth=10)

@@ -1,0 +1,232 @@
+"""The learner in the real three-process lockstep graph, end to end: a tiny schedule learned over
+service calls, every trial's bag written and read back by rosbags and by mcap, ``weightlift
+evaluate`` agreeing with the live records, the run resumed after SIGKILL with no trial lost or
+repeated - and the whole run identical to the in-process run with the same seed. Then the
+``weightlift graph`` launcher: Ctrl-C stops every node cleanly, a second call resumes and finishes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from test.conftest import REPO, Processes
+from weightlift_ros import bag
+from weightlift_ros.bagtools import evaluate
+from weightlift_ros.learn import learn_run
+from weightlift_ros.model import World
+from weightlift_ros.records import RunFolder
+from weightlift_ros.shaping import ShapingSchedule
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+WORLD = World.load()
+# Two payloads, 3 timing + 6 PD trials each: 18 trials.
+TINY = """\
+learner:
+  ros__parameters:
+    seed: 3
+    optimizer: srs
+    schedule:
+      payload_start: 0.0
+      payload_step: 0.25
+      max_payload: 0.25
+      timing_trials: 3
+      pd_trials: 6
+"""
+TRIALS = 18
+GRAPH_CONFIG = REPO / "config" / "graph_lockstep.yaml"
+
+
+def node_cmd(module: str, *ros_args: str) -> list[str]:
+    return [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())",
+            "--ros-args", *ros_args]
+
+
+def wait_for(cond: Any, timeout: float, what: str, procs: Processes | None = None) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            logs = "" if procs is None else "\n".join(
+                f"--- {n}\n{procs.log(n)[-3000:]}" for n, _, _ in procs.procs)
+            raise AssertionError(f"timed out waiting for {what}\n{logs}")
+        time.sleep(0.1)
+
+
+def n_records(folder: RunFolder) -> int:
+    return len(folder.records())
+
+
+def check_run(folder: RunFolder, schedule_file: Path) -> list[dict[str, Any]]:
+    """Every trial exactly once and in order, each with a bag that both readers read and that
+    `weightlift evaluate` judges as the live run did; the run equals the in-process run."""
+    recs = folder.records()
+    assert [r["trial"] for r in recs] == list(range(TRIALS))
+    assert (folder.path / "summary.json").exists()
+    assert not list((folder.path / "bags").glob(".*"))         # no partial or stale bag left
+    for r in recs:
+        p = folder.bag_path(r["trial"])
+        out = evaluate(p, WORLD.task)
+        assert out["agrees"] is True, (r["trial"], out)
+        assert out["outcome"] == r["outcome"] and abs(out["cost"] - r["cost"]) <= 1e-9
+        assert out["trials_jsonl"]["cost"] == r["cost"]
+        assert r["lost_messages"] == 0, r
+    # The in-process run with the same schedule and seed: the lockstep graph evaluates each trial
+    # exactly as the core does, so the search takes the same path.
+    schedule = ShapingSchedule.load(str(schedule_file))
+    ref = learn_run(WORLD, schedule, seed=3, run=0, out=folder.path.parent / "in_process")
+    ref_recs = RunFolder(folder.path.parent / "in_process", 0).records()
+    assert ref["trials"] == TRIALS
+    for a, b in zip(recs, ref_recs, strict=True):
+        assert a["outcome"] == b["outcome"], (a["trial"], a["outcome"], b["outcome"])
+        assert abs(a["cost"] - b["cost"]) <= 1e-9, (a["trial"], a["cost"], b["cost"])
+        assert a["steps"] == b["steps"]
+        np.testing.assert_allclose(a["x"], b["x"], rtol=0, atol=1e-12)
+    return recs
+
+
+def read_back_with_both_readers(path: Path) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    b = bag.Bag.open(path)
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in b.info["topics_with_message_count"]}
+    seen: dict[str, int] = dict.fromkeys(counts, 0)
+    q_rosbags = []
+    with AnyReader([path], default_typestore=bag.typestore()) as reader:
+        for c, _, raw in reader.messages():
+            seen[c.topic] += 1
+            if c.topic == bag.JOINT_STATES:
+                m: Any = reader.deserialize(raw, c.msgtype)
+                q_rosbags.append(list(m.position))
+    assert seen == counts
+    q_mcap = []
+    with open(b.mcap_path, "rb") as f:
+        r = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
+        for _, channel, _, decoded in r.iter_decoded_messages():
+            if channel.topic == bag.JOINT_STATES:
+                q_mcap.append(list(decoded.position))
+            if channel.topic == bag.TRIALS:
+                assert {kv.key for kv in decoded.values} >= {"run", "trial", "payload", "phase",
+                                                             "sigma", "cost", "outcome", "gains"}
+    assert q_mcap == q_rosbags and len(q_mcap) == counts[bag.JOINT_STATES] > 100
+
+
+def test_learner_graph_records_resumes_after_sigkill_and_matches_in_process(
+        processes: Processes, tmp_path: Path) -> None:
+    schedule = tmp_path / "tiny.yaml"
+    schedule.write_text(TINY)
+    out = tmp_path / "bags"
+    folder = RunFolder(out, 0)
+    cfg = str(GRAPH_CONFIG)
+    processes.start("simulator", node_cmd("weightlift_ros.nodes.simulator", "--params-file", cfg))
+    processes.start("controller", node_cmd("weightlift_ros.nodes.controller", "--params-file", cfg))
+    learner_args = ["--params-file", cfg, "--params-file", str(schedule), "-p", f"output_dir:={out}",
+                    "-p", "trial_retries:=6"]
+    first = processes.start("learner", node_cmd("weightlift_ros.nodes.learner", *learner_args))
+    wait_for(lambda: n_records(folder) >= 6, 180, "6 finished trials", processes)
+    first.send_signal(signal.SIGKILL)           # mid-run, most likely mid-trial
+    first.wait(10)
+    killed_at = n_records(folder)
+    assert killed_at < TRIALS
+    second = processes.start("learner2", node_cmd("weightlift_ros.nodes.learner", *learner_args))
+    wait_for(lambda: second.poll() is not None, 240, "the resumed learner to finish", processes)
+    assert second.returncode == 0, processes.log("learner2")
+    log = processes.log("learner2")
+    assert f"resuming run 0 at trial {killed_at}" in log
+    assert "learned: max payload" in log
+    check_run(folder, schedule)
+    for t in (0, killed_at, TRIALS - 1):
+        read_back_with_both_readers(folder.bag_path(t))
+    # replay --verify against the graph's (idle, lockstep) simulator reproduces a recorded trial
+    replay = node_cmd("weightlift_ros.nodes.replay")[:3]
+    r = subprocess.run([*replay, str(folder.bag_path(killed_at)), "--verify", "--no-spawn", "--json"],
+                       env=processes.env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    v = json.loads(r.stdout.strip().splitlines()[-1])
+    assert v["max_deviation"] <= 1e-12 and v["steps"] > 100
+
+
+def _children_gone(pids: list[int], timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not any(Path(f"/proc/{p}").exists() and "zombie" not in
+                   Path(f"/proc/{p}/status").read_text(errors="ignore").lower() for p in pids):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Path) -> None:
+    schedule = tmp_path / "tiny.yaml"
+    schedule.write_text(TINY)
+    out = tmp_path / "bags"
+    folder = RunFolder(out, 0)
+    argv = [str(Path(sys.executable).parent / "weightlift"), "graph", "--schedule", str(schedule),
+            "--out", str(out), "--progress", "1", "--check", "3", "--json"]
+    log1 = tmp_path / "graph1.log"
+    with open(log1, "wb") as f:
+        p = subprocess.Popen(argv, env=ros_env, stdout=f, stderr=subprocess.STDOUT,
+                             start_new_session=True, cwd=tmp_path)
+    try:
+        wait_for(lambda: n_records(folder) >= 3, 180, "3 trials through `weightlift graph`")
+        os.killpg(p.pid, signal.SIGINT)             # Ctrl-C at the terminal
+        assert p.wait(60) == 130
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    text = log1.read_text()
+    pids = [int(w.split("=")[1].rstrip(")")) for w in text.split() if w.startswith("pid=")]
+    assert len(pids) == 3, text
+    assert _children_gone(pids, 5), "a node outlived `weightlift graph`"
+    assert "[learner]" in text and "graph: stopping the nodes" in text
+    info = json.loads(text.strip().splitlines()[-1])
+    assert info["interrupted"] is True and info["trials"] == n_records(folder) < TRIALS
+    assert all(c["agrees"] for c in info["checks"])
+    # Run again: it resumes and finishes the schedule.
+    r = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+    info = json.loads(r.stdout.strip().splitlines()[-1])
+    assert info["trials"] == TRIALS and info["finished"] is True and info["interrupted"] is False
+    assert info["max_payload"] == 0.25 and info["bags"] == str(folder.path / "bags")
+    assert len(info["checks"]) == 3 and all(c["agrees"] for c in info["checks"])
+    assert "graph: done after" in r.stdout and "max payload 0.25 kg" in r.stdout
+    assert [rec["trial"] for rec in folder.records()] == list(range(TRIALS))
+
+
+@pytest.mark.parametrize(("params", "field"), [
+    ("schedule:\n      pd_trials: 0", "schedule.pd_trials"),
+    ("record: [/nope]", "record"),
+    ("schedule:\n      max_payload: 2", "schedule.max_payload"),
+    ("noise_q_std: 2.0", "noise_q_std"),
+])
+def test_learner_refuses_bad_parameters(ros_env: dict[str, str], tmp_path: Path, params: str,
+                                        field: str) -> None:
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"learner:\n  ros__parameters:\n    {params}\n")
+    r = subprocess.run(node_cmd("weightlift_ros.nodes.learner", "--params-file", str(f),
+                                "-p", f"output_dir:={tmp_path / 'out'}"),
+                       env=ros_env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    err = [line for line in r.stderr.splitlines() if line.startswith("learner: error:")]
+    assert len(err) == 1 and field in err[0]
+    assert not (tmp_path / "out").exists()          # nothing written
+
+
+def test_graph_refuses_a_missing_config(ros_env: dict[str, str], tmp_path: Path) -> None:
+    r = subprocess.run([str(Path(sys.executable).parent / "weightlift"), "graph", "--config",
+                        "nope.yaml", "--out", str(tmp_path / "out")],
+                       env=ros_env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "nope.yaml" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()

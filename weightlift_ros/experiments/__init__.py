@@ -1,0 +1,116 @@
+"""``weightlift experiment NAME``: the paper's experiments (Figures 2-5, the reversal statistics)
+and the optimizer comparison, each writing PNG plots, CSV tables and a NAME.json manifest
+(protocol, command, wall time, numbers) under ``--out``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+from typing import Any
+
+NAMES = {
+    "fig2": "configuration-space trajectories: single PD, imitation, learned 4.5 kg, reversal",
+    "fig3": "coupling C against trial for payload conditions, significance against 0 kg",
+    "fig4": "strobe of a reversal solution every 0.1 s in the arena",
+    "fig5": "maximum payload after learning: standard, extra via point, reversal via points",
+    "reversal": "how often runs find the reversal solution (sensor noise, large sigma)",
+    "optimizers": "SRS against CMA-ES, sep-CMA-ES and the (1+1)-ES on the paper's schedule",
+}
+
+
+def _int(name: str, lo: int, hi: int) -> Any:
+    def parse(s: str) -> int:
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name}: {v} is outside the allowed range [{lo}, {hi}]")
+        return v
+    return parse
+
+
+def _float(name: str, lo: float, hi: float) -> Any:
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {s!r}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"{name}: {v} is outside the allowed range [{lo:g}, {hi:g}]")
+        return v
+    return parse
+
+
+def _floats(name: str, n: int | None, lo: float, hi: float) -> Any:
+    def parse(s: str) -> list[float]:
+        try:
+            v = [float(x) for x in s.split(",") if x.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected comma-separated numbers, got {s!r}") from None
+        if (n is not None and len(v) != n) or not v:
+            want = n if n is not None else "one or more"
+            raise argparse.ArgumentTypeError(
+                f"{name}: expected {want} comma-separated numbers, got {s!r}")
+        if not all(math.isfinite(x) and lo <= x <= hi for x in v):
+            raise argparse.ArgumentTypeError(f"{name}: {s} is outside the allowed range [{lo:g}, {hi:g}]")
+        return v
+    return parse
+
+
+def register(subparsers: Any) -> None:
+    from ..cli import add_world_args
+    from ..parallel import default_workers
+
+    p = subparsers.add_parser("experiment", help="the paper's experiments (Figures 2-5) and more")
+    sub = p.add_subparsers(dest="experiment", required=True, parser_class=type(p))
+    for name, help_ in NAMES.items():
+        e = sub.add_parser(name, help=help_, description=help_)
+        add_world_args(e)
+        e.add_argument("--runs", type=_int("--runs", 1, 100000), default=50,
+                       help="learning runs per condition (default 50, the paper's)")
+        e.add_argument("--out", default=f"results/{name}", help="output folder")
+        e.add_argument("--workers", type=_int("--workers", 1, 64), default=default_workers(),
+                       help="processes running runs in parallel (results do not depend on it)")
+        e.add_argument("--seed", type=_int("--seed", 0, 2**40), default=1,
+                       help="run r of a condition has seed SEED + r")
+        e.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
+        e.add_argument("--max-payload", type=_float("--max-payload", 0.0, 100.0), default=None,
+                       help="cap the schedule (kg; default: the schedule's)")
+        e.add_argument("--no-progress", action="store_true", help="no progress bars")
+        e.add_argument("--json", action="store_true", help="print the manifest as JSON")
+        mod = importlib.import_module(f"{__name__}.{_module(name)}")
+        mod.add_args(e, {"int": _int, "float": _float, "floats": _floats})
+        e.set_defaults(func=_run, experiment_module=_module(name))
+
+
+def _module(name: str) -> str:
+    return "optimizers_cmp" if name == "optimizers" else name
+
+
+def _run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ..cli import fail, world_from
+    from ..config import ConfigError
+    from ..shaping import ShapingSchedule
+
+    try:
+        schedule = ShapingSchedule.load(args.schedule)
+    except ConfigError as e:
+        fail(str(e))
+    if args.max_payload is not None:
+        schedule = replace(schedule, max_payload=args.max_payload)
+    world = world_from(args)
+    mod = importlib.import_module(f"{__name__}.{args.experiment_module}")
+    manifest: dict[str, Any] = mod.run(args, world, schedule)
+    if args.json:
+        print(json.dumps(manifest, default=str))
+    else:
+        print(f"{args.experiment}: {manifest['wall_time_s']:.1f} s wall; wrote "
+              f"{', '.join(manifest['files'])} in {args.out}")
+        for line in manifest.get("lines", []):
+            print(f"  {line}")
+    return 0

@@ -1,0 +1,432 @@
+"""The arm driver (node ``arm_simulator``, docs/interfaces.md): a thin ROS shell over
+:class:`weightlift_ros.plant.Plant`, the object the in-process trial steps too.
+
+One thread of its own (the hot loop) owns the plant: it waits on the command subscription, steps,
+and publishes ``/joint_states`` and ``/clock``. Services, parameters, the 1 Hz status and the
+markers run on the executor; a reset is handed to the hot loop, which performs it between steps.
+
+- ``mode: lockstep``: publish sample k, step once per command received, publish k+1. After a reset
+  sample 0 is published again every 5 ms until the first command arrives.
+- ``mode: realtime``: steps at 1 kHz against absolute wall-clock deadlines (late ticks are caught
+  up and counted), holding the newest valid command; a command older than ``watchdog_timeout``
+  is replaced by zero torque.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..config import ConfigError
+from ..geometry import joint_points
+from ..model import World
+from ..noise import SensorNoise
+from ..plant import Plant
+from . import common
+
+MODES = ("realtime", "lockstep")
+REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
+MAX_LAG_NS = 100_000_000          # realtime: further behind than this, stop catching up
+STATS_SIZE = 4096                 # step times kept for the rate and jitter figures (> 1 s)
+MARKER_FRAME = "world"
+
+# name: (default, lo, hi, description); doubles and ints get rclpy range descriptors.
+FLOAT_PARAMS: dict[str, tuple[float, float, float, str]] = {
+    "payload_mass": (0.0, 0.0, 100.0, "kg, point mass at the tip; takes effect at the next ~/reset"),
+    "noise_q_std": (0.0, 0.0, 1.0, "rad, sensor noise on the measured angles; next ~/reset"),
+    "noise_qd_std": (0.0, 0.0, 1.0, "rad/s, sensor noise on the measured velocities; next ~/reset"),
+    "watchdog_timeout": (0.1, 0.001, 10.0,
+                         "s, realtime: a command older than this is replaced by zero torque"),
+    "marker_period": (0.1, 0.01, 10.0, "s between /arm/markers messages (wall clock)"),
+}
+SEED_RANGE = (0, 2**63 - 1)
+
+
+def _kv(values: dict[str, Any]) -> list[KeyValue]:
+    out = []
+    for k, v in values.items():
+        if isinstance(v, float):
+            text = f"{v:.6g}" if math.isfinite(v) else "nan"
+        elif isinstance(v, bool):
+            text = "true" if v else "false"
+        else:
+            text = str(v)
+        out.append(KeyValue(key=k, value=text))
+    return out
+
+
+def _time_msg(stamp_ns: int) -> Time:
+    return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+
+
+class ArmSimulator(Node):
+    def __init__(self) -> None:
+        super().__init__(common.DRIVER_NODE)
+        for name, (default, lo, hi, text) in FLOAT_PARAMS.items():
+            self.declare_parameter(name, default, common.float_descriptor(text, lo, hi))
+        self.declare_parameter("noise_seed", 0, common.int_descriptor(
+            "seed of the sensor noise stream; next ~/reset", *SEED_RANGE))
+        self.declare_parameter("mode", "realtime", common.string_descriptor(
+            "realtime: wall-clock 1 kHz; lockstep: one step per command", True, MODES))
+        self.declare_parameter("arm_file", "arm.yaml", common.string_descriptor(
+            "arm and task parameter file (path, or name in the package's config folder)", True))
+        self.declare_parameter("arena_file", "arena.yaml", common.string_descriptor(
+            "arena parameter file (path, or name in the package's config folder)", True))
+        self.mode = str(self.get_parameter("mode").value)
+        if self.mode not in MODES:
+            raise common.StartupError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
+        try:
+            self.world = World.load(str(self.get_parameter("arm_file").value),
+                                    str(self.get_parameter("arena_file").value))
+        except ConfigError as e:
+            raise common.StartupError(str(e)) from None
+        self.dt_ns = self.world.arm.dt_ns
+        self.plant = self._new_plant()
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+        self._watchdog_ns = round(float(self.get_parameter("watchdog_timeout").value) * 1e9)
+
+        self.hot_group = common.HotCallbackGroup()
+        self.js_pub = self.create_publisher(JointState, common.JOINT_STATES, common.JOINT_STATES_QOS)
+        self.clock_pub = self.create_publisher(ClockMsg, common.CLOCK, common.CLOCK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, common.DIAGNOSTICS,
+                                              common.DIAGNOSTICS_QOS)
+        self.marker_pub = self.create_publisher(MarkerArray, common.MARKERS, common.MARKERS_QOS)
+        self.cmd_sub = self.create_subscription(Float64MultiArray, common.COMMANDS, lambda _m: None,
+                                                common.COMMANDS_QOS, callback_group=self.hot_group,
+                                                raw=True)
+        self.hot = common.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_status, clock=steady)
+        self.marker_timer = self.create_timer(float(self.get_parameter("marker_period").value),
+                                              self._publish_markers, clock=steady)
+
+        # Hot-loop state: written by the hot thread only (the executor reads some of it).
+        self.sample = common.JointStateWriter(self.world.arm.joint_names)
+        self.clock = common.ClockWriter()
+        self.cmd = np.zeros(3)              # the last valid command, held
+        self.cmd_time: int | None = None    # monotonic ns of its arrival; None: none since reset
+        self.zero = np.zeros(3)
+        self.epoch_ns = 0                   # stamp of sample 0 since the last reset
+        self.stamp_ns = 0                   # stamp of the newest sample
+        self.awaiting_first = False         # lockstep: no command since the reset yet
+        self.last_publish = 0
+        self.watchdog_tripped = False
+        self.watchdog_trips = 0
+        self.rejected = 0
+        self.commands = 0
+        self.late_ticks = 0
+        self.overruns = 0
+        self.step_times = np.zeros(STATS_SIZE, dtype=np.int64)
+        self.n_steps = 0                    # steps since the node started (indexes step_times)
+        self._stats_from = 0
+        self._stats_time = time.monotonic_ns()
+        self.requests = common.HotRequests(self.hot)
+        self._published = False             # any sample yet (sim time starts at 0)
+        self._stop = threading.Event()
+        self.exit_code = 0
+        self._markers = self._build_markers()
+        self._reset()
+        self._thread = threading.Thread(target=self._hot_main, name="arm_simulator-hot", daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"{self.mode} driver up: dt {self.dt_ns} ns, payload {self.plant.payload} kg, "
+            f"arena {list(self.world.arena.names)}")
+
+    # --- parameters ---------------------------------------------------------------------
+    def _new_plant(self) -> Plant:
+        noise = SensorNoise(float(self.get_parameter("noise_q_std").value),
+                            float(self.get_parameter("noise_qd_std").value),
+                            int(self.get_parameter("noise_seed").value))
+        return Plant(self.world, float(self.get_parameter("payload_mass").value), noise.validate())
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name in FLOAT_PARAMS:
+                _, lo, hi, _ = FLOAT_PARAMS[p.name]
+                err = common.range_error(p.name, p.value, lo, hi)
+                if err:
+                    return common.rejected(err)
+            elif p.name == "noise_seed":
+                v = p.value
+                if isinstance(v, bool) or not isinstance(v, int) or not SEED_RANGE[0] <= v <= SEED_RANGE[1]:
+                    return common.rejected(f"noise_seed: {v!r} is outside the allowed range "
+                                           f"[0, 2^63 - 1]")
+        return common.accepted()
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        for p in params:
+            if p.name == "watchdog_timeout":
+                self._watchdog_ns = round(float(p.value) * 1e9)
+            elif p.name == "marker_period":
+                self.marker_timer.timer_period_ns = round(float(p.value) * 1e9)
+
+    # --- services -----------------------------------------------------------------------
+    def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        try:
+            t0 = self.requests.call(self._reset)
+        except (TimeoutError, ValueError) as e:
+            res.success = False
+            res.message = f"reset failed: {e}"
+            return res
+        res.success = True
+        res.message = f"t0_ns={t0}"
+        return res
+
+    # --- the hot loop -------------------------------------------------------------------
+    def _reset(self) -> int:
+        """Arm at the start at rest, protective stop cleared, command zeroed, the payload and
+        noise parameters applied; publishes sample 0 and returns its stamp. Sim time goes on
+        across resets (sample 0 is one dt after the newest sample), so /clock never jumps back."""
+        self.plant = self._new_plant()
+        # Commands taken up to now answered samples of the previous trial.
+        while self.hot.take(0) is not None:
+            pass
+        self.cmd[:] = 0.0
+        self.cmd_time = None
+        self.watchdog_tripped = False
+        self.epoch_ns = self.stamp_ns + self.dt_ns if self._published else 0
+        self._published = True
+        self.awaiting_first = self.mode == "lockstep"
+        self._write_sample()
+        self._publish_sample()
+        self._event(DiagnosticStatus.OK, "reset", {"t0_ns": self.epoch_ns})
+        return self.epoch_ns
+
+    def _write_sample(self) -> None:
+        q, qd = self.plant.measured()
+        s = self.sample
+        s.position[:] = q
+        s.velocity[:] = qd
+        s.effort[:] = self.plant.applied
+        self.stamp_ns = self.epoch_ns + self.plant.k * self.dt_ns
+        s.set_stamp(self.stamp_ns)
+
+    def _publish_sample(self) -> None:
+        self.js_pub.publish(self.sample.serialized())
+        self.clock_pub.publish(self.clock.serialized(self.stamp_ns))
+        self.last_publish = time.monotonic_ns()
+
+    def _step(self, tau: np.ndarray) -> None:
+        event = self.plant.apply(tau)
+        self._write_sample()
+        if event is not None:
+            # Before the sample it refers to, so that a live judge has it in time.
+            self._event(DiagnosticStatus.ERROR, f"protective stop: {event}",
+                        {"event": event, "stamp_ns": self.stamp_ns})
+            self.get_logger().warn(f"protective stop: {event} at stamp {self.stamp_ns} "
+                                   f"(latched until ~/reset)")
+        self._publish_sample()
+        self.step_times[self.n_steps % STATS_SIZE] = self.last_publish
+        self.n_steps += 1
+
+    def _take_command(self, b: bytes) -> bool:
+        """Validate a serialized command; a valid one becomes the held command."""
+        try:
+            data = common.read_command(b)
+        except common.CdrError as e:
+            return self._reject(f"undecodable command ({e})")
+        if data.shape[0] != 3:
+            return self._reject(f"command has {data.shape[0]} values, expected 3 (joint order "
+                                f"{', '.join(self.world.arm.joint_names)})")
+        if not (math.isfinite(data[0]) and math.isfinite(data[1]) and math.isfinite(data[2])):
+            return self._reject(f"command has a non-finite value: {list(data)}")
+        self.cmd[:] = data
+        self.cmd_time = time.monotonic_ns()
+        self.commands += 1
+        return True
+
+    def _reject(self, why: str) -> bool:
+        self.rejected += 1
+        self.get_logger().warn(f"rejected command: {why}; keeping the last valid command",
+                               throttle_duration_sec=1.0)
+        return False
+
+    def _hot_main(self) -> None:
+        common.lower_timer_slack()
+        try:
+            if self.mode == "lockstep":
+                self._lockstep_loop()
+            else:
+                self._realtime_loop()
+        except Exception:  # noqa: BLE001 - report, then take the whole node down
+            if not self._stop.is_set():
+                self.get_logger().fatal("step loop failed:\n" + traceback.format_exc())
+                self.exit_code = 1
+                os.kill(os.getpid(), signal.SIGTERM)
+
+    def _lockstep_loop(self) -> None:
+        hot, stop = self.hot, self._stop
+        while not stop.is_set():
+            hot.wait(REPUBLISH_NS if self.awaiting_first else 200_000_000)
+            self.requests.run_pending()
+            while (b := hot.take(0)) is not None:
+                # Every command answers the newest sample, valid or not: a rejected one holds
+                # the last valid command for this step.
+                self._take_command(b)
+                self.awaiting_first = False
+                self._step(self.cmd)
+            if self.awaiting_first and time.monotonic_ns() - self.last_publish >= REPUBLISH_NS:
+                self._publish_sample()
+
+    def _realtime_loop(self) -> None:
+        hot, stop, dt = self.hot, self._stop, self.dt_ns
+        deadline = time.monotonic_ns() + dt
+        while not stop.is_set():
+            now = time.monotonic_ns()
+            if now < deadline:
+                hot.wait(deadline - now)
+                self.requests.run_pending()
+                while (b := hot.take(0)) is not None:
+                    self._take_command(b)
+                continue
+            while (b := hot.take(0)) is not None:
+                self._take_command(b)
+            if self.cmd_time is not None and now - self.cmd_time > self._watchdog_ns:
+                tau = self.zero
+                if not self.watchdog_tripped:
+                    self.watchdog_tripped = True
+                    self.watchdog_trips += 1
+                    self._event(DiagnosticStatus.WARN,
+                                f"watchdog: no command for {self._watchdog_ns * 1e-9:g} s, "
+                                f"torque zeroed", {"watchdog_trips": self.watchdog_trips,
+                                                   "stamp_ns": self.stamp_ns + dt})
+            else:
+                tau = self.cmd
+                self.watchdog_tripped = False
+            self._step(tau)
+            if now - deadline > dt:
+                self.late_ticks += 1
+            deadline += dt
+            if time.monotonic_ns() - deadline > MAX_LAG_NS:
+                self.overruns += 1
+                deadline = time.monotonic_ns() + dt
+
+    # --- diagnostics and markers (executor thread) --------------------------------------
+    def _event(self, level: int, message: str, values: dict[str, Any]) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = _time_msg(self.stamp_ns)
+        msg.status = [DiagnosticStatus(level=level, name=common.DRIVER_EVENT, message=message,
+                                       hardware_id=common.DRIVER_NODE, values=_kv(values))]
+        self.diag_pub.publish(msg)
+
+    def _period_stats(self) -> tuple[float, float, float]:
+        """(achieved rate Hz, mean period ms, p99 period ms) of the steps since the last call."""
+        n, now = self.n_steps, time.monotonic_ns()
+        first = max(self._stats_from, n - STATS_SIZE)
+        elapsed = (now - self._stats_time) * 1e-9
+        rate = (n - self._stats_from) / elapsed if elapsed > 0 else 0.0
+        self._stats_from, self._stats_time = n, now
+        if n - first < 3:
+            return rate, math.nan, math.nan
+        idx = np.arange(first, n) % STATS_SIZE
+        periods = np.diff(self.step_times[idx]) * 1e-6
+        return rate, float(periods.mean()), float(np.percentile(periods, 99))
+
+    def _publish_status(self) -> None:
+        rate, mean, p99 = self._period_stats()
+        plant = self.plant
+        level = DiagnosticStatus.ERROR if plant.stop_event else (
+            DiagnosticStatus.WARN if self.watchdog_tripped else DiagnosticStatus.OK)
+        message = (f"protective stop: {plant.stop_event}" if plant.stop_event else
+                   "watchdog: torque zeroed" if self.watchdog_tripped else
+                   "waiting for the first command" if self.awaiting_first else "running")
+        values = {
+            "mode": self.mode, "achieved_rate_hz": rate, "period_mean_ms": mean,
+            "period_p99_ms": p99, "real_time_factor": rate * self.dt_ns * 1e-9,
+            "watchdog_trips": self.watchdog_trips, "watchdog_active": self.watchdog_tripped,
+            "watchdog_timeout_s": self._watchdog_ns * 1e-9,
+            "rejected_commands": self.rejected, "commands": self.commands,
+            "protective_stop": plant.stop_event or "", "steps": plant.k,
+            "t0_ns": self.epoch_ns, "stamp_ns": self.stamp_ns, "payload_mass": plant.payload,
+            "late_ticks": self.late_ticks, "overruns": self.overruns,
+            "command_publishers": self.cmd_sub.get_publisher_count(),
+        }
+        msg = DiagnosticArray()
+        msg.header.stamp = _time_msg(self.stamp_ns)
+        msg.status = [DiagnosticStatus(level=level, name=common.DRIVER_STATUS, message=message,
+                                       hardware_id=common.DRIVER_NODE, values=_kv(values))]
+        self.diag_pub.publish(msg)
+
+    def _build_markers(self) -> MarkerArray:
+        arena = self.world.arena
+        out = MarkerArray()
+        arm = Marker(ns="arm", id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+        arm.scale.x = 2 * arena.link_radius
+        arm.color.r, arm.color.g, arm.color.b, arm.color.a = 0.2, 0.4, 0.9, 1.0
+        arm.points = [Point() for _ in range(4)]
+        payload = Marker(ns="payload", id=1, type=Marker.SPHERE, action=Marker.ADD)
+        payload.color.r, payload.color.g, payload.color.b, payload.color.a = 0.9, 0.5, 0.1, 1.0
+        goal = Marker(ns="goal", id=2, type=Marker.LINE_STRIP, action=Marker.ADD)
+        goal.scale.x = 0.02
+        goal.color.g, goal.color.a = 0.8, 0.5
+        goal.points = self._points(np.array(self.world.task.goal))
+        out.markers = [arm, payload, goal]
+        for i, (name, (x0, x1, y0, y1)) in enumerate(zip(arena.names, arena.rects, strict=True)):
+            m = Marker(ns="arena", id=10 + i, type=Marker.CUBE, action=Marker.ADD, text=name)
+            m.pose.position.x, m.pose.position.y = (x0 + x1) / 2, (y0 + y1) / 2
+            m.pose.orientation.w = 1.0
+            m.scale.x, m.scale.y, m.scale.z = x1 - x0, y1 - y0, 0.05
+            m.color.r, m.color.g, m.color.b, m.color.a = 0.5, 0.5, 0.5, 0.8
+            out.markers.append(m)
+        for m in out.markers:
+            m.header.frame_id = MARKER_FRAME
+        return out
+
+    def _points(self, q: np.ndarray) -> list[Point]:
+        x1, y1, x2, y2, x3, y3 = joint_points(self.world.arm.packed(), q)
+        return [Point(x=x, y=y) for x, y in ((0.0, 0.0), (x1, y1), (x2, y2), (x3, y3))]
+
+    def _publish_markers(self) -> None:
+        plant = self.plant
+        arm, payload = self._markers.markers[0], self._markers.markers[1]
+        arm.points = self._points(plant.q.copy())
+        tip = arm.points[3]
+        payload.pose.position.x, payload.pose.position.y = tip.x, tip.y
+        payload.pose.orientation.w = 1.0
+        size = 0.06 + 0.04 * math.sqrt(plant.payload)
+        payload.scale.x = payload.scale.y = payload.scale.z = size
+        payload.color.a = 1.0 if plant.payload > 0 else 0.25
+        stamp = _time_msg(self.stamp_ns)
+        for m in self._markers.markers:
+            m.header.stamp = stamp
+        self.marker_pub.publish(self._markers)
+
+    # --- shutdown -----------------------------------------------------------------------
+    def close(self) -> None:
+        self._stop.set()
+        self.hot.wake()
+        self._thread.join(timeout=2.0)
+
+
+def main(args: list[str] | None = None) -> None:
+    # The executor thread must hand the GIL to the step loop within 0.2 ms, not CPython's 5 ms.
+    sys.setswitchinterval(0.0002)
+    gc.freeze()
+    sys.exit(common.run_node(ArmSimulator, args))
+
+
+if __name__ == "__main__":
+    main()
