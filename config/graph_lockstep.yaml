@@ -11,7 +11,6 @@ arm_simulator:
     mode: lockstep
 learner:
   ros__parameters:
-    output_dir: bags
     record: true                  # true, false, or a list of topics
     service_timeout: 10.0         # s per service answer
     startup_timeout: 120.0        # s for the simulator and controller to come up

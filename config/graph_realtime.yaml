@@ -10,7 +10,6 @@ arm_simulator:
     mode: realtime
 learner:
   ros__parameters:
-    output_dir: bags
     record: true
     service_timeout: 10.0
     startup_timeout: 120.0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -131,8 +132,10 @@ def test_learner_graph_records_resumes_after_sigkill_and_matches_in_process(
     cfg = str(GRAPH_CONFIG)
     processes.start("simulator", node_cmd("weightlift_ros.nodes.simulator", "--params-file", cfg))
     processes.start("controller", node_cmd("weightlift_ros.nodes.controller", "--params-file", cfg))
-    learner_args = ["--params-file", cfg, "--params-file", str(schedule), "-p", f"output_dir:={out}",
-                    "-p", "trial_retries:=6"]
+    # Last file wins over the graph file's learner section (a -p override would not).
+    mine = tmp_path / "learner.yaml"
+    mine.write_text(f"learner:\n  ros__parameters:\n    output_dir: {out}\n    trial_retries: 6\n")
+    learner_args = ["--params-file", cfg, "--params-file", str(schedule), "--params-file", str(mine)]
     first = processes.start("learner", node_cmd("weightlift_ros.nodes.learner", *learner_args))
     wait_for(lambda: n_records(folder) >= 6, 180, "6 finished trials", processes)
     first.send_signal(signal.SIGKILL)           # mid-run, most likely mid-trial
@@ -187,7 +190,7 @@ def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Pat
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
     text = log1.read_text()
-    pids = [int(w.split("=")[1].rstrip(")")) for w in text.split() if w.startswith("pid=")]
+    pids = [int(m) for m in re.findall(r"\(pid=(\d+)\)", text)]
     assert len(pids) == 3, text
     assert _children_gone(pids, 5), "a node outlived `weightlift graph`"
     assert "[learner]" in text and "graph: stopping the nodes" in text

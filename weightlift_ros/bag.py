@@ -55,7 +55,7 @@ class TopicSpec:
 
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec(JOINT_STATES, "sensor_msgs/msg/JointState", 1000),
-    TopicSpec(COMMANDS, "std_msgs/msg/Float64MultiArray", 10),
+    TopicSpec(COMMANDS, "std_msgs/msg/Float64MultiArray", 1000),
     TopicSpec(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", 100),
     TopicSpec(TRIAL_START, "std_msgs/msg/Header", 1, transient_local=True),
     TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, transient_local=True),

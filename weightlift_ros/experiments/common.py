@@ -12,7 +12,6 @@ import sys
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,7 @@ from ..motor_program import MotorProgram
 from ..noise import SensorNoise
 from ..shaping import ShapingSchedule
 from ..task import TrialResult
+from . import coaching
 
 # --- the reversal detector -----------------------------------------------------------------------
 # The standard solution keeps the elbow and the wrist bent clockwise (q2, q3 < 0, like the via
@@ -81,23 +81,16 @@ def configuration_at(rec: FloatArray, t: float) -> FloatArray:
 
 
 # --- coaching (SPEC §3: N via points) -----------------------------------------------------------
-def coaching_file() -> dict[str, Any]:
-    """The shipped coaching via points (weightlift_ros/experiments/coaching.json)."""
-    text = resources.files(__package__).joinpath("coaching.json").read_text(encoding="utf-8")
-    d: dict[str, Any] = json.loads(text)
-    return d
-
-
 def extra_via_point_deg() -> list[float]:
-    return [float(x) for x in coaching_file()["extra_via_point_deg"]]
+    return [float(x) for x in coaching.EXTRA_VIA_POINT_DEG]
 
 
 def reversal_via_points_deg(solution: dict[str, Any] | None = None) -> list[list[float]]:
     """The two reversal via points: from a reversal solution file's configurations at t = 0.40 s
-    and 0.80 s, else the shipped ones (which came from such a file, see coaching.json)."""
+    and 0.80 s, else the shipped ones (which came from such a file, see coaching.py)."""
     if solution is not None:
         return [[float(x) for x in v] for v in solution["via_points_deg"]]
-    return [[float(x) for x in v] for v in coaching_file()["reversal_via_points_deg"]]
+    return [[float(x) for x in v] for v in coaching.REVERSAL_VIA_POINTS_DEG]
 
 
 def coached_program(world: World, vias_deg: Sequence[Sequence[float]]) -> MotorProgram:

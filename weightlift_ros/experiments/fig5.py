@@ -45,10 +45,10 @@ def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:
     p.add_argument("--conditions", default=",".join(CONDITIONS),
                    help=f"comma-separated subset of {', '.join(CONDITIONS)}")
     p.add_argument("--extra-via", type=t["floats"]("--extra-via", 3, -360.0, 360.0), default=None,
-                   help="the extra via point, deg (default: coaching.json's)")
+                   help="the extra via point, deg (default: coaching.py's)")
     p.add_argument("--reversal-via", type=t["floats"]("--reversal-via", 6, -360.0, 360.0),
                    default=None, help="the two reversal via points, 6 numbers in deg (default: "
-                   "from --reversal, else coaching.json's)")
+                   "from --reversal, else coaching.py's)")
     p.add_argument("--reversal", default=None,
                    help="reversal solution file to take the reversal via points from")
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import signal
 import struct
 import sys
@@ -70,8 +71,11 @@ def _qos(depth: int, reliable: bool = True, transient_local: bool = False) -> Qo
 # samples) lets a recorder that falls behind for a moment - lockstep runs several times faster
 # than real time - catch up without losing a sample.
 JOINT_STATES_QOS = _qos(1000)
-# ros2_control's forward command controller convention; lockstep counts commands.
-COMMANDS_QOS = _qos(10)
+# ros2_control's forward command controller convention; lockstep counts commands. The writer
+# keeps the last 1000 (like /joint_states) so that a second reader - the learner's recorder - that
+# stalls for a moment is repaired from the history instead of losing commands (a reliable writer
+# repairs only from what it still holds). Depth does not affect QoS compatibility.
+COMMANDS_QOS = _qos(1000)
 # Like ros2 bag play / Gazebo: only the newest time matters.
 CLOCK_QOS = _qos(1, reliable=False)
 # An event (contact, joint limit) must not be dropped.
@@ -233,6 +237,37 @@ def lower_timer_slack() -> None:
         pass
 
 
+def raise_priority(priority: int, logger: Any) -> int:
+    """SCHED_FIFO at ``priority`` for the calling thread (Linux); returns the priority in effect
+    (0 if not permitted or ``priority`` is 0, with a warning in the first case)."""
+    if priority <= 0:
+        return 0
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as e:
+        logger.warn(f"rt_priority {priority}: SCHED_FIFO not permitted ({e}); normal scheduling")
+        return 0
+    return priority
+
+
+def fifo_other_threads(priority: int, logger: Any, keep: Sequence[int] = ()) -> None:
+    """SCHED_FIFO at ``priority`` for every thread of this process but those in ``keep`` (native
+    thread ids): the executor thread and DDS's receive threads. The step thread needs the GIL
+    after each wait; if a normal-priority thread holding it is preempted by other programs, the
+    step thread waits for it (priority inversion through the GIL, measured: 100 ms stalls on
+    the loaded 2-core machine). At FIFO the holder runs until it drops the GIL."""
+    if priority <= 0:
+        return
+    for tid in os.listdir("/proc/self/task"):
+        if int(tid) in keep:
+            continue
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as e:
+            logger.warn(f"SCHED_FIFO {priority} for thread {tid} not permitted ({e})")
+            return
+
+
 # CDR (little endian, the only encoding rmw_fastrtps produces on x86/arm) of the hot messages.
 _ENCAPSULATION = b"\x00\x01\x00\x00"
 
@@ -369,9 +404,14 @@ class JointStateReader:
         self._offsets = (0, 0, 0)
         self._n = (0, 0, 0)
         self._order: np.ndarray | None = None
-        self.q = np.zeros(len(names))
-        self.qd = np.zeros(len(names))
-        self.effort = np.zeros(len(names))
+        self._regular = False
+        n = len(self.names)
+        # position, velocity and effort in one block as laid out by CDR when each array holds n
+        # doubles: n values, then 8 bytes (the next count and its padding), and so on.
+        self._block = np.zeros(3 * n + 2)
+        self.q: FloatArray = self._block[0:n]
+        self.qd: FloatArray = self._block[n + 1:2 * n + 1]
+        self.effort: FloatArray = self._block[2 * n + 2:3 * n + 2]
 
     def _layout(self, b: bytes) -> None:
         if len(b) < 16 or b[:2] != b"\x00\x01":
@@ -401,6 +441,9 @@ class JointStateReader:
         self._n = (np_, nv, ne)
         self._key = b[12:p]
         self._len = len(b)
+        n = len(names)
+        self._regular = (self._order is None and ne == n and v == p + 8 * n + 8
+                         and e == v + 8 * n + 8)
 
     def read(self, b: bytes) -> int:
         """Fill ``q``, ``qd`` and ``effort`` (zeros if the driver sends none) from a serialized
@@ -408,21 +451,17 @@ class JointStateReader:
         if len(b) != self._len or self._key is None or b[12:self._offsets[0]] != self._key:
             self._layout(b)
         sec, nsec = struct.unpack_from("<iI", b, 4)
+        if self._regular:
+            self._block[:] = np.frombuffer(b, "<f8", self._block.size, self._offsets[0])
+            return int(sec) * 1_000_000_000 + int(nsec)
         p, v, e = self._offsets
         n = len(self.names)
-        q = np.frombuffer(b, "<f8", n, p)
-        qd = np.frombuffer(b, "<f8", n, v)
-        if self._order is None:
-            self.q[:] = q
-            self.qd[:] = qd
-            if self._n[2]:
-                self.effort[:] = np.frombuffer(b, "<f8", n, e)
+        order = slice(None) if self._order is None else self._order
+        self.q[:] = np.frombuffer(b, "<f8", n, p)[order]
+        self.qd[:] = np.frombuffer(b, "<f8", n, v)[order]
+        if self._n[2]:
+            self.effort[:] = np.frombuffer(b, "<f8", n, e)[order]
         else:
-            self.q[:] = q[self._order]
-            self.qd[:] = qd[self._order]
-            if self._n[2]:
-                self.effort[:] = np.frombuffer(b, "<f8", n, e)[self._order]
-        if not self._n[2]:
             self.effort[:] = 0.0
         return int(sec) * 1_000_000_000 + int(nsec)
 
@@ -464,7 +503,7 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
         node = node_cls(**kwargs)
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.25)
     except StartupError as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
         code = 2

@@ -380,6 +380,19 @@ class Learner(Node):
                 if time.monotonic() > deadline:
                     raise LearnerError(f"service {c.srv_name} not available within "
                                        f"{self.p('startup_timeout'):g} s (is the graph running?)")
+        # A service being up does not mean the topics are matched: wait until every recorded
+        # stream has its publisher, or the first trial's bag would miss its beginning.
+        # (/diagnostics and /motor_program/trial_start may have no publisher yet: transient local
+        # or sent only on events.)
+        needed = [s for s in self._subs if s.topic_name in (bagmod.JOINT_STATES, bagmod.COMMANDS)]
+        while not all(s.get_publisher_count() > 0 for s in needed):
+            if self.stop_event.is_set():
+                raise Interrupted
+            if time.monotonic() > deadline:
+                missing = [s.topic_name for s in needed if s.get_publisher_count() == 0]
+                raise LearnerError(f"no publisher on {', '.join(missing)} within "
+                                   f"{self.p('startup_timeout'):g} s")
+            time.sleep(0.05)
 
     def driver_mode(self) -> str:
         """The simulator's ``mode`` parameter if it has one (a real driver has none)."""

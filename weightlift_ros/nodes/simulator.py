@@ -48,7 +48,9 @@ from . import common
 MODES = ("realtime", "lockstep")
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
 MAX_LAG_NS = 100_000_000          # realtime: further behind than this, stop catching up
-STATS_SIZE = 4096                 # step times kept for the rate and jitter figures (> 1 s)
+STATS_SIZE = 32768                # step times kept for the rate and jitter figures
+STATS_WINDOW = 16384              # at most this many are read, so the writer never laps the reader
+PRIORITY_RANGE = (0, 98)          # the other threads of the process run one below
 MARKER_FRAME = "world"
 
 # name: (default, lo, hi, description); doubles and ints get rclpy range descriptors.
@@ -87,6 +89,10 @@ class ArmSimulator(Node):
             self.declare_parameter(name, default, common.float_descriptor(text, lo, hi))
         self.declare_parameter("noise_seed", 0, common.int_descriptor(
             "seed of the sensor noise stream; next ~/reset", *SEED_RANGE))
+        self.declare_parameter("rt_priority", 50, common.int_descriptor(
+            "realtime mode: SCHED_FIFO priority of the step thread, as ros2_control's controller "
+            "manager uses (0: normal scheduling; lockstep never raises it)", *PRIORITY_RANGE,
+            read_only=True))
         self.declare_parameter("mode", "realtime", common.string_descriptor(
             "realtime: wall-clock 1 kHz; lockstep: one step per command", True, MODES))
         self.declare_parameter("arm_file", "arm.yaml", common.string_descriptor(
@@ -147,10 +153,18 @@ class ArmSimulator(Node):
         self._published = False             # any sample yet (sim time starts at 0)
         self._stop = threading.Event()
         self.exit_code = 0
+        self.rt_priority = 0
         self._markers = self._build_markers()
+        self._publish_markers()         # also compiles (or loads) the marker geometry now
         self._reset()
+        self._hot_ready = threading.Event()
         self._thread = threading.Thread(target=self._hot_main, name="arm_simulator-hot", daemon=True)
         self._thread.start()
+        self._hot_ready.wait(5.0)
+        if self.rt_priority:
+            common.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
+                                      keep=[self._thread.native_id or 0])
+        gc.freeze()     # what exists now lives as long as the node: no collector passes over it
         self.get_logger().info(
             f"{self.mode} driver up: dt {self.dt_ns} ns, payload {self.plant.payload} kg, "
             f"arena {list(self.world.arena.names)}")
@@ -266,6 +280,10 @@ class ArmSimulator(Node):
 
     def _hot_main(self) -> None:
         common.lower_timer_slack()
+        if self.mode == "realtime":
+            self.rt_priority = common.raise_priority(int(self.get_parameter("rt_priority").value),
+                                                     self.get_logger())
+        self._hot_ready.set()
         try:
             if self.mode == "lockstep":
                 self._lockstep_loop()
@@ -335,7 +353,7 @@ class ArmSimulator(Node):
     def _period_stats(self) -> tuple[float, float, float]:
         """(achieved rate Hz, mean period ms, p99 period ms) of the steps since the last call."""
         n, now = self.n_steps, time.monotonic_ns()
-        first = max(self._stats_from, n - STATS_SIZE)
+        first = max(self._stats_from, n - STATS_WINDOW)
         elapsed = (now - self._stats_time) * 1e-9
         rate = (n - self._stats_from) / elapsed if elapsed > 0 else 0.0
         self._stats_from, self._stats_time = n, now
@@ -362,6 +380,7 @@ class ArmSimulator(Node):
             "protective_stop": plant.stop_event or "", "steps": plant.k,
             "t0_ns": self.epoch_ns, "stamp_ns": self.stamp_ns, "payload_mass": plant.payload,
             "late_ticks": self.late_ticks, "overruns": self.overruns,
+            "rt_priority": self.rt_priority,
             "command_publishers": self.cmd_sub.get_publisher_count(),
         }
         msg = DiagnosticArray()
@@ -421,12 +440,11 @@ class ArmSimulator(Node):
         self._thread.join(timeout=2.0)
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     # The executor thread must hand the GIL to the step loop within 0.2 ms, not CPython's 5 ms.
     sys.setswitchinterval(0.0002)
-    gc.freeze()
-    sys.exit(common.run_node(ArmSimulator, args))
+    return common.run_node(ArmSimulator, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

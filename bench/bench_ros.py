@@ -1,0 +1,208 @@
+"""ROS graph timing (SPEC §7): realtime rate and period jitter as an independent subscriber sees
+them, and lockstep steps per second and the ratio to real time.
+
+Starts ``simulator`` and ``controller`` as separate processes (and, with ``--learner``, the learner
+node recording every trial to bags), arms a trial and listens to ``/joint_states`` from this
+process, which takes every sample through its own rcl wait set (so its own overhead is small).
+
+    nice -n 10 .venv/bin/python bench/bench_ros.py --seconds 20
+
+Targets: realtime mean rate within 1 % of 1 kHz and p99 period < 2 ms; lockstep >= 3x real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+
+def _start(name: str, argv: list[str], env: dict[str, str], logdir: Path) -> subprocess.Popen[bytes]:
+    out = open(logdir / f"{name}.log", "wb")  # noqa: SIM115 - closed with the process
+    return subprocess.Popen(argv, env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def _loadavg() -> str:
+    a, b, c = os.getloadavg()
+    return f"{a:.2f} {b:.2f} {c:.2f}"
+
+
+class Listener:
+    """This process's node: services to drive the graph, and /joint_states taken from a wait set."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import Trigger
+
+        from weightlift_ros.nodes import common
+
+        rclpy.init()
+        self.rclpy = rclpy
+        self.node = rclpy.create_node("bench_ros_listener")
+        self.group = common.HotCallbackGroup()
+        self.sub = self.node.create_subscription(JointState, common.JOINT_STATES, lambda _m: None,
+                                                 common.JOINT_STATES_QOS, callback_group=self.group,
+                                                 raw=True)
+        self.hot = common.HotSubscriptions(self.node, [self.sub], self.group)
+        self.reader = common.JointStateReader()
+        self.Trigger = Trigger
+
+    def call(self, service: str, timeout: float = 30.0) -> str:
+        cli = self.node.create_client(self.Trigger, service)
+        if not cli.wait_for_service(timeout_sec=timeout):
+            raise RuntimeError(f"{service} did not come up")
+        fut = cli.call_async(self.Trigger.Request())
+        self.rclpy.spin_until_future_complete(self.node, fut, timeout_sec=timeout)
+        res = fut.result()
+        self.node.destroy_client(cli)
+        if res is None or not res.success:
+            raise RuntimeError(f"{service} failed: {res}")
+        return str(res.message)
+
+    def wait_publisher(self, timeout: float = 60.0) -> None:
+        end = time.monotonic() + timeout
+        while self.sub.get_publisher_count() == 0:
+            if time.monotonic() > end:
+                raise RuntimeError("no /joint_states publisher")
+            time.sleep(0.1)
+
+    def listen(self, seconds: float) -> tuple[np.ndarray, np.ndarray]:
+        """(receive times ns, stamps ns) of every sample taken within ``seconds``."""
+        t_recv: list[int] = []
+        stamps: list[int] = []
+        end = time.monotonic_ns() + int(seconds * 1e9)
+        while (now := time.monotonic_ns()) < end:
+            self.hot.wait(end - now)
+            while (b := self.hot.take(0)) is not None:
+                t_recv.append(time.monotonic_ns())
+                stamps.append(self.reader.read(b))
+        return np.array(t_recv, dtype=np.int64), np.array(stamps, dtype=np.int64)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def _period_stats(t: np.ndarray) -> dict[str, float]:
+    p = np.diff(t) * 1e-6
+    return {"samples": float(t.size), "rate_hz": (t.size - 1) / ((t[-1] - t[0]) * 1e-9),
+            "period_mean_ms": float(p.mean()), "period_p50_ms": float(np.percentile(p, 50)),
+            "period_p99_ms": float(np.percentile(p, 99)), "period_max_ms": float(p.max())}
+
+
+def _all_threads_fifo(priority: int) -> None:
+    """SCHED_FIFO for every thread of this process, the DDS receive threads included: the
+    measurement should show the driver's timing, not this listener's wake-up latency."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as e:
+            print(f"listener priority: {e}")
+            return
+
+
+def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logdir: Path,
+             priority: int) -> dict[str, Any]:
+    procs = [_start("simulator", [str(BIN / "simulator"), "--ros-args", "-p", f"mode:={mode}"], env, logdir),
+             _start("controller", [str(BIN / "controller")], env, logdir)]
+    out: dict[str, Any] = {"mode": mode}
+    listener = Listener()
+    try:
+        listener.wait_publisher()
+        if learner:
+            bags = logdir / "learner_out"
+            params = REPO / "config" / f"graph_{mode}.yaml"
+            procs.append(_start("learner", [str(BIN / "learner"), "--ros-args", "--params-file",
+                                            str(params), "-p", f"output_dir:={bags}"], env, logdir))
+            time.sleep(15.0)       # the learner computes its imitation program, then drives trials
+        else:
+            listener.call("/arm_simulator/reset")
+            listener.call("/motor_program/start_trial")
+        listener.listen(1.0)                                  # settle
+        if mode == "realtime" and priority:
+            _all_threads_fifo(priority)
+        t, stamps = listener.listen(seconds)
+        if mode == "realtime":
+            out.update(_period_stats(t))
+            out["stamp_gaps"] = int(np.sum(np.diff(stamps) != 1_000_000))
+        else:
+            wall = (t[-1] - t[0]) * 1e-9
+            sim = (stamps[-1] - stamps[0]) * 1e-9
+            steps = int(np.sum(np.diff(stamps) > 0))
+            out.update({"samples": int(t.size), "steps_per_s": steps / wall,
+                        "real_time_factor": sim / wall,
+                        "us_per_step": wall / max(steps, 1) * 1e6})
+        if not learner:
+            listener.call("/motor_program/stop")
+    finally:
+        listener.close()
+        _stop(procs)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="measuring window per mode (s)")
+    ap.add_argument("--modes", default="realtime,lockstep", help="comma list: realtime,lockstep")
+    ap.add_argument("--learner", action="store_true",
+                    help="also run the learner node (recording bags) instead of one armed trial")
+    ap.add_argument("--listener-priority", type=int, default=40,
+                    help="SCHED_FIFO priority of this listener's threads in realtime (0: none)")
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "40")))
+    args = ap.parse_args()
+    if not 0 < args.seconds <= 600:
+        sys.exit("error: --seconds must be in (0, 600]")
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(args.domain),
+               PYTHONUNBUFFERED="1")
+    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(args.domain))
+    logdir = Path(tempfile.mkdtemp(prefix="bench_ros_"))
+    print(f"cores {os.cpu_count()}, load average before: {_loadavg()}, logs {logdir}")
+    try:
+        for mode in args.modes.split(","):
+            r = run_mode(mode, args.seconds, args.learner, env, logdir, args.listener_priority)
+            print(f"load average after {mode}: {_loadavg()}")
+            if mode == "realtime":
+                ok = abs(r["rate_hz"] - 1000.0) <= 10.0 and r["period_p99_ms"] < 2.0
+                print(f"realtime (independent subscriber, {args.seconds:g} s, learner "
+                      f"{'on' if args.learner else 'off'}): rate {r['rate_hz']:.2f} Hz, period mean "
+                      f"{r['period_mean_ms']:.4f} ms, p50 {r['period_p50_ms']:.4f} ms, p99 "
+                      f"{r['period_p99_ms']:.3f} ms, max {r['period_max_ms']:.3f} ms, "
+                      f"stamp gaps {r['stamp_gaps']} -> target {'met' if ok else 'NOT met'}")
+            else:
+                ok = r["real_time_factor"] >= 3.0
+                print(f"lockstep ({args.seconds:g} s, learner {'on' if args.learner else 'off'}): "
+                      f"{r['steps_per_s']:.0f} steps/s, {r['us_per_step']:.1f} us/step, "
+                      f"{r['real_time_factor']:.2f}x real time -> target {'met' if ok else 'NOT met'}")
+    finally:
+        if not os.environ.get("BENCH_KEEP_LOGS"):
+            shutil.rmtree(logdir, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

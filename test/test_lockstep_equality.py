@@ -1,0 +1,71 @@
+"""A lockstep trial through the real simulator and controller processes gives the same outcome,
+cost and samples as the in-process core evaluation (trial.run_trial) of the same policy - to 1e-9
+(in fact bit for bit): for the imitation program at 0 kg, at 1 kg where it hits the support
+structure, and with sensor noise on. The trial is driven from this test's rclpy node the way the
+learner drives it (reset, parameter services, start/stop) and judged from the recorded
+/joint_states, /diagnostics and /motor_program/trial_start with task.judge_stream."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from test.conftest import Processes
+from test.ros_graph_client import GraphClient, run_graph_trial
+from weightlift_ros.model import World
+from weightlift_ros.noise import SensorNoise
+from weightlift_ros.nodes.controller import policy_values
+from weightlift_ros.trial import imitation_program, run_trial
+
+pytestmark = [pytest.mark.ros]
+
+WORLD = World.load()
+PROGRAM = imitation_program(WORLD)
+
+
+@pytest.fixture
+def graph(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+    processes.start_module("simulator", "weightlift_ros.nodes.simulator",
+                           "--ros-args", "-p", "mode:=lockstep")
+    processes.start_module("controller", "weightlift_ros.nodes.controller")
+    client = GraphClient(ros_domain)
+    try:
+        yield client
+    finally:
+        client.close()
+
+
+# (payload kg, noise (q_std, qd_std, seed), expected outcome)
+CASES = [
+    (0.0, (0.0, 0.0, 0), "goal"),
+    (1.0, (0.0, 0.0, 0), "contact:support_structure"),
+    (0.0, (0.01, 0.05, 7), "goal"),
+]
+
+
+def test_lockstep_trials_equal_the_in_process_trials(graph: GraphClient, processes: Processes) -> None:
+    dt = WORLD.arm.dt_ns
+    for payload, noise, expected in CASES:
+        case = f"{payload} kg, noise {noise}"
+        result, stream = run_graph_trial(graph, WORLD.task, payload, policy_values(PROGRAM), noise)
+        sensor = SensorNoise(*noise) if noise[0] or noise[1] else None
+        ref = run_trial(WORLD, PROGRAM, payload, sensor, record=True)
+        assert ref.trajectory is not None
+        assert ref.result.outcome == expected, case
+        assert result.outcome == ref.result.outcome, (case, processes.log("simulator")[-2000:])
+        assert abs(result.cost - ref.result.cost) <= 1e-9, (case, result, ref.result)
+        assert abs(result.effort - ref.result.effort) <= 1e-9, case
+        assert abs(result.duration - ref.result.duration) <= 1e-9, case
+        assert result.steps == ref.result.steps, case
+        # Every sample of the trial arrived, once, dt apart, and equals the in-process one.
+        n = ref.result.steps + 1
+        assert stream.stamps.size >= n, case
+        assert np.all(np.diff(stream.stamps[:n]) == dt), case
+        np.testing.assert_array_equal(stream.q[:n], ref.trajectory.q, err_msg=case)
+        np.testing.assert_array_equal(stream.qd[:n], ref.trajectory.qd, err_msg=case)
+        np.testing.assert_array_equal(stream.effort[:n], ref.trajectory.tau, err_msg=case)
+        if expected.startswith("contact"):
+            assert [e for e in stream.events if e[0] >= stream.t0_ns][0] == \
+                (stream.stamps[n - 1], expected), case

@@ -1,0 +1,278 @@
+"""The motor-program controller (node ``motor_program``, docs/interfaces.md): a thin ROS shell over
+:meth:`weightlift_ros.motor_program.MotorProgram.command`.
+
+``~/start_trial`` arms it: the first ``/joint_states`` sample taken after that is t = 0 (announced
+on ``/motor_program/trial_start``), and from then on every sample with a newer stamp than the last
+one answered gets exactly one command, tau = MotorProgram.command(seconds(stamp - t0), q, qd).
+``~/stop`` disarms it. The policy is a set of ROS parameters, validated on set through the core's
+MotorProgram; a rejected set leaves the old policy in place.
+
+The samples are served by a thread of its own (:class:`~weightlift_ros.nodes.common.HotSubscriptions`),
+the services and parameters by the executor; arming and disarming are handed to that thread.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import traceback
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header
+from std_srvs.srv import Trigger
+
+from ..config import ConfigError
+from ..model import World, seconds
+from ..motor_program import (
+    GAIN_RANGE,
+    KP_RANGE,
+    KV_RANGE,
+    MAX_CONTROLLERS,
+    SWITCH_TIME_RANGE,
+    TARGET_RANGE,
+    TORQUE_LIMIT_RANGE,
+    MotorProgram,
+)
+from ..trial import imitation_program
+from . import common
+
+# name: (allowed range, unit) - the same ranges the core's MotorProgram enforces.
+ARRAY_PARAMS: dict[str, tuple[tuple[float, float], str, str]] = {
+    "via_points": (TARGET_RANGE, "rad", "3N values: the via points theta*_1..theta*_N, joint order"),
+    "goal": (TARGET_RANGE, "rad", "3 values: the goal controller's target theta*_(N+1)"),
+    "gains": (GAIN_RANGE, "", "9(N+1) values: W_1..W_(N+1), each 3x3 row-major"),
+    "switch_times": (SWITCH_TIME_RANGE, "s", "N+1 values: t*_1..t*_(N+1), s since the trial start"),
+    "final_target": (TARGET_RANGE, "rad", "3 values: the fixed final controller's target"),
+}
+SCALAR_PARAMS: dict[str, tuple[tuple[float, float], str, str]] = {
+    "kp": (KP_RANGE, "Nm/rad", "proportional gain of every PD controller"),
+    "kv": (KV_RANGE, "Nm*s/rad", "derivative gain of every PD controller"),
+    "torque_limit": (TORQUE_LIMIT_RANGE, "Nm", "the program's own saturation of each torque"),
+}
+POLICY_PARAMS = (*ARRAY_PARAMS, *SCALAR_PARAMS)
+
+
+def policy_values(program: MotorProgram) -> dict[str, Any]:
+    """The controller's parameter values for ``program``."""
+    return {
+        "via_points": [float(x) for x in program.via_points.ravel()],
+        "goal": [float(x) for x in program.goal],
+        "gains": [float(x) for x in program.gains.ravel()],
+        "switch_times": [float(x) for x in program.switch_times],
+        "final_target": [float(x) for x in program.final_target],
+        "kp": float(program.kp), "kv": float(program.kv),
+        "torque_limit": float(program.torque_limit),
+    }
+
+
+def program_from(values: dict[str, Any]) -> MotorProgram:
+    """The motor program of a full set of parameter values; ValueError naming the field and its
+    allowed range or length otherwise."""
+    arrays: dict[str, np.ndarray] = {}
+    for name, ((lo, hi), unit, _) in ARRAY_PARAMS.items():
+        v = values[name]
+        try:
+            a = np.array(list(v), dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: expected a list of numbers, got {v!r}") from None
+        bad = ~np.isfinite(a) | (a < lo) | (a > hi)
+        if np.any(bad):
+            u = f" {unit}" if unit else ""
+            raise ValueError(f"{name}: {float(a[bad][0])!r} is outside the allowed range "
+                             f"[{lo:g}, {hi:g}]{u}")
+        arrays[name] = a
+    for name, ((lo, hi), unit, _) in SCALAR_PARAMS.items():
+        err = common.range_error(name, values[name], lo, hi, unit)
+        if err:
+            raise ValueError(err)
+    vias = arrays["via_points"]
+    if vias.size % 3:
+        raise ValueError(f"via_points: expected 3N values (N via points), got {vias.size}")
+    n = vias.size // 3 + 1
+    if n > MAX_CONTROLLERS:
+        raise ValueError(f"via_points: at most {3 * (MAX_CONTROLLERS - 1)} values "
+                         f"({MAX_CONTROLLERS - 1} via points), got {vias.size}")
+    hint = " (set via_points, gains and switch_times together, atomically, when N changes)"
+    for name, want in (("goal", 3), ("final_target", 3), ("gains", 9 * n), ("switch_times", n)):
+        if arrays[name].size != want:
+            raise ValueError(f"{name}: expected {want} values for N = {n - 1} via points, got "
+                             f"{arrays[name].size}" + (hint if name in ("gains", "switch_times")
+                                                       else ""))
+    return MotorProgram(targets=np.vstack([vias.reshape(-1, 3), arrays["goal"][None, :]]),
+                        gains=arrays["gains"].reshape(n, 3, 3), switch_times=arrays["switch_times"],
+                        final_target=arrays["final_target"], kp=float(values["kp"]),
+                        kv=float(values["kv"]), torque_limit=float(values["torque_limit"]))
+
+
+class MotorProgramController(Node):
+    def __init__(self) -> None:
+        super().__init__(common.CONTROLLER_NODE)
+        self.declare_parameter("arm_file", "arm.yaml", common.string_descriptor(
+            "arm and task parameter file for the default program (the imitation trial's)", True))
+        self.declare_parameter("arena_file", "arena.yaml", common.string_descriptor(
+            "arena parameter file for the default program", True))
+        try:
+            world = World.load(str(self.get_parameter("arm_file").value),
+                               str(self.get_parameter("arena_file").value))
+            default = imitation_program(world)
+        except (ConfigError, RuntimeError) as e:
+            raise common.StartupError(str(e)) from None
+        self.joint_names = world.arm.joint_names
+        for name, value in policy_values(default).items():
+            (lo, hi), unit, text = {**ARRAY_PARAMS, **SCALAR_PARAMS}[name]
+            u = f" {unit}" if unit else ""
+            if name in ARRAY_PARAMS:
+                d = common.float_array_descriptor(f"{text}; each in [{lo:g}, {hi:g}]{u}")
+            else:
+                d = common.float_descriptor(f"{text} ({unit})", lo, hi)
+            self.declare_parameter(name, value, d)
+        try:
+            self.program = program_from(self._values())
+        except ValueError as e:
+            raise common.StartupError(str(e)) from None
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+
+        self.hot_group = common.HotCallbackGroup()
+        self.cmd_pub = self.create_publisher(Float64MultiArray, common.COMMANDS, common.COMMANDS_QOS)
+        self.start_pub = self.create_publisher(Header, common.TRIAL_START, common.TRIAL_START_QOS)
+        self.js_sub = self.create_subscription(JointState, common.JOINT_STATES, lambda _m: None,
+                                               common.JOINT_STATES_QOS, callback_group=self.hot_group,
+                                               raw=True)
+        self.hot = common.HotSubscriptions(self, [self.js_sub], self.hot_group)
+        self.requests = common.HotRequests(self.hot)
+        self.create_service(Trigger, "~/start_trial", self._on_start)
+        self.create_service(Trigger, "~/stop", self._on_stop)
+
+        # Hot-thread state.
+        self.armed = False
+        self.t0_ns: int | None = None
+        self.last_ns: int | None = None
+        self.answered = 0
+        self.bad_samples = 0
+        self.reader = common.JointStateReader(self.joint_names)
+        self.command = common.CommandWriter()
+        self.tau = np.zeros(3)
+        self._stop = threading.Event()
+        self.exit_code = 0
+        self._thread = threading.Thread(target=self._hot_main, name="motor_program-hot", daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"motor program ready: {self.program.n_controllers} controllers, switch times "
+            f"{[round(float(t), 4) for t in self.program.switch_times]} s")
+
+    # --- parameters ---------------------------------------------------------------------
+    def _values(self, changes: list[Parameter] | None = None) -> dict[str, Any]:
+        values = {n: self.get_parameter(n).value for n in POLICY_PARAMS}
+        for p in changes or []:
+            if p.name in values:
+                values[p.name] = p.value
+        return values
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        if not any(p.name in POLICY_PARAMS for p in params):
+            return common.accepted()
+        try:
+            program_from(self._values(params))
+        except ValueError as e:
+            return common.rejected(str(e))
+        return common.accepted()
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        if any(p.name in POLICY_PARAMS for p in params):
+            # Validated in _on_set; one reference swap, so the step sees the old or the new one.
+            self.program = program_from(self._values())
+
+    # --- services -----------------------------------------------------------------------
+    def _arm(self) -> None:
+        self.armed = True
+        self.t0_ns = None
+        self.last_ns = None
+        self.answered = 0
+
+    def _disarm(self) -> tuple[int, int | None]:
+        self.armed = False
+        return self.answered, self.t0_ns
+
+    def _on_start(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        try:
+            self.requests.call(self._arm)
+        except TimeoutError as e:
+            res.success, res.message = False, str(e)
+            return res
+        res.success = True
+        res.message = "armed: the next /joint_states sample is t = 0"
+        return res
+
+    def _on_stop(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        try:
+            answered, t0 = self.requests.call(self._disarm)
+        except TimeoutError as e:
+            res.success, res.message = False, str(e)
+            return res
+        res.success = True
+        res.message = f"stopped: answered {answered} samples" + (
+            f" since t0_ns={t0}" if t0 is not None else " (no sample since start_trial)")
+        return res
+
+    # --- the hot loop -------------------------------------------------------------------
+    def _hot_main(self) -> None:
+        common.lower_timer_slack()
+        try:
+            self._loop()
+        except Exception:  # noqa: BLE001 - report, then take the whole node down
+            if not self._stop.is_set():
+                self.get_logger().fatal("command loop failed:\n" + traceback.format_exc())
+                self.exit_code = 1
+                os.kill(os.getpid(), signal.SIGTERM)
+
+    def _loop(self) -> None:
+        hot, stop, reader, tau, command = self.hot, self._stop, self.reader, self.tau, self.command
+        while not stop.is_set():
+            hot.wait(200_000_000)
+            self.requests.run_pending()
+            while (b := hot.take(0)) is not None:
+                if not self.armed:
+                    continue
+                try:
+                    stamp = reader.read(b)
+                except common.CdrError as e:
+                    self.bad_samples += 1
+                    self.get_logger().warn(f"ignored a sample: {e}", throttle_duration_sec=1.0)
+                    continue
+                if self.t0_ns is None:
+                    self.t0_ns = stamp
+                    self._announce(stamp)
+                elif self.last_ns is not None and stamp <= self.last_ns:
+                    continue            # answered already (lockstep re-publishes sample 0)
+                self.last_ns = stamp
+                self.program.command(seconds(stamp - self.t0_ns), reader.q, reader.qd, tau)
+                command.data[:] = tau
+                self.cmd_pub.publish(command.serialized())
+                self.answered += 1
+
+    def _announce(self, stamp: int) -> None:
+        msg = Header()
+        msg.stamp.sec, msg.stamp.nanosec = stamp // 1_000_000_000, stamp % 1_000_000_000
+        self.start_pub.publish(msg)
+
+    def close(self) -> None:
+        self._stop.set()
+        self.hot.wake()
+        self._thread.join(timeout=2.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    sys.setswitchinterval(0.0002)
+    return common.run_node(MotorProgramController, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
