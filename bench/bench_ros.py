@@ -30,7 +30,7 @@ BIN = Path(sys.executable).parent
 
 
 def _start(name: str, argv: list[str], env: dict[str, str], logdir: Path) -> subprocess.Popen[bytes]:
-    out = open(logdir / f"{name}.log", "wb")  # noqa: SIM115 - closed with the process
+    out = open(logdir / f"{name}.log", "wb")
     return subprocess.Popen(argv, env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
                             start_new_session=True)
 

@@ -210,6 +210,7 @@ class GraphClient:
         if s.t0_ns is None:
             return None
         s = s.from_t0()
+        assert s.t0_ns is not None
         return judge_stream(task, s.t0_ns, s.stamps, s.q, s.qd, s.effort, s.events)
 
     # --- publishing ---------------------------------------------------------------------

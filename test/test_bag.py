@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from weightlift_ros import bag
 from weightlift_ros.cli import main as cli_main
@@ -485,3 +487,26 @@ def test_type_hashes_are_the_ones_rclpy_announces(ros_domain: int) -> None:
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+@settings(max_examples=60, deadline=None)
+@given(frame=st.text(max_size=9), names=st.lists(st.text(max_size=7), max_size=4),
+       n=st.integers(0, 4), sec=st.integers(0, 2**31 - 1), nsec=st.integers(0, 10**9 - 1),
+       data=st.data())
+def test_fast_joint_state_decoder_equals_rosbags(frame: str, names: list[str], n: int, sec: int,
+                                                 nsec: int, data: st.DataObject) -> None:
+    T = bag.typestore().types
+    floats = st.floats(allow_nan=False, width=64)
+    arrays = [np.array(data.draw(st.lists(floats, min_size=k, max_size=k)), dtype=np.float64)
+              for k in (n, data.draw(st.integers(0, 4)), n)]
+    m = T["sensor_msgs/msg/JointState"](
+        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
+                                        frame_id=frame),
+        name=names, position=arrays[0], velocity=arrays[1], effort=arrays[2])
+    raw = bag.encode("sensor_msgs/msg/JointState", m)
+    s, q, qd, eff = bag.decode_joint_state(raw)
+    assert s == sec * 10**9 + nsec
+    for got, want in zip((q, qd, eff), arrays, strict=True):
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(bag.BagError):
+        bag.decode_joint_state(raw[: len(raw) - 1 - 8 * len(arrays[2])] if len(arrays[2]) else raw[:10])

@@ -15,8 +15,8 @@ import pytest
 from test.conftest import Processes
 from test.ros_graph_client import GraphClient, run_graph_trial
 from weightlift_ros.model import World
-from weightlift_ros.noise import SensorNoise
 from weightlift_ros.nodes.controller import policy_values
+from weightlift_ros.noise import SensorNoise
 from weightlift_ros.trial import imitation_program, run_trial
 
 pytestmark = [pytest.mark.ros]
@@ -67,5 +67,6 @@ def test_lockstep_trials_equal_the_in_process_trials(graph: GraphClient, process
         np.testing.assert_array_equal(stream.qd[:n], ref.trajectory.qd, err_msg=case)
         np.testing.assert_array_equal(stream.effort[:n], ref.trajectory.tau, err_msg=case)
         if expected.startswith("contact"):
-            assert [e for e in stream.events if e[0] >= stream.t0_ns][0] == \
-                (stream.stamps[n - 1], expected), case
+            t0 = stream.t0_ns
+            assert t0 is not None
+            assert next(e for e in stream.events if e[0] >= t0) == (stream.stamps[n - 1], expected), case

@@ -21,6 +21,7 @@ import functools
 import json
 import os
 import shutil
+import struct
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,6 +98,51 @@ def decode(msgtype: str, data: bytes | memoryview) -> Any:
 
 def encode(msgtype: str, msg: Any) -> bytes:
     return bytes(typestore().serialize_cdr(msg, msgtype))
+
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+
+
+def _seq_f64(b: bytes, off: int) -> tuple[np.ndarray, int]:
+    """A CDR sequence<double> at body offset ``off`` (offsets count from after the 4-byte
+    encapsulation header, as CDR alignment does)."""
+    off = (off + 3) & ~3
+    (n,) = _U32.unpack_from(b, 4 + off)
+    off += 4
+    if n:
+        off = (off + 7) & ~7
+    end = off + 8 * n
+    if 4 + end > len(b):
+        raise BagError("truncated JointState")
+    return np.frombuffer(b, "<f8", n, 4 + off), end
+
+
+def decode_joint_state(data: bytes | memoryview) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """(stamp_ns, position, velocity, effort) of a little-endian CDR sensor_msgs/JointState,
+    without building a message (the arrays are read-only views). Equal to rosbags' and rclpy's
+    deserialisation (test/test_bag.py)."""
+    b = bytes(data)
+    if len(b) < 16 or b[:2] != b"\x00\x01":
+        raise BagError("JointState: not little-endian CDR")
+    try:
+        sec, nanosec = _STAMP.unpack_from(b, 4)
+        off = 8
+        (n,) = _U32.unpack_from(b, 4 + off)          # frame_id
+        off += 4 + n
+        off = (off + 3) & ~3
+        (count,) = _U32.unpack_from(b, 4 + off)      # name[]
+        off += 4
+        for _ in range(count):
+            off = (off + 3) & ~3
+            (n,) = _U32.unpack_from(b, 4 + off)
+            off += 4 + n
+        q, off = _seq_f64(b, off)
+        qd, off = _seq_f64(b, off)
+        effort, off = _seq_f64(b, off)
+    except struct.error:
+        raise BagError("truncated JointState") from None
+    return sec * 1_000_000_000 + nanosec, q, qd, effort
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -449,23 +495,22 @@ class TrialStream:
     def add(self, topic: str, data: bytes | memoryview) -> int:
         """Take one message; returns 1 if it was a new sample, else 0."""
         if topic == JOINT_STATES:
-            m = decode(TOPICS[JOINT_STATES].msgtype, data)
-            s = stamp_ns(m.header.stamp)
+            s, q, qd, effort = decode_joint_state(data)
             if s < self.not_before_ns:
                 self.stale += 1         # a straggler from before the driver's reset
                 return 0
             if self.stamps and s <= self.stamps[-1]:
                 self.duplicates += 1
                 return 0
-            if len(m.position) != 3 or len(m.velocity) != 3 or len(m.effort) != 3:
+            if len(q) != 3 or len(qd) != 3 or len(effort) != 3:
                 raise BagError(f"/joint_states at {s} ns: expected 3 positions, velocities and "
-                               f"efforts, got {len(m.position)}, {len(m.velocity)}, {len(m.effort)}")
+                               f"efforts, got {len(q)}, {len(qd)}, {len(effort)}")
             if self.stamps and self.dt_ns is not None and s - self.stamps[-1] > self.dt_ns:
                 self.gaps += 1
             self.stamps.append(s)
-            self.q.append(np.asarray(m.position, dtype=np.float64))
-            self.qd.append(np.asarray(m.velocity, dtype=np.float64))
-            self.effort.append(np.asarray(m.effort, dtype=np.float64))
+            self.q.append(q)
+            self.qd.append(qd)
+            self.effort.append(effort)
             return 1
         if topic == DIAGNOSTICS:
             self.events.extend(events_of(decode(TOPICS[DIAGNOSTICS].msgtype, data)))

@@ -15,7 +15,6 @@ import multiprocessing as mp
 import os
 import queue
 import sys
-import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field, replace
@@ -315,9 +314,3 @@ def summarize(results: Sequence[RunResult], wall: float) -> dict[str, Any]:
 def default_workers() -> int:
     return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
 
-
-def timed_run_many(run_specs: Sequence[RunSpec], workers: int, **kw: Any
-                   ) -> tuple[list[RunResult], dict[str, Any]]:
-    t0 = time.monotonic()
-    results = run_many(run_specs, workers, **kw)
-    return results, summarize(results, time.monotonic() - t0)

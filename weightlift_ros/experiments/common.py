@@ -74,6 +74,16 @@ def shape_of(world: World, program: MotorProgram, payload: float) -> Shape:
     return classify(rec[:, 1:4], r.outcome)
 
 
+def initial_ccw_shoulder_s(rec: FloatArray) -> float:
+    """How long (s) the applied shoulder torque is counterclockwise (> 0) from the trial's start:
+    the paper's learned solutions reverse the sign of the shoulder torque for the first 100 to
+    200 ms, where the imitation program pushes clockwise (toward the via point) from t = 0."""
+    tau1 = rec[1:, 7]
+    neg = np.nonzero(tau1 <= 0.0)[0]
+    k = int(neg[0]) if len(neg) else len(tau1)
+    return float(rec[k, 0])
+
+
 def configuration_at(rec: FloatArray, t: float) -> FloatArray:
     """q at the sample nearest time t (s)."""
     i = int(np.argmin(np.abs(rec[:, 0] - t)))

@@ -27,13 +27,15 @@ from ..parallel import RunResult, run_many, run_noise, specs, summarize
 from ..shaping import ShapingSchedule
 from .common import (
     Output,
+    classify,
     coached_program,
     extra_via_point_deg,
+    initial_ccw_shoulder_s,
     load_solution,
     mann_whitney,
     mean_sd,
     reversal_via_points_deg,
-    shape_of,
+    trajectory,
     welch,
 )
 
@@ -80,6 +82,7 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
         noise = SensorNoise(args.noise[0], args.noise[1], args.noise_seed)
     results: dict[str, list[RunResult]] = {}
     stats: dict[str, dict[str, Any]] = {}
+    ccw: dict[tuple[str, int], tuple[str, float]] = {}
     for c in conds:
         try:
             program = coached_program(world, vias[c])
@@ -91,15 +94,22 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
         pays = [r.max_payload or 0.0 for r in res]
         kinds: dict[str, int] = {}
         for r in res:
-            k = shape_of(world, r.best_program, r.max_payload or 0.0).kind
+            tr, rec = trajectory(world, r.best_program, r.max_payload or 0.0)
+            k = classify(rec[:, 1:4], tr.outcome).kind
             kinds[k] = kinds.get(k, 0) + 1
+            ccw[(c, r.run)] = (k, initial_ccw_shoulder_s(rec))
+        ccw_s = [ccw[(c, r.run)][1] for r in res]
         m, sd = mean_sd(pays)
         stats[c] = {"via_points_deg": vias[c], "switch_times": program.switch_times.tolist(),
                     "max_payload_mean": m, "max_payload_sd": sd,
                     "max_payload_median": float(np.median(pays)), "min": min(pays), "max": max(pays),
-                    "trials_mean": float(np.mean([r.trials for r in res])), "shapes": kinds, **st}
-    out.csv("fig5_runs.csv", ["condition", "run", "seed", "max_payload_kg", "trials", "end_reason"],
-            ([c, r.run, r.seed, r.max_payload, r.trials, r.summary["end_reason"]]
+                    "trials_mean": float(np.mean([r.trials for r in res])), "shapes": kinds,
+                    "initial_ccw_shoulder_ms_median": 1e3 * float(np.median(ccw_s)),
+                    "runs_with_initial_ccw_shoulder_50ms": int(sum(x >= 0.05 for x in ccw_s)),
+                    **st}
+    out.csv("fig5_runs.csv", ["condition", "run", "seed", "max_payload_kg", "trials", "end_reason",
+                              "solution_kind", "initial_ccw_shoulder_torque_s"],
+            ([c, r.run, r.seed, r.max_payload, r.trials, r.summary["end_reason"], *ccw[(c, r.run)]]
              for c in conds for r in results[c]))
     pv = []
     pairs = []
@@ -122,7 +132,9 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
                f"coaching ({args.runs} runs each; Welch p-values)", pv)
     lines = [f"{LABELS[c]}: {s['max_payload_mean']:.2f} +- {s['max_payload_sd']:.2f} kg "
              f"(median {s['max_payload_median']:g}, range {s['min']:g}-{s['max']:g}), "
-             f"{s['trials_mean']:.0f} trials/run, {s['wall_time']:.0f} s" for c, s in stats.items()]
+             f"{s['trials_mean']:.0f} trials/run, {s['wall_time']:.0f} s; shapes {s['shapes']}; "
+             f"initial ccw shoulder torque >= 50 ms in {s['runs_with_initial_ccw_shoulder_50ms']} "
+             f"runs (median {s['initial_ccw_shoulder_ms_median']:.0f} ms)" for c, s in stats.items()]
     lines += [f"{p['a']} vs {p['b']}: Welch p = {p['p_welch']:.2e}, MWU p = {p['p_mwu']:.2e}"
               for p in pairs]
     man = out.manifest(args, {"conditions": conds, "via_points_deg": {c: vias[c] for c in conds},

@@ -32,6 +32,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.callback_groups import CallbackGroup
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -159,7 +160,7 @@ class HotSubscriptions:
     """An rcl wait set over raw subscriptions (created with ``callback_group=node.hot_group``,
     ``raw=True``) plus a guard condition, for one dedicated thread. ``wait`` releases the GIL."""
 
-    def __init__(self, node: Node, subscriptions: Sequence[Subscription[Any]],
+    def __init__(self, node: Node, subscriptions: Sequence[Subscription],
                  group: HotCallbackGroup) -> None:
         self._subs = list(subscriptions)
         self._handles = [s.handle for s in self._subs]
@@ -302,10 +303,10 @@ class JointStateWriter:
             offsets.append(len(parts))
             parts += b"\x00" * (8 * len(names))
         self.buf = parts
-        n = len(names)
-        self.position: FloatArray = np.ndarray((n,), "<f8", buffer=self.buf, offset=offsets[0])
-        self.velocity: FloatArray = np.ndarray((n,), "<f8", buffer=self.buf, offset=offsets[1])
-        self.effort: FloatArray = np.ndarray((n,), "<f8", buffer=self.buf, offset=offsets[2])
+        k = len(names)
+        self.position: FloatArray = np.ndarray((k,), "<f8", buffer=self.buf, offset=offsets[0])
+        self.velocity: FloatArray = np.ndarray((k,), "<f8", buffer=self.buf, offset=offsets[1])
+        self.effort: FloatArray = np.ndarray((k,), "<f8", buffer=self.buf, offset=offsets[2])
 
     def set_stamp(self, stamp_ns: int) -> None:
         struct.pack_into("<iI", self.buf, 4, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
@@ -505,6 +506,9 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.25)
     except StartupError as e:
+        print(f"error: {e}", file=sys.stderr, flush=True)
+        code = 2
+    except ParameterException as e:       # a value from a params file or -p out of its range
         print(f"error: {e}", file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -125,6 +125,9 @@ class MotorProgramController(Node):
         except (ConfigError, RuntimeError) as e:
             raise common.StartupError(str(e)) from None
         self.joint_names = world.arm.joint_names
+        self.declare_parameter("rt_priority", 0, common.int_descriptor(
+            "SCHED_FIFO priority of the command thread for a realtime graph (0: normal "
+            "scheduling); the node's other threads run one below", 0, 98, read_only=True))
         for name, value in policy_values(default).items():
             (lo, hi), unit, text = {**ARRAY_PARAMS, **SCALAR_PARAMS}[name]
             u = f" {unit}" if unit else ""
@@ -162,8 +165,14 @@ class MotorProgramController(Node):
         self.tau = np.zeros(3)
         self._stop = threading.Event()
         self.exit_code = 0
+        self.rt_priority = 0
+        self._hot_ready = threading.Event()
         self._thread = threading.Thread(target=self._hot_main, name="motor_program-hot", daemon=True)
         self._thread.start()
+        self._hot_ready.wait(5.0)
+        if self.rt_priority:
+            common.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
+                                      keep=[self._thread.native_id or 0])
         self.get_logger().info(
             f"motor program ready: {self.program.n_controllers} controllers, switch times "
             f"{[round(float(t), 4) for t in self.program.switch_times]} s")
@@ -225,6 +234,9 @@ class MotorProgramController(Node):
     # --- the hot loop -------------------------------------------------------------------
     def _hot_main(self) -> None:
         common.lower_timer_slack()
+        self.rt_priority = common.raise_priority(int(self.get_parameter("rt_priority").value),
+                                                 self.get_logger())
+        self._hot_ready.set()
         try:
             self._loop()
         except Exception:  # noqa: BLE001 - report, then take the whole node down

@@ -27,12 +27,13 @@ thread of its own, so no service call can deadlock it.
 
 from __future__ import annotations
 
+import bisect
 import json
+import re
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,10 @@ READER_DEPTH = 20000
 def deep(profile: QoSProfile) -> QoSProfile:
     return QoSProfile(history=profile.history, depth=READER_DEPTH, reliability=profile.reliability,
                       durability=profile.durability)
+
+
+def _ignore(_msg: Any) -> None:
+    """The subscriptions' callback: never called (the streams thread takes the messages)."""
 
 
 class LearnerError(RuntimeError):
@@ -272,6 +277,13 @@ class TrialRecording:
                 self.decided.set()
                 return
 
+    def samples_since_start(self) -> int:
+        t0 = self.stream.t0_ns
+        if t0 is None:
+            return 0
+        with self.lock:
+            return len(self.stream.stamps) - bisect.bisect_left(self.stream.stamps, t0)
+
     def recorded(self) -> list[tuple[str, int, bytes]]:
         with self.lock:
             return [m for m in self.messages if m[0] in self.topics]
@@ -299,8 +311,17 @@ class Learner(Node):
                bagmod.TRIAL_START: common.TRIAL_START_QOS}
         types = {bagmod.JOINT_STATES: JointState, bagmod.COMMANDS: Float64MultiArray,
                  bagmod.DIAGNOSTICS: DiagnosticArray, bagmod.TRIAL_START: Header}
-        self._subs = [self.create_subscription(types[t], t, self._on(t), qos[t], raw=True)
-                      for t in sorted(subscribed) if t in types]
+        # The streams are taken by a thread of our own from an rcl wait set, outside the
+        # executor (docs/running.md): an executor callback costs more than a lockstep step.
+        self._topics = [t for t in sorted(subscribed) if t in types]
+        self._hot_group = common.HotCallbackGroup()
+        self._subs = [self.create_subscription(types[t], t, _ignore, qos[t], raw=True,
+                                               callback_group=self._hot_group)
+                      for t in self._topics]
+        self._hot = common.HotSubscriptions(self, self._subs, self._hot_group)
+        self._closing = threading.Event()
+        self._taker = threading.Thread(target=self._take_loop, name="learner-streams", daemon=True)
+        self._taker.start()
         self.trials_pub = self.create_publisher(DiagnosticStatus, bagmod.TRIALS, common.TRIALS_QOS)
         self.reset_cli = self.create_client(Trigger, f"{DRIVER}/reset")
         self.driver_set = self.create_client(SetParameters, f"{DRIVER}/set_parameters")
@@ -335,15 +356,24 @@ class Learner(Node):
         return _nest(flat)
 
     # recording
-    def _on(self, topic: str) -> Callable[[bytes], None]:
-        def callback(data: bytes) -> None:
-            rec = self._recording
-            if rec is not None:
-                try:
-                    rec.add(topic, data)
-                except bagmod.BagError as e:       # a malformed message: say so, keep going
-                    self.get_logger().error(str(e), throttle_duration_sec=5.0)
-        return callback
+    def _take_loop(self) -> None:
+        hot, topics = self._hot, self._topics
+        while not self._closing.is_set():
+            hot.wait(100_000_000)
+            for i, topic in enumerate(topics):
+                while (data := hot.take(i)) is not None:
+                    rec = self._recording
+                    if rec is None:
+                        continue
+                    try:
+                        rec.add(topic, data)
+                    except bagmod.BagError as e:      # a malformed message: say so, keep going
+                        self.get_logger().error(str(e), throttle_duration_sec=5.0)
+
+    def close(self) -> None:
+        self._closing.set()
+        self._hot.wake()
+        self._taker.join(timeout=2.0)
 
     # service calls from the learning loop
     def _wait(self, future: Any, what: str, timeout: float, interruptible: bool = True) -> Any:
@@ -448,13 +478,16 @@ class Learner(Node):
                                        f"{self.p('trial_timeout'):g} s ({state}, "
                                        f"{len(rec.stream.stamps)} samples)")
         finally:
+            answered = None
             try:
                 # Also when interrupted: leave no controller driving the arm.
-                self.trigger(self.stop_cli, "stop", interruptible=not self.stop_event.is_set())
+                said = self.trigger(self.stop_cli, "stop", interruptible=not self.stop_event.is_set())
+                m = re.search(r"answered (\d+) samples", said)
+                answered = int(m.group(1)) if m else None
             except (LearnerError, Interrupted):
                 if not self.stop_event.is_set():
                     raise
-            self._settle(rec)
+            self._settle(rec, answered)
             self._recording = None
         with rec.lock:
             result = rec.stream.judge(self.world.task)
@@ -463,32 +496,38 @@ class Learner(Node):
         assert rec.stream.t0_ns is not None
         lost_samples = rec.stream.missing_samples(rec.stream.t0_ns + round(result.duration * 1e9))
         lost_commands = 0
+        samples = rec.samples_since_start()
         if self.mode == "lockstep" and bagmod.COMMANDS in self.record:
             # Lockstep: one command per sample from t = 0 on, none for the last one.
-            samples = sum(1 for st in rec.stream.stamps if st >= rec.stream.t0_ns)
             lost_commands = abs(samples - 1 - rec.commands)
         rec.missing = lost_samples + lost_commands
         if rec.missing and self.mode == "lockstep" and self.p("retry_lost_samples"):
             # The transport lost samples (a reliable writer keeps only 100): a lockstep trial is
             # deterministic, so run it again rather than judge a stream with a hole in it.
             raise LostSamples(f"trial {req.trial}: messages lost in transport ({lost_samples} "
-                              f"samples, {lost_commands} commands)",
+                              f"samples, {lost_commands} commands: {samples} samples and "
+                              f"{rec.commands} commands recorded)",
                               (result, rec))
         return result, rec
 
-    def _settle(self, rec: TrialRecording) -> None:
-        """Keep recording after stop until what was sent before it has been taken: in lockstep
-        until the streams are quiet for ``settle_time`` (the executor may still be working
-        through a backlog), otherwise (a driver that streams on) for ``settle_time``."""
+    def _settle(self, rec: TrialRecording, answered: int | None) -> None:
+        """Keep recording after stop until what was sent before it has arrived. In lockstep the
+        controller's stop answer says how many samples it answered: wait for that many commands
+        and the sample after the last one, then for ``settle_time`` of quiet (late events). With a
+        driver that streams on (realtime), record ``settle_time`` more."""
         settle = self.p("settle_time")
         t_stop = time.monotonic()
         if self.mode != "lockstep":
             time.sleep(settle)
             return
-        limit = t_stop + max(2.0, 20 * settle)
+        limit = t_stop + max(5.0, 20 * settle)
         while not self.stop_event.is_set():
             now = time.monotonic()
-            if now - rec.last_add >= settle or now > limit:
+            if now > limit:
+                return
+            complete = answered is None or (
+                rec.commands >= answered and rec.samples_since_start() >= answered + 1)
+            if complete and now - rec.last_add >= settle:
                 return
             time.sleep(min(settle, 0.005) or 0.001)
 
@@ -628,6 +667,7 @@ def main(args: list[str] | None = None) -> int:
         if spinner is not None:
             spinner.join(timeout=2.0)
         if node is not None:
+            node.close()
             node.destroy_node()
         rclpy.try_shutdown()
     return code
