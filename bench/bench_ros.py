@@ -109,6 +109,32 @@ class Listener:
         self.rclpy.try_shutdown()
 
 
+def platform_floor(seconds: float, priority: int) -> dict[str, float]:
+    """What the machine allows at all: a bare 1 kHz loop sleeping toward absolute deadlines at
+    SCHED_FIFO, no ROS, no GIL contention, in a process of its own."""
+    code = f"""
+import os, time, json
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority}))
+except OSError:
+    pass
+t = []
+dl = time.monotonic_ns() + 1_000_000
+end = dl + int({seconds} * 1e9)
+while dl < end:
+    now = time.monotonic_ns()
+    if now < dl:
+        time.sleep((dl - now) / 1e9)
+    t.append(time.monotonic_ns())
+    dl += 1_000_000
+print(json.dumps(t))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    import json
+
+    return _period_stats(np.array(json.loads(out.stdout), dtype=np.int64))
+
+
 def _period_stats(t: np.ndarray) -> dict[str, float]:
     p = np.diff(t) * 1e-6
     return {"samples": float(t.size), "rate_hz": (t.size - 1) / ((t[-1] - t[0]) * 1e-9),
@@ -136,7 +162,7 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
     try:
         listener.wait_publisher()
         if learner:
-            bags = logdir / "learner_out"
+            bags = logdir / f"learner_{mode}"
             params = REPO / "config" / f"graph_{mode}.yaml"
             procs.append(_start("learner", [str(BIN / "learner"), "--ros-args", "--params-file",
                                             str(params), "-p", f"output_dir:={bags}"], env, logdir))
@@ -184,6 +210,10 @@ def main() -> None:
     logdir = Path(tempfile.mkdtemp(prefix="bench_ros_"))
     print(f"cores {os.cpu_count()}, load average before: {_loadavg()}, logs {logdir}")
     try:
+        if "realtime" in args.modes:
+            f = platform_floor(min(args.seconds, 10.0), max(args.listener_priority, 1))
+            print(f"platform floor (bare SCHED_FIFO 1 kHz sleeper, no ROS): rate {f['rate_hz']:.2f} Hz, "
+                  f"period p99 {f['period_p99_ms']:.3f} ms, max {f['period_max_ms']:.3f} ms")
         for mode in args.modes.split(","):
             r = run_mode(mode, args.seconds, args.learner, env, logdir, args.listener_priority)
             print(f"load average after {mode}: {_loadavg()}")

@@ -1,7 +1,16 @@
 """The whole trial as one compiled loop: dynamics, motor program, saturation, contacts, goal test
-and cost. It calls the very formulas that :func:`weightlift_ros.trial.run_trial` and the ROS nodes
-call, in the same order, so both give the same outcome and cost (the tests pin this to 1e-9;
-in practice they agree bit for bit)."""
+and cost.
+
+The kernel shares code with the core - it has no formula of its own. Each step calls the very
+numba functions that :func:`weightlift_ros.trial.run_trial` (through Plant.apply, MotorProgram.command
+and TrialJudge) and the ROS simulator call, in the same order: motor_program.pd_torque,
+plant.saturate, dynamics.step_sc, geometry.step_event_sc, task.effort_increment and
+task.in_goal. The only difference is bookkeeping: ``step_inplace``/``step_event`` compute a
+configuration's sin/cos themselves (geometry.link_sincos), while the kernel computes them once per
+configuration and passes them to both - the same numbers either way. test/test_kernel.py proves
+the equality (outcome, steps, cost and effort to 1e-9; in fact bit for bit), also with sensor
+noise and against the pure-Python path (NUMBA_DISABLE_JIT=1). docs/performance.md has the speed.
+"""
 
 from __future__ import annotations
 

@@ -37,6 +37,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -60,7 +61,7 @@ from ..motor_program import MotorProgram
 from ..noise import SensorNoise
 from ..records import RunFolder
 from ..shaping import ShapingRun, ShapingSchedule, TrialRequest
-from ..task import TrialJudge, TrialResult
+from ..task import TrialJudge, TrialResult, judge_stream
 from ..trial import imitation_program
 from . import common
 
@@ -215,6 +216,30 @@ def program_array(v: Any) -> list[float]:
 
 
 # --- recording and live judgement -----------------------------------------------------------
+def warm_up(task: Any) -> None:
+    """Compile the judge's formulas for the array kinds the streams hand it - read-only views of
+    the received bytes live, copies afterwards - before the first trial: compiling in the middle
+    of trial 0 would stall the streams thread for half a second."""
+    view = np.frombuffer(bytes(24), "<f8", 3)
+    TrialJudge(task, 0).update(0, view, view, view)
+    z = np.zeros((2, 3))
+    judge_stream(task, 0, np.array([0, 1], dtype=np.int64), z, z, z, [])
+    # rosbags builds its CDR readers on first use
+    ts = bagmod.typestore()
+    for topic in (bagmod.DIAGNOSTICS, bagmod.TRIAL_START):
+        msgtype = bagmod.TOPICS[topic].msgtype
+        bagmod.decode(msgtype, bagmod.encode(msgtype, _empty(ts, msgtype)))
+
+
+def _empty(ts: Any, msgtype: str) -> Any:
+    T = ts.types
+    stamp = T["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
+    header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="")
+    if msgtype == "std_msgs/msg/Header":
+        return header
+    return T[msgtype](header=header, status=[])
+
+
 class TrialRecording:
     """The messages of one trial as they arrive (executor thread), the stream they make and the
     live judgement. Everything is appended under one lock; the learning loop only reads."""
@@ -367,8 +392,8 @@ class Learner(Node):
                         continue
                     try:
                         rec.add(topic, data)
-                    except bagmod.BagError as e:      # a malformed message: say so, keep going
-                        self.get_logger().error(str(e), throttle_duration_sec=5.0)
+                    except Exception as e:  # noqa: BLE001 - a malformed message: say so, go on
+                        self.get_logger().error(f"{topic}: {e}", throttle_duration_sec=5.0)
 
     def close(self) -> None:
         self._closing.set()
@@ -557,6 +582,7 @@ class Learner(Node):
         if done:
             log.info(f"resuming run {shaping.run} at trial {shaping.trial} "
                      f"({len(done)} finished trials in {self.folder.trials_file})")
+        warm_up(self.world.task)
         self.wait_for_graph()
         mode = self.mode = self.driver_mode()
         log.info(f"run {shaping.run}: driver mode {mode}, recording "
@@ -612,7 +638,9 @@ class Learner(Node):
         if shaping.finished:
             self.folder.write_summary(summary)
             log.info(f"learned: max payload {shaping.max_payload} kg after {shaping.trial} trials "
-                     f"({shaping.end_reason}); bags in {self.folder.path / 'bags'}")
+                     f"({shaping.end_reason}), best cost {summary['best_cost']:.3f} Nm*s at the "
+                     f"last payload, {summary['wall_time']:.1f} s in this session; bags in "
+                     f"{self.folder.path / 'bags'}")
         return summary
 
     def _with_retries(self, req: TrialRequest) -> tuple[TrialResult, TrialRecording]:

@@ -47,7 +47,9 @@ from . import common
 
 MODES = ("realtime", "lockstep")
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
-MAX_LAG_NS = 100_000_000          # realtime: further behind than this, stop catching up
+# realtime: a late loop catches up (the arm moved on under the held command meanwhile, as a real
+# arm would), unless it fell this far behind (a suspended process): then it re-anchors.
+MAX_LAG_NS = 1_000_000_000
 STATS_SIZE = 32768                # step times kept for the rate and jitter figures
 STATS_WINDOW = 16384              # at most this many are read, so the writer never laps the reader
 PRIORITY_RANGE = (0, 98)          # the other threads of the process run one below
