@@ -5,6 +5,7 @@ Payload condition P: the paper's shaping schedule from 0 kg in 0.25 kg steps up 
 at P (one timing + PD block after another, each a fresh search from the best program) until the
 run has ``--trials`` trials; P = 0 is the no-payload condition, learning at 0 kg throughout. A run
 that fails to lift a payload on its way stops there and drops out of the later statistics.
+Condition i (0 kg first) has its own seeds, SEED + 10000 i + run, so conditions are independent.
 Every ``--every`` trials each condition is compared with P = 0 by Welch's two-sided t-test on the
 runs' C; a solid marker means p < ``--alpha`` (0.01, as in the paper; one test per sampled trial,
 no correction for multiplicity). The Mann-Whitney U test is reported alongside in the table.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import warnings
 from dataclasses import replace
 from typing import Any
 
@@ -47,9 +49,11 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
     coupling: dict[float, np.ndarray] = {}
     effort: dict[float, np.ndarray] = {}
     reached: dict[float, int] = {}
-    for p in pays:
+    for i, p in enumerate(pays):
         sch = replace(schedule, max_payload=p)
-        res = run_many(specs(world, sch, args.runs, args.seed, program, None,
+        # independent samples for the two-sample tests: condition i's runs have seeds
+        # SEED + 10000 i + r (common seeds would pair the conditions' runs)
+        res = run_many(specs(world, sch, args.runs, args.seed + 10000 * i, program, None,
                              hold_trials=args.trials, trace_every=args.every, label=f"{p:g} kg"),
                        args.workers, progress=not args.no_progress, desc=f"fig3 {p:g} kg")
         coupling[p] = _grid(res, grid, "trace_coupling")
@@ -59,27 +63,30 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
     sig: dict[str, np.ndarray] = {}
     series = {}
     counts = {}
-    for p in pays:
-        c = coupling[p]
-        n = np.sum(~np.isnan(c), axis=0)
-        mean = np.nanmean(np.where(np.isnan(c), np.nan, c), axis=0)
-        sem = np.nanstd(c, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1))
-        label = "no payload" if p == 0 else f"{p:g} kg"
-        series[label] = (mean, np.nan_to_num(sem))
-        pw = np.array([welch(_col(c, i), _col(coupling[0.0], i)) if p else math.nan
-                       for i in range(len(grid))])
-        pm = np.array([mann_whitney(_col(c, i), _col(coupling[0.0], i)) if p else math.nan
-                       for i in range(len(grid))])
-        if p:
-            sig[label] = np.nan_to_num(pw, nan=1.0) < args.alpha
-            counts[label] = {"significant_samples": int(sig[label].sum()), "samples": len(grid),
-                             "significant_mwu": int(np.sum(np.nan_to_num(pm, nan=1.0) < args.alpha)),
-                             "first_significant_trial": int(grid[np.argmax(sig[label])])
-                             if sig[label].any() else None}
-        for i, tr in enumerate(grid):
-            rows.append([p, int(tr), int(n[i]), float(mean[i]), float(np.nanstd(c[:, i], ddof=1))
-                         if n[i] > 1 else math.nan, float(pw[i]), float(pm[i]),
-                         float(np.nanmean(effort[p][:, i]))])
+    # means and tests over the runs still going: a column may be all NaN (nothing left to say)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for p in pays:
+            c = coupling[p]
+            n = np.sum(~np.isnan(c), axis=0)
+            mean = np.nanmean(c, axis=0)
+            sem = np.nanstd(c, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1))
+            label = "no payload" if p == 0 else f"{p:g} kg"
+            series[label] = (mean, np.nan_to_num(sem))
+            pw = np.array([welch(_col(c, i), _col(coupling[0.0], i)) if p else math.nan
+                           for i in range(len(grid))])
+            pm = np.array([mann_whitney(_col(c, i), _col(coupling[0.0], i)) if p else math.nan
+                           for i in range(len(grid))])
+            if p:
+                sig[label] = np.nan_to_num(pw, nan=1.0) < args.alpha
+                counts[label] = {"significant_samples": int(sig[label].sum()), "samples": len(grid),
+                                 "significant_mwu": int(np.sum(np.nan_to_num(pm, nan=1.0) < args.alpha)),
+                                 "first_significant_trial": int(grid[np.argmax(sig[label])])
+                                 if sig[label].any() else None}
+            for i, tr in enumerate(grid):
+                rows.append([p, int(tr), int(n[i]), float(mean[i]), float(np.nanstd(c[:, i], ddof=1))
+                             if n[i] > 1 else math.nan, float(pw[i]), float(pm[i]),
+                             float(np.nanmean(effort[p][:, i]))])
     out.csv("fig3_coupling.csv", ["payload_kg", "trial", "runs", "C_mean", "C_sd",
                                   "p_welch_vs_0kg", "p_mwu_vs_0kg", "best_cost_mean"], rows)
     plots.curves(grid.astype(float), series, sig, out.file("fig3.png"), "coupling C",

@@ -527,8 +527,9 @@ class Learner(Node):
             lost_commands = abs(samples - 1 - rec.commands)
         rec.missing = lost_samples + lost_commands
         if rec.missing and self.mode == "lockstep" and self.p("retry_lost_samples"):
-            # The transport lost samples (a reliable writer keeps only 100): a lockstep trial is
-            # deterministic, so run it again rather than judge a stream with a hole in it.
+            # The transport lost messages (a reliable writer repairs only from its history of
+            # 1000): a lockstep trial is deterministic, so run it again rather than judge a
+            # stream with a hole in it.
             raise LostSamples(f"trial {req.trial}: messages lost in transport ({lost_samples} "
                               f"samples, {lost_commands} commands: {samples} samples and "
                               f"{rec.commands} commands recorded)",
@@ -605,7 +606,7 @@ class Learner(Node):
             result, rec = self._with_retries(req)
             payload, lifted_before = req.payload, shaping.lifted_here
             record = shaping.tell(req, result)
-            record.update({"t0_ns": rec.stream.t0_ns, "samples": len(rec.stream.stamps),
+            record.update({"t0_ns": rec.stream.t0_ns, "samples": rec.samples_since_start(),
                            "lost_messages": rec.missing,
                            "noise_seed": self.noise.seed + req.trial if noise else None,
                            "wall_time": time.monotonic() - t_trial})
