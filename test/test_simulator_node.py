@@ -201,14 +201,15 @@ def test_realtime_holds_the_command_and_the_watchdog_zeroes_a_stale_one(realtime
     c = realtime
     c.reset()
 
-    def effort_is(value: list[float]) -> bool:
-        return bool(np.array_equal(newest(c)[3], value))
+    def applied(value: list[float]) -> bool:
+        return bool(np.any(np.all(c.samples().effort == value, axis=1)))
 
+    c.clear()
     for _ in range(5):                              # a few commands, then silence
         c.send_command([1.5, 0.0, 0.0])
         time.sleep(0.005)
-    c.wait_for(lambda: effort_is([1.5, 0.0, 0.0]), 2, "the held command")
-    c.wait_for(lambda: effort_is([0.0, 0.0, 0.0]), 2, "the watchdog's zero torque")
+    c.wait_for(lambda: applied([1.5, 0.0, 0.0]), 2, "the held command", 0.05)
+    c.wait_for(lambda: np.array_equal(newest(c)[3], [0.0, 0.0, 0.0]), 2, "the watchdog's zero torque")
     trips = c.wait_for(lambda: [s for s in c.statuses(common.DRIVER_EVENT)
                                 if s["_message"].startswith("watchdog")], 2, "the watchdog event")
     assert trips[0]["watchdog_trips"] == "1" and trips[0]["_level"] == "1"

@@ -101,11 +101,14 @@ def strobe(world: World, frames: Sequence[tuple[float, FloatArray]], path: str |
     fig, ax = plt.subplots(figsize=(6.4, 6.4))
     arena_axes(ax, world)
     n = len(frames)
+    last = np.array([np.inf, np.inf])
     for i, (t, q) in enumerate(frames):
         pts = link_polyline(model, q)
         shade = 0.85 - 0.75 * (i / max(1, n - 1))
         ax.plot(pts[:, 0], pts[:, 1], "-o", color=str(shade), lw=2.0, ms=2.5)
-        ax.text(pts[-1, 0], pts[-1, 1], f"{t:.1f}", fontsize=6, color="0.2")
+        if np.hypot(*(pts[-1] - last)) > 0.25:      # label the time where the tip has moved on
+            ax.text(pts[-1, 0], pts[-1, 1], f" {t:.1f}", fontsize=6, color="0.2")
+            last = pts[-1]
     for label, q in (highlight or {}).items():
         pts = link_polyline(model, q)
         ax.plot(pts[:, 0], pts[:, 1], "-", color="tab:red", lw=2.6)

@@ -322,6 +322,7 @@ class ArmSimulator(Node):
                 while (b := hot.take(0)) is not None:
                     self._take_command(b)
                 continue
+            self.requests.run_pending()     # also while catching up
             while (b := hot.take(0)) is not None:
                 self._take_command(b)
             if self.cmd_time is not None and now - self.cmd_time > self._watchdog_ns:
