@@ -88,13 +88,13 @@ def test_fig3(tmp_path: Path) -> None:
     png(tmp_path / "fig3.png")
     png(tmp_path / "fig3_effort.png")
     table = rows(tmp_path / "fig3_coupling.csv")
-    assert {r["payload_kg"] for r in table} == {"0.0", "0.5"}
-    zero = [r for r in table if r["payload_kg"] == "0.0"]
+    assert {float(r["payload_kg"]) for r in table} == {0.0, 0.5}
+    zero = [r for r in table if float(r["payload_kg"]) == 0.0]
     assert [int(r["trial"]) for r in zero] == list(range(0, 160, 16))
     assert float(zero[0]["C_mean"]) == 0.0            # the imitation program: W1 = W2 = I
     assert all(0.0 <= float(r["C_mean"]) < 2.0 for r in table)
     assert all(r["p_welch_vs_0kg"] == "" for r in zero)
-    assert 0.0 <= float([r for r in table if r["payload_kg"] == "0.5"][-1]["p_welch_vs_0kg"]) <= 1
+    assert 0.0 <= float([r for r in table if float(r["payload_kg"]) == 0.5][-1]["p_welch_vs_0kg"]) <= 1
     assert set(m["results"]["significance"]) == {"0.5 kg"}
 
 

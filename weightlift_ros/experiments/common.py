@@ -212,8 +212,8 @@ class Output:
 
 
 def _fmt(v: Any) -> Any:
-    if isinstance(v, float):
-        return "" if math.isnan(v) else repr(round(v, 10))
+    if isinstance(v, float):       # 10 significant digits: p-values of 1e-35 stay visible
+        return "" if math.isnan(v) else f"{v:.10g}"
     return v
 
 
