@@ -112,6 +112,15 @@ def test_one_plus_one_fifth_rule() -> None:
         x = opt.ask()
         opt.tell(x, 2.0)
     assert opt.sigma == 0.1                              # floored at sigma_min
+    # a plateau of equal costs (the 500 of failed trials) moves the parent, shrinks sigma
+    opt2 = make("one-plus-one", np.zeros(2), settings=replace(SETTINGS, sigma=0.2, sigma_min=0.01))
+    x = opt2.ask()
+    opt2.tell(x, 500.0)
+    for _ in range(10):
+        x = opt2.ask()
+        opt2.tell(x, 500.0)
+    assert math.isclose(opt2.sigma, 0.2 * math.exp(-10 / 12))
+    assert isinstance(opt2, optimizers.OnePlusOneES) and np.array_equal(opt2.parent, x)
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -1,9 +1,10 @@
 """One switch for compiling the core's formulas.
 
 Every formula of the core is written once, in plain Python on floats and numpy arrays, and
-decorated with :func:`njit`. With numba installed it is compiled; with ``NUMBA_DISABLE_JIT=1`` (or
-without numba) the very same source runs as pure Python. The compiled trial kernel and the
-step-by-step in-process trial therefore share every formula.
+decorated with :func:`njit` (or :func:`leaf`, for formulas that allocate nothing). With numba
+installed it is compiled; with ``NUMBA_DISABLE_JIT=1`` (or without numba) the very same source
+runs as pure Python. The compiled trial kernel and the step-by-step in-process trial therefore
+share every formula.
 """
 
 from __future__ import annotations

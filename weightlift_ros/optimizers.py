@@ -7,7 +7,7 @@
   often better at 24-36 dimensions and a budget of 200.
 - ``one-plus-one``: the (1+1)-ES with the 1/5th success rule (Rechenberg; Kern et al. 2004's
   constants): a test point replaces the parent when no worse; sigma grows by exp(1/3) on a
-  success and shrinks by exp(-1/12) otherwise, floored at sigma_min as in SRS.
+  success (strictly better) and shrinks by exp(-1/12) otherwise, floored at sigma_min as in SRS.
 
 Every optimizer uses the phase's SRS settings for what they share: the initial search size sigma
 (s for the timing phase, rad and gain units for the PD phase) and sigma_min; the budget is the
@@ -151,11 +151,14 @@ class OnePlusOneES(_Sequential):
                        self.lower, self.upper)
 
     def _tell(self, x: FloatArray, y: float) -> None:
-        if y <= self.y_parent:
+        if y <= self.y_parent:          # ties replace the parent: drift along plateaus
             self.parent = x
+        if y < self.y_parent:
             self.y_parent = y
             self.sigma *= self.UP
         else:
+            # a tie is no success: on the failure plateau (every cost 500) counting ties would
+            # grow sigma by e^(1/3) per trial without bound
             self.sigma = max(self.sigma * self.DOWN, self.settings.sigma_min)
         self.sigma = min(self.sigma, 1e3)
 
