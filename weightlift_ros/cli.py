@@ -57,7 +57,8 @@ def payload_type(name: str) -> Callable[[str], float]:
 payload_arg = payload_type("--payload")
 
 
-def _positive_int(name: str, lo: int, hi: int) -> Callable[[str], int]:
+def int_arg(name: str, lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type for an integer in [lo, hi]; errors name the option ``name``."""
     def parse(s: str) -> int:
         try:
             v = int(s)
@@ -89,7 +90,7 @@ def add_world_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-obstacles", action="store_true", help="drop every obstacle rectangle")
     p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",
                    help="sensor noise std on measured q (rad) and qd (rad/s)")
-    p.add_argument("--noise-seed", type=_positive_int("--noise-seed", 0, 2**62), default=0)
+    p.add_argument("--noise-seed", type=int_arg("--noise-seed", 0, 2**62), default=0)
 
 
 def world_from(args: argparse.Namespace) -> World:
@@ -269,13 +270,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("learn", help="shaping runs in-process")
     add_world_args(p)
-    p.add_argument("--runs", type=_positive_int("--runs", 1, 10000), default=1)
-    p.add_argument("--seed", type=_positive_int("--seed", 0, 2**62), default=1)
+    p.add_argument("--runs", type=int_arg("--runs", 1, 10000), default=1)
+    p.add_argument("--seed", type=int_arg("--seed", 0, 2**62), default=1)
     p.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
     p.add_argument("--max-payload", type=payload_type("--max-payload"), default=None,
                    help="cap the schedule (kg)")
     p.add_argument("--out", default=None, help="output folder (resumes a run found there)")
-    p.add_argument("--workers", type=_positive_int("--workers", 1, 64), default=1,
+    p.add_argument("--workers", type=int_arg("--workers", 1, 64), default=1,
                    help="processes running runs in parallel (results do not depend on it)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_learn)

@@ -10,6 +10,8 @@ import json
 import math
 from typing import Any
 
+from ..cli import int_arg
+
 NAMES = {
     "fig2": "configuration-space trajectories: single PD, imitation, learned 4.5 kg, reversal",
     "fig3": "coupling C against trial for payload conditions, significance against 0 kg",
@@ -18,18 +20,6 @@ NAMES = {
     "reversal": "how often runs find the reversal solution (sensor noise, large sigma)",
     "optimizers": "SRS against CMA-ES, sep-CMA-ES and the (1+1)-ES on the paper's schedule",
 }
-
-
-def _int(name: str, lo: int, hi: int) -> Any:
-    def parse(s: str) -> int:
-        try:
-            v = int(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s!r}") from None
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"{name}: {v} is outside the allowed range [{lo}, {hi}]")
-        return v
-    return parse
 
 
 def _float(name: str, lo: float, hi: float) -> Any:
@@ -69,12 +59,12 @@ def register(subparsers: Any) -> None:
     for name, help_ in NAMES.items():
         e = sub.add_parser(name, help=help_, description=help_)
         add_world_args(e)
-        e.add_argument("--runs", type=_int("--runs", 1, 100000), default=50,
+        e.add_argument("--runs", type=int_arg("--runs", 1, 100000), default=50,
                        help="learning runs per condition (default 50, the paper's)")
         e.add_argument("--out", default=f"results/{name}", help="output folder")
-        e.add_argument("--workers", type=_int("--workers", 1, 64), default=default_workers(),
+        e.add_argument("--workers", type=int_arg("--workers", 1, 64), default=default_workers(),
                        help="processes running runs in parallel (results do not depend on it)")
-        e.add_argument("--seed", type=_int("--seed", 0, 2**40), default=1,
+        e.add_argument("--seed", type=int_arg("--seed", 0, 2**40), default=1,
                        help="run r of a condition has seed SEED + r")
         e.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
         e.add_argument("--max-payload", type=_float("--max-payload", 0.0, 100.0), default=None,
@@ -82,7 +72,7 @@ def register(subparsers: Any) -> None:
         e.add_argument("--no-progress", action="store_true", help="no progress bars")
         e.add_argument("--json", action="store_true", help="print the manifest as JSON")
         mod = importlib.import_module(f"{__name__}.{_module(name)}")
-        mod.add_args(e, {"int": _int, "float": _float, "floats": _floats})
+        mod.add_args(e, {"int": int_arg, "float": _float, "floats": _floats})
         e.set_defaults(func=_run, experiment_module=_module(name))
 
 
