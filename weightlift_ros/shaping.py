@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, load_parameters
+from .config import ConfigError, flatten, load_parameters
 from .model import FloatArray
 from .motor_program import MotorProgram, coupling
 from .srs import Optimizer, SimpleRandomSearch, SRSSettings
@@ -24,6 +24,25 @@ from .task import TrialResult
 
 TIMING = "timing"
 PD = "pd"
+
+
+# The schedule's parameters, as the learner node declares them and as config/learning.yaml sets
+# them: dotted name -> (default, lowest, highest, meaning). The defaults are the paper's (SPEC §4).
+SCHEDULE_PARAMETERS: dict[str, tuple[float | int, float, float, str]] = {
+    "schedule.payload_start": (0.0, 0.0, 100.0, "first payload, kg"),
+    "schedule.payload_step": (0.25, 1e-3, 100.0, "payload added after each payload's phases, kg"),
+    "schedule.max_payload": (20.0, 0.0, 100.0, "the schedule's cap, kg"),
+    "schedule.timing_trials": (50, 1, 1_000_000, "evaluations per timing phase (initial point included)"),
+    "schedule.pd_trials": (200, 1, 1_000_000, "evaluations per PD phase (initial point included)"),
+    "srs.alpha": (0.3, 0.0, 1.0, "SRS step toward the best / test point"),
+    "srs.beta": (0.0, 0.0, 1.0, "SRS probability of stepping toward the test point"),
+    "srs.timing.sigma": (0.10, 0.0, 1e3, "timing phase initial search size sigma, s"),
+    "srs.timing.sigma_min": (0.01, 0.0, 1e3, "timing phase minimum sigma, s"),
+    "srs.timing.gamma": (0.95, 0.0, 1.0, "timing phase sigma decay"),
+    "srs.pd.sigma": (0.05, 0.0, 1e3, "PD phase initial search size sigma (rad, gain)"),
+    "srs.pd.sigma_min": (0.01, 0.0, 1e3, "PD phase minimum sigma"),
+    "srs.pd.gamma": (0.99, 0.0, 1.0, "PD phase sigma decay"),
+}
 
 
 @dataclass(frozen=True)
@@ -49,48 +68,34 @@ class ShapingSchedule:
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> ShapingSchedule:
-        s = p.get("schedule", {})
-        r = p.get("srs", {})
-        if not isinstance(s, dict) or not isinstance(r, dict):
-            raise ConfigError("schedule / srs: expected maps")
+        """From a node's nested parameters (``schedule.*``, ``srs.*``, ``optimizer``); every value
+        missing takes its default from SCHEDULE_PARAMETERS, every value is range-checked."""
+        flat = flatten({k: p[k] for k in ("schedule", "srs") if k in p})
+        v: dict[str, Any] = {}
+        for name, (default, lo, hi, _) in SCHEDULE_PARAMETERS.items():
+            x = flat.get(name, default)
+            want_int = isinstance(default, int)
+            ok_type = isinstance(x, int) if want_int else isinstance(x, (int, float))
+            if isinstance(x, bool) or not ok_type or not math.isfinite(x) or not lo <= x <= hi:
+                raise ConfigError(f"{name}: {x!r} is outside the allowed range [{lo:g}, {hi:g}]"
+                                  + (" (an integer)" if want_int else ""))
+            v[name] = x if want_int else float(x)
+        unknown = sorted(set(flat) - set(SCHEDULE_PARAMETERS))
+        if unknown:
+            raise ConfigError(f"{unknown[0]}: not a schedule parameter "
+                              f"(known: {', '.join(SCHEDULE_PARAMETERS)})")
 
-        def num(d: dict[str, Any], key: str, where: str, lo: float, hi: float, default: float) -> float:
-            v = d.get(key, default)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not lo <= v <= hi:
-                raise ConfigError(f"{where}.{key}: {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
-            return float(v)
-
-        def count(key: str, default: int) -> int:
-            v = s.get(key, default)
-            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 1_000_000:
-                raise ConfigError(f"schedule.{key}: {v!r} is outside the allowed range [1, 1000000]")
-            return v
-
-        alpha = num(r, "alpha", "srs", 0.0, 1.0, 0.3)
-        beta = num(r, "beta", "srs", 0.0, 1.0, 0.0)
-
-        def phase(name: str, trials: int, sigma: float, gamma: float) -> PhaseSettings:
-            d = r.get(name, {})
-            if not isinstance(d, dict):
-                raise ConfigError(f"srs.{name}: expected a map")
-            where = f"srs.{name}"
-            return PhaseSettings(count(f"{name}_trials", trials), SRSSettings(
-                sigma=num(d, "sigma", where, 0.0, 1e3, sigma),
-                sigma_min=num(d, "sigma_min", where, 0.0, 1e3, 0.01),
-                gamma=num(d, "gamma", where, 0.0, 1.0, gamma), alpha=alpha, beta=beta))
+        def phase(name: str) -> PhaseSettings:
+            return PhaseSettings(v[f"schedule.{name}_trials"], SRSSettings(
+                sigma=v[f"srs.{name}.sigma"], sigma_min=v[f"srs.{name}.sigma_min"],
+                gamma=v[f"srs.{name}.gamma"], alpha=v["srs.alpha"], beta=v["srs.beta"]))
 
         opt = p.get("optimizer", "srs")
         if opt not in OPTIMIZERS:
             raise ConfigError(f"optimizer: expected one of {sorted(OPTIMIZERS)}, got {opt!r}")
-        return cls(
-            payload_start=num(s, "payload_start", "schedule", 0.0, 100.0, 0.0),
-            payload_step=num(s, "payload_step", "schedule", 1e-3, 100.0, 0.25),
-            max_payload=num(s, "max_payload", "schedule", 0.0, 100.0, 20.0),
-            timing=phase(TIMING, 50, 0.10, 0.95),
-            pd=phase(PD, 200, 0.05, 0.99),
-            optimizer=opt,
-        )
+        return cls(payload_start=v["schedule.payload_start"], payload_step=v["schedule.payload_step"],
+                   max_payload=v["schedule.max_payload"], timing=phase(TIMING), pd=phase(PD),
+                   optimizer=opt)
 
     @classmethod
     def load(cls, path: str = "learning.yaml", node: str = "learner") -> ShapingSchedule:

@@ -60,7 +60,7 @@ from ..model import World
 from ..motor_program import MotorProgram
 from ..noise import SensorNoise
 from ..records import RunFolder
-from ..shaping import ShapingRun, ShapingSchedule, TrialRequest
+from ..shaping import SCHEDULE_PARAMETERS, ShapingRun, ShapingSchedule, TrialRequest
 from ..task import TrialJudge, TrialResult, judge_stream
 from ..trial import imitation_program
 from . import common
@@ -97,23 +97,8 @@ class LostSamples(LearnerError):
 
 
 # --- parameters -----------------------------------------------------------------------------
-SCHEDULE_DOUBLES = {
-    "schedule.payload_start": (0.0, 0.0, 100.0, "first payload, kg"),
-    "schedule.payload_step": (0.25, 1e-3, 100.0, "payload added after each payload's phases, kg"),
-    "schedule.max_payload": (20.0, 0.0, 100.0, "the schedule's cap, kg"),
-    "srs.alpha": (0.3, 0.0, 1.0, "SRS step toward the best / test point"),
-    "srs.beta": (0.0, 0.0, 1.0, "SRS probability of stepping toward the test point"),
-    "srs.timing.sigma": (0.10, 0.0, 1e3, "timing phase initial search size sigma, s"),
-    "srs.timing.sigma_min": (0.01, 0.0, 1e3, "timing phase minimum sigma, s"),
-    "srs.timing.gamma": (0.95, 0.0, 1.0, "timing phase sigma decay"),
-    "srs.pd.sigma": (0.05, 0.0, 1e3, "PD phase initial search size sigma (rad, gain)"),
-    "srs.pd.sigma_min": (0.01, 0.0, 1e3, "PD phase minimum sigma"),
-    "srs.pd.gamma": (0.99, 0.0, 1.0, "PD phase sigma decay"),
-}
-SCHEDULE_INTS = {
-    "schedule.timing_trials": (50, 1, 1_000_000, "evaluations per timing phase"),
-    "schedule.pd_trials": (200, 1, 1_000_000, "evaluations per PD phase"),
-}
+SCHEDULE_DOUBLES = {k: v for k, v in SCHEDULE_PARAMETERS.items() if isinstance(v[0], float)}
+SCHEDULE_INTS = {k: v for k, v in SCHEDULE_PARAMETERS.items() if isinstance(v[0], int)}
 OTHER_DOUBLES = {
     "noise_q_std": (0.0, 0.0, 1.0, "sensor noise std on measured q, rad (sent to the driver)"),
     "noise_qd_std": (0.0, 0.0, 1.0, "sensor noise std on measured qd, rad/s (sent to the driver)"),
@@ -361,7 +346,7 @@ class Learner(Node):
         for name, (default, lo, hi, text) in {**SCHEDULE_DOUBLES, **OTHER_DOUBLES}.items():
             self.declare_parameter(name, float(default), common.float_descriptor(text, lo, hi))
         for name, (idefault, ilo, ihi, text) in {**SCHEDULE_INTS, **OTHER_INTS}.items():
-            self.declare_parameter(name, int(idefault), common.int_descriptor(text, ilo, ihi))
+            self.declare_parameter(name, int(idefault), common.int_descriptor(text, int(ilo), int(ihi)))
         for name, (sdefault, text) in OTHER_STRINGS.items():
             self.declare_parameter(name, sdefault, common.string_descriptor(text))
         self.declare_parameter("record", True, ParameterDescriptor(
