@@ -77,8 +77,8 @@ class ShapingSchedule:
             want_int = isinstance(default, int)
             ok_type = isinstance(x, int) if want_int else isinstance(x, (int, float))
             if isinstance(x, bool) or not ok_type or not math.isfinite(x) or not lo <= x <= hi:
-                raise ConfigError(f"{name}: {x!r} is outside the allowed range [{lo:g}, {hi:g}]"
-                                  + (" (an integer)" if want_int else ""))
+                rng = f"[{int(lo)}, {int(hi)}] (an integer)" if want_int else f"[{lo:g}, {hi:g}]"
+                raise ConfigError(f"{name}: {x!r} is outside the allowed range {rng}")
             v[name] = x if want_int else float(x)
         unknown = sorted(set(flat) - set(SCHEDULE_PARAMETERS))
         if unknown:
