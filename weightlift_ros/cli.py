@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .config import ConfigError
-from .model import World
+from .model import PAYLOAD_RANGE, World
 from .motor_program import MotorProgram, coupling
 from .noise import SensorNoise
 
@@ -27,7 +27,6 @@ EXTENSIONS = ("weightlift_ros.bagtools", "weightlift_ros.graph", "weightlift_ros
               "weightlift_ros.calibration")
 
 CAPACITY_STEP = 0.05
-PAYLOAD_RANGE = (0.0, 100.0)
 
 
 class InputError(ValueError):
@@ -252,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("trial", help="run one trial and judge it")
     add_world_args(p)
     p.add_argument("--policy", default="imitation", help="single-pd, imitation or a policy JSON file")
-    p.add_argument("--payload", type=payload_arg, default=0.0, help="kg at the tip, in [0, 100]")
+    p.add_argument("--payload", type=payload_arg, default=0.0,
+                   help=f"kg at the tip, in [{PAYLOAD_RANGE[0]:g}, {PAYLOAD_RANGE[1]:g}]")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_trial)
 

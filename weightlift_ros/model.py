@@ -20,6 +20,9 @@ FloatArray = NDArray[np.float64]
 
 INTEGRATORS = ("explicit", "semi_implicit")
 
+# The payloads anything accepts, kg: a point mass at the tip of link 3.
+PAYLOAD_RANGE = (0.0, 100.0)
+
 # Layout of ArmModel.packed() - the compiled formulas index it by these positions.
 P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_G, P_TAU_MAX, P_QLIM, P_LIM2, P_LIM3, P_LIM1 = range(12)
 

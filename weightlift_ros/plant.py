@@ -11,7 +11,7 @@ import numpy as np
 from .dynamics import step_inplace
 from .geometry import step_event
 from .jit import leaf
-from .model import EVENT_NONE, FloatArray, World, event_name
+from .model import EVENT_NONE, PAYLOAD_RANGE, FloatArray, World, event_name
 from .noise import NoiseStream, SensorNoise
 
 
@@ -24,8 +24,9 @@ def saturate(tau: FloatArray, limit: float, out: FloatArray) -> None:
 
 class Plant:
     def __init__(self, world: World, payload: float, noise: SensorNoise | None = None) -> None:
-        if not (np.isfinite(payload) and 0.0 <= payload <= 100.0):
-            raise ValueError(f"payload_mass: {payload} is outside the allowed range [0, 100] kg")
+        lo, hi = PAYLOAD_RANGE
+        if not (np.isfinite(payload) and lo <= payload <= hi):
+            raise ValueError(f"payload_mass: {payload} is outside the allowed range [{lo:g}, {hi:g}] kg")
         self.world = world
         self.payload = float(payload)
         self.noise = noise if noise is not None and noise.enabled else None

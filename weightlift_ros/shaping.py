@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .config import ConfigError, flatten, load_parameters
-from .model import FloatArray
+from .model import PAYLOAD_RANGE, FloatArray
 from .motor_program import MotorProgram, coupling
 from .srs import Optimizer, SimpleRandomSearch, SRSSettings
 from .task import TrialResult
@@ -29,9 +29,9 @@ PD = "pd"
 # The schedule's parameters, as the learner node declares them and as config/learning.yaml sets
 # them: dotted name -> (default, lowest, highest, meaning). The defaults are the paper's (SPEC §4).
 SCHEDULE_PARAMETERS: dict[str, tuple[float | int, float, float, str]] = {
-    "schedule.payload_start": (0.0, 0.0, 100.0, "first payload, kg"),
+    "schedule.payload_start": (0.0, *PAYLOAD_RANGE, "first payload, kg"),
     "schedule.payload_step": (0.25, 1e-3, 100.0, "payload added after each payload's phases, kg"),
-    "schedule.max_payload": (20.0, 0.0, 100.0, "the schedule's cap, kg"),
+    "schedule.max_payload": (20.0, *PAYLOAD_RANGE, "the schedule's cap, kg"),
     "schedule.timing_trials": (50, 1, 1_000_000, "evaluations per timing phase (initial point included)"),
     "schedule.pd_trials": (200, 1, 1_000_000, "evaluations per PD phase (initial point included)"),
     "srs.alpha": (0.3, 0.0, 1.0, "SRS step toward the best / test point"),

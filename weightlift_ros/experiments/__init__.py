@@ -11,6 +11,7 @@ import math
 from typing import Any
 
 from ..cli import int_arg
+from ..model import PAYLOAD_RANGE
 
 NAMES = {
     "fig2": "configuration-space trajectories: single PD, imitation, learned 4.5 kg, reversal",
@@ -67,7 +68,7 @@ def register(subparsers: Any) -> None:
         e.add_argument("--seed", type=int_arg("--seed", 0, 2**40), default=1,
                        help="run r of a condition has seed SEED + r")
         e.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
-        e.add_argument("--max-payload", type=_float("--max-payload", 0.0, 100.0), default=None,
+        e.add_argument("--max-payload", type=_float("--max-payload", *PAYLOAD_RANGE), default=None,
                        help="cap the schedule (kg; default: the schedule's)")
         e.add_argument("--no-progress", action="store_true", help="no progress bars")
         e.add_argument("--json", action="store_true", help="print the manifest as JSON")

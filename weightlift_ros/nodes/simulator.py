@@ -40,7 +40,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..config import ConfigError
 from ..geometry import joint_points
-from ..model import World
+from ..model import PAYLOAD_RANGE, World
 from ..noise import SensorNoise
 from ..plant import Plant
 from . import common
@@ -57,7 +57,7 @@ MARKER_FRAME = "world"
 
 # name: (default, lo, hi, description); doubles and ints get rclpy range descriptors.
 FLOAT_PARAMS: dict[str, tuple[float, float, float, str]] = {
-    "payload_mass": (0.0, 0.0, 100.0, "kg, point mass at the tip; takes effect at the next ~/reset"),
+    "payload_mass": (0.0, *PAYLOAD_RANGE, "kg, point mass at the tip; takes effect at the next ~/reset"),
     "noise_q_std": (0.0, 0.0, 1.0, "rad, sensor noise on the measured angles; next ~/reset"),
     "noise_qd_std": (0.0, 0.0, 1.0, "rad/s, sensor noise on the measured velocities; next ~/reset"),
     "watchdog_timeout": (0.1, 0.001, 10.0,
