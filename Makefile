@@ -12,7 +12,7 @@ export ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 90) + 10 )))
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt requirements-dev.txt setup.py
+$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -r requirements-dev.txt

@@ -131,10 +131,12 @@ def cmd_bags(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any) -> None:
+    from .cli import float_arg
+
     p = sub.add_parser("evaluate", help="judge a trial bag; compare with the live run's record")
     p.add_argument("bag", metavar="BAG", help="a trial bag folder (run_NNN/bags/trial_NNNNN)")
     p.add_argument("--arm", default="arm.yaml", help="arm/task parameter file (default: config/arm.yaml)")
-    p.add_argument("--tolerance", type=float, default=TOLERANCE,
+    p.add_argument("--tolerance", type=float_arg("--tolerance", 0.0, 1e6), default=TOLERANCE,
                    help=f"cost agreement tolerance, Nm*s (default {TOLERANCE:g})")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_evaluate)

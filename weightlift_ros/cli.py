@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .config import ConfigError
-from .model import PAYLOAD_RANGE, World
+from .model import PAYLOAD_RANGE, SEED_RANGE, World
 from .motor_program import MotorProgram, coupling
 from .noise import SensorNoise
 
@@ -69,6 +69,19 @@ def int_arg(name: str, lo: int, hi: int) -> Callable[[str], int]:
     return parse
 
 
+def float_arg(name: str, lo: float, hi: float) -> Callable[[str], float]:
+    """An argparse type for a finite number in [lo, hi]; errors name the option ``name``."""
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {s!r}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"{name}: {s} is outside the allowed range [{lo:g}, {hi:g}]")
+        return v
+    return parse
+
+
 def noise_arg(s: str) -> tuple[float, float]:
     parts = s.split(",")
     try:
@@ -89,7 +102,7 @@ def add_world_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-obstacles", action="store_true", help="drop every obstacle rectangle")
     p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",
                    help="sensor noise std on measured q (rad) and qd (rad/s)")
-    p.add_argument("--noise-seed", type=int_arg("--noise-seed", 0, 2**62), default=0)
+    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=0)
 
 
 def world_from(args: argparse.Namespace) -> World:
@@ -271,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("learn", help="shaping runs in-process")
     add_world_args(p)
     p.add_argument("--runs", type=int_arg("--runs", 1, 10000), default=1)
-    p.add_argument("--seed", type=int_arg("--seed", 0, 2**62), default=1)
+    p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=1)
     p.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
     p.add_argument("--max-payload", type=payload_type("--max-payload"), default=None,
                    help="cap the schedule (kg)")

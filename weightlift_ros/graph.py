@@ -283,7 +283,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any) -> None:
-    from .cli import int_arg, noise_arg
+    from .cli import float_arg, int_arg, noise_arg
+    from .model import SEED_RANGE
 
     p = sub.add_parser("graph", help="run the simulator, controller and learner nodes as a graph")
     p.add_argument("--config", default=None,
@@ -295,15 +296,17 @@ def register(sub: Any) -> None:
                    help="simulator mode (overrides the config's; picks graph_<mode>.yaml without --config)")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
     p.add_argument("--run", type=int_arg("--run", 0, 999), default=0)
-    p.add_argument("--seed", type=int_arg("--seed", 0, 2**62), default=None)
+    p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None)
     p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]")
-    p.add_argument("--noise-seed", type=int_arg("--noise-seed", 0, 2**62), default=None)
+    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=None)
     p.add_argument("--no-record", action="store_true", help="write no bags")
     p.add_argument("--arm", default="arm.yaml", help="arm/task file for the bag checks")
     p.add_argument("--check", type=int_arg("--check", 0, 1000), default=3,
                    help="bags to check with `weightlift evaluate` afterwards (default 3)")
-    p.add_argument("--progress", type=float, default=10.0, help="s between progress lines")
-    p.add_argument("--timeout", type=float, default=0.0, help="stop after this many s (0: never)")
+    p.add_argument("--progress", type=float_arg("--progress", 0.1, 3600.0), default=10.0,
+                   help="s between progress lines")
+    p.add_argument("--timeout", type=float_arg("--timeout", 0.0, 1e6), default=0.0,
+                   help="stop after this many s (0: never)")
     p.add_argument("--quiet", action="store_true", help="do not show the nodes' output")
     p.add_argument("--json", action="store_true", help="print the result as JSON at the end")
     p.set_defaults(func=cmd_graph)

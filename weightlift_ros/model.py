@@ -22,6 +22,8 @@ INTEGRATORS = ("explicit", "semi_implicit")
 
 # The payloads anything accepts, kg: a point mass at the tip of link 3.
 PAYLOAD_RANGE = (0.0, 100.0)
+# The seeds a user may give; runs and trials add their index to them, which stays below 2**63.
+SEED_RANGE = (0, 2**62)
 
 # Layout of ArmModel.packed() - the compiled formulas index it by these positions.
 P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_G, P_TAU_MAX, P_QLIM, P_LIM2, P_LIM3, P_LIM1 = range(12)

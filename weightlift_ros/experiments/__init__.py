@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 from ..cli import int_arg
-from ..model import PAYLOAD_RANGE
+from ..model import PAYLOAD_RANGE, SEED_RANGE
 
 NAMES = {
     "fig2": "configuration-space trajectories: single PD, imitation, learned 4.5 kg, reversal",
@@ -65,7 +65,7 @@ def register(subparsers: Any) -> None:
         e.add_argument("--out", default=f"results/{name}", help="output folder")
         e.add_argument("--workers", type=int_arg("--workers", 1, 64), default=default_workers(),
                        help="processes running runs in parallel (results do not depend on it)")
-        e.add_argument("--seed", type=int_arg("--seed", 0, 2**40), default=1,
+        e.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=1,
                        help="run r of a condition has seed SEED + r")
         e.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
         e.add_argument("--max-payload", type=_float("--max-payload", *PAYLOAD_RANGE), default=None,

@@ -56,7 +56,7 @@ from std_srvs.srv import Trigger
 from .. import bag as bagmod
 from ..config import ConfigError
 from ..learn import run_config
-from ..model import World
+from ..model import SEED_RANGE, World
 from ..motor_program import MotorProgram
 from ..noise import SensorNoise
 from ..records import RunFolder
@@ -108,9 +108,9 @@ OTHER_DOUBLES = {
     "settle_time": (0.02, 0.0, 5.0, "s of quiet (lockstep) or s (realtime) to record after stop"),
 }
 OTHER_INTS = {
-    "seed": (1, 0, 2**62, "seed of the search"),
+    "seed": (1, *SEED_RANGE, "seed of the search"),
     "run": (0, 0, 999, "run index: output_dir/run_NNN"),
-    "noise_seed": (0, 0, 2**62, "trial k's driver noise seed is noise_seed + k"),
+    "noise_seed": (0, *SEED_RANGE, "trial k's driver noise seed is noise_seed + k"),
     "trial_retries": (2, 0, 100, "retries of a trial that timed out or lost its services"),
     "max_trials": (0, 0, 10**9, "stop after this many trials in this process (0: no limit)"),
 }

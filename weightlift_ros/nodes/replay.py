@@ -39,6 +39,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from .. import bag as bagmod
+from ..cli import float_arg
 from . import common
 
 DRIVER = "/arm_simulator"
@@ -228,15 +229,17 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
     ap.add_argument("--no-clock", action="store_true", help="do not publish /clock")
     ap.add_argument("--topics", nargs="+", default=None, help="only these topics")
-    ap.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
+    ap.add_argument("--wait-for-subscribers", type=float_arg("--wait-for-subscribers", 0.0, 3600.0),
+                    default=0.0, metavar="S",
                     help="wait up to S s for a subscriber before playing")
     ap.add_argument("--verify", action="store_true",
                     help="re-drive a lockstep simulator with the recorded commands")
     ap.add_argument("--no-spawn", action="store_true",
                     help="with --verify: use a running simulator instead of starting one")
-    ap.add_argument("--tolerance", type=float, default=1e-9,
+    ap.add_argument("--tolerance", type=float_arg("--tolerance", 0.0, 1e6), default=1e-9,
                     help="with --verify: exit 1 if the deviation exceeds this")
-    ap.add_argument("--timeout", type=float, default=30.0, help="s to wait for services/samples")
+    ap.add_argument("--timeout", type=float_arg("--timeout", 0.1, 3600.0), default=30.0,
+                    help="s to wait for services/samples")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if not (args.rate > 0 and np.isfinite(args.rate)):
