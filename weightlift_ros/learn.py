@@ -73,7 +73,7 @@ def learn_run(world: World, schedule: ShapingSchedule, seed: int, run: int = 0,
     """One shaping run; with ``out``, every finished trial is on disk and a rerun resumes."""
     program = program or imitation_program(world)
     evaluate = evaluator or kernel_evaluator(world, noise)
-    shaping = ShapingRun(schedule, program, seed, run, world.task.failure_cost)
+    shaping = ShapingRun(schedule, program, seed, run)
     folder = None
     if out is not None:
         folder = RunFolder(out, run)

@@ -142,13 +142,12 @@ def trial_record(req: TrialRequest, result: TrialResult, y_best: float) -> dict[
 
 
 class ShapingRun:
-    def __init__(self, schedule: ShapingSchedule, program: MotorProgram, seed: int, run: int = 0,
-                 failure_cost: float = 500.0) -> None:
+    def __init__(self, schedule: ShapingSchedule, program: MotorProgram, seed: int,
+                 run: int = 0) -> None:
         self.schedule = schedule
         self.run = run
         self.rng = np.random.default_rng(seed)
         self.best_program = program
-        self.failure_cost = failure_cost
         self.payload = schedule.payload_start
         self.trial = 0
         self.phase = TIMING

@@ -559,8 +559,7 @@ class Learner(Node):
         config["evaluator"] = "ros_graph"
         self.folder.create(config)
         done = self.folder.records()
-        shaping = ShapingRun(self.schedule, program, self.p("seed"), self.p("run"),
-                             self.world.task.failure_cost)
+        shaping = ShapingRun(self.schedule, program, self.p("seed"), self.p("run"))
         shaping.replay(done)
         self.folder.truncate_to(done)
         bagmod.remove_partials(self.folder.path / "bags")
