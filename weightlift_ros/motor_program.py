@@ -77,9 +77,9 @@ class MotorProgram:
     gains: FloatArray          # (n, 3, 3) W_i
     switch_times: FloatArray   # (n,) t*_i, s since the trial start
     final_target: FloatArray   # (3,) the fixed final controller's target (the task's goal)
-    kp: float = 1000.0
-    kv: float = 250.0
-    torque_limit: float = 50.0
+    kp: float                  # the nominal gains and the limit: from config/arm.yaml via World
+    kv: float
+    torque_limit: float
 
     def __post_init__(self) -> None:
         for name in ("targets", "gains", "switch_times", "final_target"):
@@ -209,8 +209,10 @@ class MotorProgram:
                 raise ValueError(f"{key}: every value must be finite")
             return a
 
-        def num(key: str, default: float) -> float:
-            v = d.get(key, default)
+        def num(key: str) -> float:
+            if key not in d:
+                raise ValueError(f"{key}: missing")
+            v = d[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"{key}: expected a finite number, got {v!r}")
             return float(v)
@@ -231,8 +233,8 @@ class MotorProgram:
             raise ValueError(f"switch_times: expected {n} values, got {st.size}")
         final = arr("final_target") if "final_target" in d else goal.copy()
         return cls(targets=np.vstack([vias, goal[None, :]]), gains=gains.reshape(n, 3, 3),
-                   switch_times=st, final_target=final, kp=num("kp", 1000.0),
-                   kv=num("kv", 250.0), torque_limit=num("torque_limit", 50.0))
+                   switch_times=st, final_target=final, kp=num("kp"),
+                   kv=num("kv"), torque_limit=num("torque_limit"))
 
     @classmethod
     def load(cls, path: str | Path) -> MotorProgram:
