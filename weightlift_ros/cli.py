@@ -20,7 +20,7 @@ from typing import Any, NoReturn
 from .config import ConfigError
 from .model import PAYLOAD_RANGE, SEED_RANGE, World
 from .motor_program import MotorProgram, coupling
-from .noise import SensorNoise
+from .noise import NOISE_STD_RANGE, SensorNoise
 
 # Modules that add their own sub-commands: each has ``register(subparsers)``.
 EXTENSIONS = ("weightlift_ros.bagtools", "weightlift_ros.graph", "weightlift_ros.experiments",
@@ -90,9 +90,10 @@ def noise_arg(s: str) -> tuple[float, float]:
         raise argparse.ArgumentTypeError(f"--noise: expected Q_STD[,QD_STD], got {s!r}") from None
     if len(vals) == 1:
         vals = [vals[0], vals[0]]
-    if len(vals) != 2 or not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in vals):
-        raise argparse.ArgumentTypeError(
-            f"--noise: {s} is outside the allowed range: Q_STD[,QD_STD], each in [0, 1] (rad, rad/s)")
+    lo, hi = NOISE_STD_RANGE
+    if len(vals) != 2 or not all(math.isfinite(v) and lo <= v <= hi for v in vals):
+        raise argparse.ArgumentTypeError(f"--noise: {s} is outside the allowed range: Q_STD[,QD_STD], "
+                                         f"each in [{lo:g}, {hi:g}] (rad, rad/s)")
     return vals[0], vals[1]
 
 

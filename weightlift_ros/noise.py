@@ -9,6 +9,8 @@ import numpy as np
 from .model import FloatArray
 
 _BLOCK = 1024
+# The standard deviations anything accepts (rad for q, rad/s for qd).
+NOISE_STD_RANGE = (0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -23,8 +25,9 @@ class SensorNoise:
 
     def validate(self) -> SensorNoise:
         for name, v in (("noise.q_std", self.q_std), ("noise.qd_std", self.qd_std)):
-            if not (np.isfinite(v) and 0.0 <= v <= 1.0):
-                raise ValueError(f"{name}: {v} is outside the allowed range [0, 1]")
+            lo, hi = NOISE_STD_RANGE
+            if not (np.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name}: {v} is outside the allowed range [{lo:g}, {hi:g}]")
         if not (0 <= self.seed < 2**63):
             raise ValueError(f"noise.seed: {self.seed} is outside the allowed range [0, 2^63)")
         return self

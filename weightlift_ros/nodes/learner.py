@@ -58,7 +58,7 @@ from ..config import ConfigError
 from ..learn import run_config
 from ..model import SEED_RANGE, World
 from ..motor_program import MotorProgram
-from ..noise import SensorNoise
+from ..noise import NOISE_STD_RANGE, SensorNoise
 from ..records import RunFolder
 from ..shaping import SCHEDULE_PARAMETERS, ShapingRun, ShapingSchedule, TrialRequest
 from ..task import TrialJudge, TrialResult, judge_stream
@@ -100,8 +100,8 @@ class LostSamples(LearnerError):
 SCHEDULE_DOUBLES = {k: v for k, v in SCHEDULE_PARAMETERS.items() if isinstance(v[0], float)}
 SCHEDULE_INTS = {k: v for k, v in SCHEDULE_PARAMETERS.items() if isinstance(v[0], int)}
 OTHER_DOUBLES = {
-    "noise_q_std": (0.0, 0.0, 1.0, "sensor noise std on measured q, rad (sent to the driver)"),
-    "noise_qd_std": (0.0, 0.0, 1.0, "sensor noise std on measured qd, rad/s (sent to the driver)"),
+    "noise_q_std": (0.0, *NOISE_STD_RANGE, "sensor noise std on measured q, rad (sent to the driver)"),
+    "noise_qd_std": (0.0, *NOISE_STD_RANGE, "sensor noise std on measured qd, rad/s (sent to the driver)"),
     "service_timeout": (10.0, 0.1, 600.0, "s to wait for one service answer"),
     "startup_timeout": (60.0, 0.1, 3600.0, "s to wait for the driver and controller services"),
     "trial_timeout": (60.0, 0.1, 3600.0, "wall-clock s a trial may take before it is retried"),

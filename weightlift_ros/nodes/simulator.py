@@ -41,7 +41,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..config import ConfigError
 from ..geometry import joint_points
 from ..model import PAYLOAD_RANGE, World
-from ..noise import SensorNoise
+from ..noise import NOISE_STD_RANGE, SensorNoise
 from ..plant import Plant
 from . import common
 
@@ -58,8 +58,8 @@ MARKER_FRAME = "world"
 # name: (default, lo, hi, description); doubles and ints get rclpy range descriptors.
 FLOAT_PARAMS: dict[str, tuple[float, float, float, str]] = {
     "payload_mass": (0.0, *PAYLOAD_RANGE, "kg, point mass at the tip; takes effect at the next ~/reset"),
-    "noise_q_std": (0.0, 0.0, 1.0, "rad, sensor noise on the measured angles; next ~/reset"),
-    "noise_qd_std": (0.0, 0.0, 1.0, "rad/s, sensor noise on the measured velocities; next ~/reset"),
+    "noise_q_std": (0.0, *NOISE_STD_RANGE, "rad, sensor noise on the measured angles; next ~/reset"),
+    "noise_qd_std": (0.0, *NOISE_STD_RANGE, "rad/s, sensor noise on the measured velocities; next ~/reset"),
     "watchdog_timeout": (0.1, 0.001, 10.0,
                          "s, realtime: a command older than this is replaced by zero torque"),
     "marker_period": (0.1, 0.01, 10.0, "s between /arm/markers messages (wall clock)"),
