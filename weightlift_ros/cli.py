@@ -14,6 +14,7 @@ import re
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -21,6 +22,7 @@ from .config import ConfigError
 from .model import PAYLOAD_RANGE, SEED_RANGE, World
 from .motor_program import MotorProgram, coupling
 from .noise import NOISE_STD_RANGE, SensorNoise
+from .shaping import ShapingSchedule
 
 # Modules that add their own sub-commands: each has ``register(subparsers)``.
 EXTENSIONS = ("weightlift_ros.bagtools", "weightlift_ros.graph", "weightlift_ros.experiments",
@@ -195,19 +197,22 @@ def cmd_capacity(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_learn(args: argparse.Namespace) -> int:
-    from .learn import Progress, learn_run
-    from .shaping import ShapingSchedule
-
-    world = world_from(args)
+def schedule_from(args: argparse.Namespace) -> ShapingSchedule:
+    """``--schedule FILE`` with ``--max-payload`` as an optional cap over it."""
     try:
         schedule = ShapingSchedule.load(args.schedule)
     except ConfigError as e:
         fail(str(e))
     if args.max_payload is not None:
-        from dataclasses import replace
-
         schedule = replace(schedule, max_payload=args.max_payload)
+    return schedule
+
+
+def cmd_learn(args: argparse.Namespace) -> int:
+    from .learn import Progress, learn_run
+
+    world = world_from(args)
+    schedule = schedule_from(args)
     noise = noise_from(args)
     from .parallel import run_many, run_noise, specs
     from .trial import imitation_program

@@ -10,7 +10,7 @@ import json
 import math
 from typing import Any
 
-from ..cli import int_arg
+from ..cli import float_arg, int_arg
 from ..model import PAYLOAD_RANGE, SEED_RANGE
 
 NAMES = {
@@ -21,18 +21,6 @@ NAMES = {
     "reversal": "how often runs find the reversal solution (sensor noise, large sigma)",
     "optimizers": "SRS against CMA-ES, sep-CMA-ES and the (1+1)-ES on the paper's schedule",
 }
-
-
-def _float(name: str, lo: float, hi: float) -> Any:
-    def parse(s: str) -> float:
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {s!r}") from None
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise argparse.ArgumentTypeError(f"{name}: {v} is outside the allowed range [{lo:g}, {hi:g}]")
-        return v
-    return parse
 
 
 def _floats(name: str, n: int | None, lo: float, hi: float) -> Any:
@@ -68,12 +56,12 @@ def register(subparsers: Any) -> None:
         e.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=1,
                        help="run r of a condition has seed SEED + r")
         e.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
-        e.add_argument("--max-payload", type=_float("--max-payload", *PAYLOAD_RANGE), default=None,
+        e.add_argument("--max-payload", type=float_arg("--max-payload", *PAYLOAD_RANGE), default=None,
                        help="cap the schedule (kg; default: the schedule's)")
         e.add_argument("--no-progress", action="store_true", help="no progress bars")
         e.add_argument("--json", action="store_true", help="print the manifest as JSON")
         mod = importlib.import_module(f"{__name__}.{_module(name)}")
-        mod.add_args(e, {"int": int_arg, "float": _float, "floats": _floats})
+        mod.add_args(e, {"int": int_arg, "float": float_arg, "floats": _floats})
         e.set_defaults(func=_run, experiment_module=_module(name))
 
 
@@ -82,18 +70,9 @@ def _module(name: str) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from dataclasses import replace
+    from ..cli import schedule_from, world_from
 
-    from ..cli import fail, world_from
-    from ..config import ConfigError
-    from ..shaping import ShapingSchedule
-
-    try:
-        schedule = ShapingSchedule.load(args.schedule)
-    except ConfigError as e:
-        fail(str(e))
-    if args.max_payload is not None:
-        schedule = replace(schedule, max_payload=args.max_payload)
+    schedule = schedule_from(args)
     world = world_from(args)
     mod = importlib.import_module(f"{__name__}.{args.experiment_module}")
     manifest: dict[str, Any] = mod.run(args, world, schedule)
