@@ -251,7 +251,11 @@ def test_a_joint_limit_latches_a_protective_stop_until_reset(realtime: GraphClie
     assert np.any(before == 50.0) and np.all((before == 50.0) | (before == 0.0))
     status = status_with(c, lambda s: s["protective_stop"] == "joint_limit")
     assert status["_level"] == "2" and status["_message"] == "protective stop: joint_limit"
+    # After the reset a command is applied again. A gentle one: the full push would reach the limit
+    # a second time while this process waits up to a second for the next 1 Hz status under load.
     c.reset()
     c.clear()
+    push = [0.0, 0.5, 0.0]
     pushed_until(lambda: np.array_equal(newest(c)[3], push), 2)
     assert status_with(c, lambda s: True)["protective_stop"] == ""
+    assert c.events() == []
