@@ -3,6 +3,7 @@ re-drives a real lockstep simulator process with the recorded commands."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import pytest
 
 from test.test_bag import CUSTOM, WORLD, synthetic_messages
 from weightlift_ros import bag
+from weightlift_ros.geometry import joint_points
 from weightlift_ros.trial import imitation_program
 
 pytestmark = pytest.mark.ros
@@ -41,6 +43,7 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import MarkerArray
 
     from weightlift_ros.nodes import common
 
@@ -48,6 +51,7 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
     rclpy.init()
     got: list[int] = []
     clock: list[int] = []
+    markers: list[Any] = []
     t_first: list[float] = []
     try:
         node = rclpy.create_node("replay_probe")
@@ -62,6 +66,9 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
         deep = QoSProfile(depth=20000, reliability=common.JOINT_STATES_QOS.reliability)
         node.create_subscription(JointState, bag.JOINT_STATES, on_state, deep)
         node.create_subscription(Clock, "/clock", on_clock, common.CLOCK_QOS)
+        # Deeper than the publisher's history of one: every marker array that arrives is kept.
+        node.create_subscription(MarkerArray, common.MARKERS, markers.append,
+                                 QoSProfile(depth=1000, reliability=common.MARKERS_QOS.reliability))
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         spin = threading.Thread(target=ex.spin, daemon=True)
@@ -88,6 +95,26 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
     recorded = (n - 1) * WORLD.arm.dt
     assert t_first and recorded / rate * 0.8 < t_end - t_first[0] < recorded / rate + 5.0
     assert t_end - t0 >= recorded / rate
+    # /arm/markers drawn from the recorded samples: every 0.1 s of sample time and the last one,
+    # the arm where the trial put it, the payload the bag records, the arena of the simulator.
+    span = got[-1] - got[0]
+    assert counts[common.MARKERS] == span // 100_000_000 + 1 + (span % 100_000_000 > 0)
+    # The publisher keeps one (a late subscriber gets the newest pose), so a quickly superseded
+    # array may be skipped under load; the final pose always arrives.
+    assert counts[common.MARKERS] - 2 <= len(markers) <= counts[common.MARKERS]
+    stamps = [bag.stamp_ns(m.markers[0].header.stamp) for m in markers]
+    assert stamps[0] == got[0] and stamps[-1] == got[-1]
+    assert all(b - a >= 100_000_000 for a, b in itertools.pairwise(stamps[:-1]))
+    for m, stamp in zip(markers, stamps, strict=True):
+        k = (stamp - got[0]) // WORLD.arm.dt_ns
+        x1, y1, x2, y2, x3, y3 = joint_points(WORLD.arm.packed(), tr.q[k])
+        arm = next(a for a in m.markers if a.ns == "arm")
+        assert [c for p in arm.points for c in (p.x, p.y)] == pytest.approx([0, 0, x1, y1, x2, y2, x3, y3],
+                                                                             abs=1e-12)
+        payload = next(a for a in m.markers if a.ns == "payload")
+        assert (payload.pose.position.x, payload.pose.position.y) == pytest.approx((x3, y3), abs=1e-12)
+        assert payload.scale.x == pytest.approx(0.06 + 0.04 * 0.5 ** 0.5)
+        assert {a.text for a in m.markers if a.ns == "arena"} == set(WORLD.arena.names)
 
 
 def test_verify_reproduces_a_lockstep_bag(lockstep_bag: tuple[Path, Any], ros_env: dict[str, str]) -> None:
@@ -122,3 +149,7 @@ def test_verify_refuses_a_realtime_bag(lockstep_bag: tuple[Path, Any], ros_env: 
     assert "lockstep" in r.stderr
     r = _run(ros_env, str(tmp_path / "nothing"))
     assert r.returncode == 2 and "BAG" in r.stderr
+    r = _run(ros_env, str(rt), "--arm-file", "no_such_arm.yaml")
+    assert r.returncode == 2 and "--arm-file" in r.stderr and "no_such_arm.yaml" in r.stderr
+    r = _run(ros_env, str(rt), "--marker-period", "0")
+    assert r.returncode == 2 and "--marker-period" in r.stderr

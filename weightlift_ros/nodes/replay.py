@@ -1,6 +1,9 @@
 """``replay BAG``: publish a trial bag's topics with their recorded timing, and ``/clock`` from the
 recorded times (for Foxglove / RViz, like ``ros2 bag play --clock``). The messages go out as the
-recorded CDR bytes, each topic with the QoS the bag records for it.
+recorded CDR bytes, each topic with the QoS the bag records for it. Markers are not recorded, so
+``/arm/markers`` is drawn from the recorded ``/joint_states`` (every ``--marker-period`` of sample
+time, with the trial's payload) by the simulator's own marker code, and RViz or Foxglove can show
+the arm moving from the bag alone.
 
 ``replay BAG --verify`` re-drives the simulator in lockstep with the recorded commands and reports
 the largest deviation of the re-simulated samples from the recorded ones (0 for a lockstep bag: the
@@ -37,10 +40,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from .. import bag as bagmod
 from ..cli import float_arg
+from ..config import ConfigError
+from ..model import World
 from . import common
+from .markers import ArmMarkers
 
 DRIVER = "/arm_simulator"
 
@@ -74,21 +81,62 @@ def qos_of(bag: bagmod.Bag, topic: str) -> QoSProfile:
 
 
 # --- playing ------------------------------------------------------------------------------------
+class MarkerTrack:
+    """``/arm/markers`` drawn from the bag's ``/joint_states`` (markers are not recorded): the arm
+    at the recorded q every ``period_ns`` of sample time and at the last sample, with the trial's
+    payload, from the same geometry the simulator draws."""
+
+    def __init__(self, node: Node, world: World, payload: float, period_ns: int) -> None:
+        self.pub = node.create_publisher(MarkerArray, common.MARKERS, common.MARKERS_QOS)
+        self.markers = ArmMarkers(world)
+        self.payload = payload
+        self.period_ns = period_ns
+        self.reader = common.JointStateReader()
+        self.last_ns: int | None = None
+        self.pending: bytes | None = None
+        self.count = 0
+
+    def sample(self, data: bytes) -> None:
+        stamp = self.reader.read(data)
+        if self.last_ns is None or stamp - self.last_ns >= self.period_ns:
+            self._publish(stamp)
+            self.pending = None
+        else:
+            self.pending = data
+
+    def finish(self) -> None:
+        """The final pose, so that a late subscriber (transient local) sees where the trial ended."""
+        if self.pending is not None:
+            self._publish(self.reader.read(self.pending))
+            self.pending = None
+
+    def _publish(self, stamp: int) -> None:
+        self.pub.publish(self.markers.message(self.reader.q, self.payload, stamp))
+        self.last_ns = stamp
+        self.count += 1
+
+
 def play(node: Node, bag: bagmod.Bag, rate: float, clock: bool, topics: Sequence[str] | None,
-         stop: threading.Event, wait_for_subscribers: float = 0.0) -> dict[str, int]:
-    """Publish every message at its recorded time, scaled by ``rate``; returns counts per topic."""
+         stop: threading.Event, wait_for_subscribers: float = 0.0,
+         markers: MarkerTrack | None = None) -> dict[str, int]:
+    """Publish every message at its recorded time, scaled by ``rate``; returns counts per topic
+    (``/arm/markers`` included when ``markers`` draws them)."""
     types = bag.topics
     wanted = [t for t in types if topics is None or t in topics]
     pubs = {t: node.create_publisher(msg_class(types[t]), t, qos_of(bag, t)) for t in wanted}
     clock_pub = node.create_publisher(Clock, "/clock", common.CLOCK_QOS) if clock else None
-    msgs = sorted(bag.messages(wanted), key=lambda m: m.log_time_ns)
+    if markers is not None and bagmod.JOINT_STATES not in types:
+        markers = None
+    read = [*wanted, bagmod.JOINT_STATES] if markers and bagmod.JOINT_STATES not in wanted else wanted
+    msgs = sorted(bag.messages(read), key=lambda m: m.log_time_ns)
     counts = dict.fromkeys(wanted, 0)
     if not msgs:
         return counts
     # Let subscribers match before the first message (volatile topics are not re-sent).
     deadline = time.monotonic() + wait_for_subscribers
+    listened = [*pubs.values(), *([markers.pub] if markers else [])]
     while (time.monotonic() < deadline and not stop.is_set()
-           and not any(p.get_subscription_count() for p in pubs.values())):
+           and not any(p.get_subscription_count() for p in listened)):
         time.sleep(0.05)
     time.sleep(0.5)
     first = msgs[0].log_time_ns
@@ -106,8 +154,14 @@ def play(node: Node, bag: bagmod.Bag, rate: float, clock: bool, topics: Sequence
             c.clock.sec, c.clock.nanosec = divmod(m.log_time_ns, 1_000_000_000)
             clock_pub.publish(c)
             last_clock = m.log_time_ns
-        pubs[m.topic].publish(m.data)
-        counts[m.topic] += 1
+        if m.topic in pubs:
+            pubs[m.topic].publish(m.data)
+            counts[m.topic] += 1
+        if markers is not None and m.topic == bagmod.JOINT_STATES:
+            markers.sample(m.data)
+    if markers is not None:
+        markers.finish()
+        counts[common.MARKERS] = markers.count
     return counts
 
 
@@ -172,7 +226,7 @@ class Verifier:
         for c in (self.set_cli, self.reset_cli):
             if not c.wait_for_service(timeout_sec=self.timeout):
                 raise ReplayError(f"service {c.srv_name} not available (is a simulator running?)")
-        params = [Parameter("payload_mass", Parameter.Type.DOUBLE, float(cd.get("payload", 0.0))),
+        params = [Parameter("payload_mass", Parameter.Type.DOUBLE, bag_payload(bag)),
                   Parameter("noise_q_std", Parameter.Type.DOUBLE, float(cd.get("noise_q_std", 0.0))),
                   Parameter("noise_qd_std", Parameter.Type.DOUBLE, float(cd.get("noise_qd_std", 0.0))),
                   Parameter("noise_seed", Parameter.Type.INTEGER, int(cd.get("noise_seed", 0)))]
@@ -204,6 +258,11 @@ class Verifier:
                 "max_deviation_effort": dev["effort"]}
 
 
+def bag_payload(bag: bagmod.Bag) -> float:
+    """The trial's payload in kg as the learner recorded it (0 if the bag does not say)."""
+    return float(json.loads(bag.custom_data.get("weightlift_ros.payload", "0")))
+
+
 def spawn_simulator(env: dict[str, str]) -> subprocess.Popen[bytes]:
     argv = [sys.executable, "-c",
             "import sys; from weightlift_ros.nodes.simulator import main; sys.exit(main())",
@@ -232,6 +291,14 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--wait-for-subscribers", type=float_arg("--wait-for-subscribers", 0.0, 3600.0),
                     default=0.0, metavar="S",
                     help="wait up to S s for a subscriber before playing")
+    ap.add_argument("--no-markers", action="store_true",
+                    help="do not draw /arm/markers from the recorded joint states")
+    ap.add_argument("--marker-period", type=float_arg("--marker-period", 0.001, 10.0), default=0.1,
+                    metavar="S", help="s of sample time between /arm/markers (default 0.1)")
+    ap.add_argument("--arm-file", default="arm.yaml",
+                    help="arm model the markers are drawn with (as the simulator's arm_file)")
+    ap.add_argument("--arena-file", default="arena.yaml",
+                    help="arena the markers are drawn with (as the simulator's arena_file)")
     ap.add_argument("--verify", action="store_true",
                     help="re-drive a lockstep simulator with the recorded commands")
     ap.add_argument("--no-spawn", action="store_true",
@@ -256,6 +323,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except bagmod.BagError as e:
         print(f"replay: error: BAG: {e}", file=sys.stderr)
         return 2
+    world = None
+    if not (args.verify or args.no_markers):
+        try:
+            world = World.load(args.arm_file, args.arena_file)
+        except ConfigError as e:
+            print(f"replay: error: --arm-file/--arena-file: {e}", file=sys.stderr)
+            return 2
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     sim = spawn_simulator(env) if args.verify and not args.no_spawn else None
@@ -281,8 +355,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{out['max_deviation_qd']:.3g} rad/s, effort {out['max_deviation_effort']:.3g} Nm)"
                   f" - {'reproduced' if ok else 'NOT reproduced'}", flush=True)
         else:
+            markers = None if world is None else MarkerTrack(
+                node, world, float(bag_payload(bag)), round(args.marker_period * 1e9))
             counts = play(node, bag, args.rate, not args.no_clock, args.topics, stop,
-                          args.wait_for_subscribers)
+                          args.wait_for_subscribers, markers)
             print(json.dumps(counts) if args.json else
                   "replayed " + ", ".join(f"{n} on {t}" for t, n in counts.items()), flush=True)
     except (ReplayError, bagmod.BagError) as e:

@@ -25,9 +25,7 @@ import traceback
 from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -36,14 +34,14 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from ..config import ConfigError
-from ..geometry import joint_points
 from ..model import PAYLOAD_RANGE, World
 from ..noise import NOISE_STD_RANGE, SensorNoise
 from ..plant import Plant
 from . import common
+from .markers import ArmMarkers, time_msg
 
 MODES = ("realtime", "lockstep")
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
@@ -53,7 +51,6 @@ MAX_LAG_NS = 1_000_000_000
 STATS_SIZE = 32768                # step times kept for the rate and jitter figures
 STATS_WINDOW = 16384              # at most this many are read, so the writer never laps the reader
 PRIORITY_RANGE = (0, 98)          # the other threads of the process run one below
-MARKER_FRAME = "world"
 
 # name: (default, lo, hi, description); doubles and ints get rclpy range descriptors.
 FLOAT_PARAMS: dict[str, tuple[float, float, float, str]] = {
@@ -78,10 +75,6 @@ def _kv(values: dict[str, Any]) -> list[KeyValue]:
             text = str(v)
         out.append(KeyValue(key=k, value=text))
     return out
-
-
-def _time_msg(stamp_ns: int) -> Time:
-    return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
 
 
 class ArmSimulator(Node):
@@ -156,7 +149,7 @@ class ArmSimulator(Node):
         self._stop = threading.Event()
         self.exit_code = 0
         self.rt_priority = 0
-        self._markers = self._build_markers()
+        self._markers = ArmMarkers(self.world)
         self._publish_markers()         # also compiles (or loads) the marker geometry now
         self._reset()
         self._hot_ready = threading.Event()
@@ -348,7 +341,7 @@ class ArmSimulator(Node):
     # --- diagnostics and markers (executor thread) --------------------------------------
     def _event(self, level: int, message: str, values: dict[str, Any]) -> None:
         msg = DiagnosticArray()
-        msg.header.stamp = _time_msg(self.stamp_ns)
+        msg.header.stamp = time_msg(self.stamp_ns)
         msg.status = [DiagnosticStatus(level=level, name=common.DRIVER_EVENT, message=message,
                                        hardware_id=common.DRIVER_NODE, values=_kv(values))]
         self.diag_pub.publish(msg)
@@ -387,54 +380,14 @@ class ArmSimulator(Node):
             "command_publishers": self.cmd_sub.get_publisher_count(),
         }
         msg = DiagnosticArray()
-        msg.header.stamp = _time_msg(self.stamp_ns)
+        msg.header.stamp = time_msg(self.stamp_ns)
         msg.status = [DiagnosticStatus(level=level, name=common.DRIVER_STATUS, message=message,
                                        hardware_id=common.DRIVER_NODE, values=_kv(values))]
         self.diag_pub.publish(msg)
 
-    def _build_markers(self) -> MarkerArray:
-        arena = self.world.arena
-        out = MarkerArray()
-        arm = Marker(ns="arm", id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
-        arm.scale.x = 2 * arena.link_radius
-        arm.color.r, arm.color.g, arm.color.b, arm.color.a = 0.2, 0.4, 0.9, 1.0
-        arm.points = [Point() for _ in range(4)]
-        payload = Marker(ns="payload", id=1, type=Marker.SPHERE, action=Marker.ADD)
-        payload.color.r, payload.color.g, payload.color.b, payload.color.a = 0.9, 0.5, 0.1, 1.0
-        goal = Marker(ns="goal", id=2, type=Marker.LINE_STRIP, action=Marker.ADD)
-        goal.scale.x = 0.02
-        goal.color.g, goal.color.a = 0.8, 0.5
-        goal.points = self._points(np.array(self.world.task.goal))
-        out.markers = [arm, payload, goal]
-        for i, (name, (x0, x1, y0, y1)) in enumerate(zip(arena.names, arena.rects, strict=True)):
-            m = Marker(ns="arena", id=10 + i, type=Marker.CUBE, action=Marker.ADD, text=name)
-            m.pose.position.x, m.pose.position.y = (x0 + x1) / 2, (y0 + y1) / 2
-            m.pose.orientation.w = 1.0
-            m.scale.x, m.scale.y, m.scale.z = x1 - x0, y1 - y0, 0.05
-            m.color.r, m.color.g, m.color.b, m.color.a = 0.5, 0.5, 0.5, 0.8
-            out.markers.append(m)
-        for m in out.markers:
-            m.header.frame_id = MARKER_FRAME
-        return out
-
-    def _points(self, q: np.ndarray) -> list[Point]:
-        x1, y1, x2, y2, x3, y3 = joint_points(self.world.arm.packed(), q)
-        return [Point(x=x, y=y) for x, y in ((0.0, 0.0), (x1, y1), (x2, y2), (x3, y3))]
-
     def _publish_markers(self) -> None:
         plant = self.plant
-        arm, payload = self._markers.markers[0], self._markers.markers[1]
-        arm.points = self._points(plant.q.copy())
-        tip = arm.points[3]
-        payload.pose.position.x, payload.pose.position.y = tip.x, tip.y
-        payload.pose.orientation.w = 1.0
-        size = 0.06 + 0.04 * math.sqrt(plant.payload)
-        payload.scale.x = payload.scale.y = payload.scale.z = size
-        payload.color.a = 1.0 if plant.payload > 0 else 0.25
-        stamp = _time_msg(self.stamp_ns)
-        for m in self._markers.markers:
-            m.header.stamp = stamp
-        self.marker_pub.publish(self._markers)
+        self.marker_pub.publish(self._markers.message(plant.q.copy(), plant.payload, self.stamp_ns))
 
     # --- shutdown -----------------------------------------------------------------------
     def close(self) -> None:
