@@ -11,6 +11,7 @@ arm_simulator:
     mode: lockstep
 learner:
   ros__parameters:
+    imitation: graph              # the imitation trial over the graph, or in_process
     record: true                  # true, false, or a list of topics
     service_timeout: 10.0         # s per service answer
     startup_timeout: 120.0        # s for the simulator and controller to come up

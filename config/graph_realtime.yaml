@@ -10,6 +10,7 @@ arm_simulator:
     mode: realtime
 learner:
   ros__parameters:
+    imitation: graph              # the demonstration on the arm (in_process: on the model)
     record: true
     service_timeout: 10.0
     startup_timeout: 120.0

@@ -18,7 +18,7 @@ from weightlift_ros.model import World, seconds
 from weightlift_ros.motor_program import MotorProgram
 from weightlift_ros.nodes import common
 from weightlift_ros.nodes.controller import POLICY_PARAMS, policy_values
-from weightlift_ros.trial import imitation_program
+from weightlift_ros.trial import ImitationPolicy, imitation_program
 
 pytestmark = [pytest.mark.ros]
 
@@ -99,6 +99,42 @@ def test_each_sample_stamp_is_answered_once_from_the_first_sample_after_start(
     assert common.read_header_stamp(c.raw(common.TRIAL_START)[-1][1]) == t0 + 4_000_000
 
 
+def test_start_imitation_switches_on_convergence_and_stop_names_the_switch_times(
+        controller: GraphClient) -> None:
+    """~/start_imitation: PD to the via point, then the goal, W = I, switching at the first sample
+    within the convergence threshold; ~/stop answers the times; ~/start_trial runs the program."""
+    c = controller
+    via, goal = PROGRAM.via_points[0], PROGRAM.goal
+    pd = ImitationPolicy.for_world(WORLD)        # the core's policy, fed the same samples
+    near = 0.5 * WORLD.program.convergence_threshold
+    t0 = 3_000_000_000
+    sent = [(t0, np.zeros(3)), (t0 + 400_000_000, via + 3 * near),     # not yet converged
+            (t0 + 1_000_000_000, via + near),                           # converged: t*_1 = 1 s
+            (t0 + 1_500_000_000, via), (t0 + 2_250_000_000, goal - near)]  # t*_2 = 2.25 s
+    assert c.trigger("/motor_program/start_imitation").success
+    qds = RNG.normal(size=(len(sent), 3))
+    for i, ((stamp, q), qd) in enumerate(zip(sent, qds, strict=True)):
+        c.send_sample(stamp, q, qd)
+        c.wait_for(lambda: len(c.commands()) == i + 1, 5, f"command {i + 1}")  # noqa: B023
+        want = pd.command(seconds(stamp - t0), q, qd, np.zeros(3))
+        np.testing.assert_array_equal(c.commands()[-1], want)
+    assert pd.switch_times == [1.0, 2.25]
+    # the last command pulls to the goal with W = I (the program's gains are not used)
+    np.testing.assert_allclose(c.commands()[-1], np.clip(PROGRAM.kp * near - PROGRAM.kv * qds[-1],
+                                                         -PROGRAM.torque_limit, PROGRAM.torque_limit),
+                               rtol=0, atol=1e-12)
+    res = c.trigger("/motor_program/stop")
+    assert res.success
+    assert res.message == f"stopped: answered 5 samples since t0_ns={t0}; switch_times=[1.0, 2.25]"
+    # Back to the motor program on the next ~/start_trial; its stop answer names no switch times.
+    assert c.trigger("/motor_program/start_trial").success
+    q, qd = RNG.normal(size=3), RNG.normal(size=3)
+    c.send_sample(t0 + 5_000_000_000, q, qd)
+    c.wait_for(lambda: len(c.commands()) == 6, 5, "command 6")
+    np.testing.assert_array_equal(c.commands()[-1], expected(PROGRAM, 0, 0, q, qd))
+    assert "switch_times" not in c.trigger("/motor_program/stop").message
+
+
 def test_policy_parameters_are_validated_and_a_rejected_set_keeps_the_old_policy(
         controller: GraphClient) -> None:
     c = controller
@@ -120,7 +156,9 @@ def test_policy_parameters_are_validated_and_a_rejected_set_keeps_the_old_policy
     assert not ok and "switch_times" in reason
     # Nothing changed: the controller still runs the imitation program.
     assert c.trigger("/motor_program/start_trial").success
-    q, qd = RNG.normal(size=3), RNG.normal(size=3)
+    # Near the imitation program's via point: its PD1 torque is not saturated, so the new
+    # program's commands below cannot equal the old one's by both saturating.
+    q, qd = PROGRAM.via_points[0] + 0.01, np.full(3, 0.01)
     c.send_sample(1_000_000, q, qd)
     c.wait_for(lambda: len(c.commands()) == 1, 5, "command 1")
     np.testing.assert_array_equal(c.commands()[0], expected(PROGRAM, 0, 0, q, qd))

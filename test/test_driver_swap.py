@@ -160,10 +160,11 @@ learner:
 """
 
 
+@pytest.mark.parametrize("imitation", ["graph", "in_process"])
 def test_learner_runs_a_trial_against_a_driver_written_from_the_contract(
-        swapped: Processes, tmp_path: Path) -> None:
+        swapped: Processes, tmp_path: Path, imitation: str) -> None:
     from weightlift_ros.motor_program import MotorProgram
-    from weightlift_ros.trial import run_trial
+    from weightlift_ros.trial import imitate, imitation_program, run_trial
 
     try:
         import weightlift_ros.nodes.learner  # noqa: F401
@@ -173,7 +174,8 @@ def test_learner_runs_a_trial_against_a_driver_written_from_the_contract(
     params.write_text(LEARNER_SCHEDULE)
     out = tmp_path / "out"
     swapped.start("learner", [sys.executable, "-m", "weightlift_ros.nodes.learner", "--ros-args",
-                              "--params-file", str(params), "-p", f"output_dir:={out}"])
+                              "--params-file", str(params), "-p", f"output_dir:={out}",
+                              "-p", f"imitation:={imitation}"])
     learner = next(p for n, p, _ in swapped.procs if n == "learner")
     deadline = time.monotonic() + 120
     while learner.poll() is None and time.monotonic() < deadline:
@@ -185,6 +187,18 @@ def test_learner_runs_a_trial_against_a_driver_written_from_the_contract(
     records = [json.loads(line) for line in trials[0].read_text().splitlines()]
     assert len(records) == 1
     rec = records[0]
+    # The initial program: from the imitation trial on this driver, or from the core model.
+    info = trials[0].parent / "imitation.json"
+    if imitation == "graph":
+        times = json.loads(info.read_text())["switch_times"]
+        assert times == pytest.approx(imitate(WORLD).switch_times, rel=0, abs=1e-12)
+    else:
+        assert not info.exists()
+    config = json.loads((trials[0].parent / "config.json").read_text())
+    want = imitation_program(WORLD).to_json()
+    assert config["initial_program"].keys() == want.keys()
+    for k, v in want.items():
+        np.testing.assert_allclose(config["initial_program"][k], v, rtol=0, atol=1e-12, err_msg=k)
     ref = run_trial(WORLD, MotorProgram.from_json(rec["program"]), rec["payload"]).result
     if ref.outcome.startswith("contact"):     # this driver checks no contacts
         assert rec["outcome"] in ("goal", "timeout", "joint_limit"), rec

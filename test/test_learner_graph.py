@@ -27,6 +27,7 @@ from weightlift_ros.learn import learn_run
 from weightlift_ros.model import World
 from weightlift_ros.records import RunFolder
 from weightlift_ros.shaping import ShapingSchedule
+from weightlift_ros.trial import imitate, imitation_program
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -149,6 +150,17 @@ def test_learner_graph_records_resumes_after_sigkill_and_matches_in_process(
     assert f"resuming run 0 at trial {killed_at}" in log
     assert "learned: max payload" in log
     check_run(folder, schedule)
+    # The imitation trial ran over the graph once (the resumed learner took the initial program
+    # from config.json); its switch times are the in-process ones to the last digit.
+    assert "imitation trial over the graph: goal" in processes.log("learner")
+    assert "imitation trial" not in log
+    info = json.loads((folder.path / "imitation.json").read_text())
+    assert info["outcome"] == "goal" and info["switch_times"] == imitate(WORLD).switch_times
+    config = json.loads(folder.config_file.read_text())
+    assert config["initial_program"] == imitation_program(WORLD).to_json()
+    judged = evaluate(folder.imitation_bag_path, WORLD.task)
+    assert judged["agrees"] is True and judged["trial"] == "imitation"
+    assert judged["outcome"] == "goal" and judged["cost"] == info["cost"]
     for t in (0, killed_at, TRIALS - 1):
         read_back_with_both_readers(folder.bag_path(t))
     # replay --verify against the graph's (idle, lockstep) simulator reproduces a recorded trial
@@ -213,6 +225,7 @@ def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Pat
     ("record: [/nope]", "record"),
     ("schedule:\n      max_payload: 2", "schedule.max_payload"),
     ("noise_q_std: 2.0", "noise_q_std"),
+    ("imitation: demo", "imitation"),
 ])
 def test_learner_refuses_bad_parameters(ros_env: dict[str, str], tmp_path: Path, params: str,
                                         field: str) -> None:

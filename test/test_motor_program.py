@@ -224,7 +224,7 @@ def test_imitation_trial() -> None:
 
 
 def test_imitation_policy_switches_once_per_stage() -> None:
-    pol = ImitationPolicy(WORLD)
+    pol = ImitationPolicy.for_world(WORLD)
     out = np.empty(3)
     via = np.array(WORLD.program.via_point)
     pol.command(0.0, np.zeros(3), np.zeros(3), out)

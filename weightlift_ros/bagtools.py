@@ -3,7 +3,8 @@
 ``evaluate`` judges a trial bag from its own streams with the function the learner judges live
 runs with (:class:`weightlift_ros.bag.TrialStream` then :func:`weightlift_ros.task.judge_stream`)
 and sets the result beside the learner's record of the same trial - the ``/learner/trials``
-message inside the bag and the run's ``trials.jsonl`` line. Exit code 1 if they disagree.
+message inside the bag and the run's ``trials.jsonl`` line (for the imitation trial's bag, the
+run's ``imitation.json``). Exit code 1 if they disagree.
 """
 
 from __future__ import annotations
@@ -44,13 +45,28 @@ def jsonl_record(bag_path: Path, trial: int | None) -> dict[str, Any] | None:
     return None
 
 
+def imitation_record(bag_path: Path) -> dict[str, Any] | None:
+    """The run's ``imitation.json`` beside a bag at ``run_NNN/bags/imitation``."""
+    p = bag_path.resolve()
+    info = p.parent.parent / "imitation.json"
+    if p.parent.name != "bags" or not info.exists():
+        return None
+    rec: dict[str, Any] = json.loads(info.read_text(encoding="utf-8"))
+    return rec
+
+
 def evaluate(path: str | Path, task: Task, tol: float = TOLERANCE) -> dict[str, Any]:
     """The bag's judgement, the records it is checked against, and whether all agree."""
     out = evaluate_bag(path, task)
-    rec = jsonl_record(Path(path), out.get("trial"))
-    if rec is not None:
-        out["trials_jsonl"] = {"outcome": rec["outcome"], "cost": rec["cost"]}
-    checks = [out[k] for k in ("recorded", "trials_jsonl") if k in out]
+    if out.get("trial") == "imitation":
+        rec = imitation_record(Path(path))
+        if rec is not None:
+            out["imitation_json"] = {"outcome": rec["outcome"], "cost": rec["cost"]}
+    else:
+        rec = jsonl_record(Path(path), out.get("trial"))
+        if rec is not None:
+            out["trials_jsonl"] = {"outcome": rec["outcome"], "cost": rec["cost"]}
+    checks = [out[k] for k in ("recorded", "trials_jsonl", "imitation_json") if k in out]
     out["agrees"] = all(agrees(out, c, tol) for c in checks) if checks else None
     return out
 
@@ -82,7 +98,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"{where + ': ' if where else ''}{out['outcome']}, cost {out['cost']:.9f} Nm*s after "
               f"{out['duration']:.3f} s ({out['steps']} steps)")
         for key, label in (("recorded", "/learner/trials in the bag"),
-                           ("trials_jsonl", "trials.jsonl")):
+                           ("trials_jsonl", "trials.jsonl"), ("imitation_json", "imitation.json")):
             if key in out:
                 r = out[key]
                 same = "agrees" if agrees(out, r, args.tolerance) else "DISAGREES"

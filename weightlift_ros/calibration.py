@@ -152,7 +152,7 @@ def baseline_rows(world: World) -> dict[str, Any]:
         rows["imitation_program_capacity"] = None
 
     def policy_lifts(m: float) -> tuple[bool, str]:
-        r = run_trial(world, ImitationPolicy(world), m).result
+        r = run_trial(world, ImitationPolicy.for_world(world), m).result
         return r.success, r.outcome
 
     rows["via_point_policy_capacity"] = _scan(policy_lifts)

@@ -1,6 +1,7 @@
 """A learning run's output folder (docs/output.md): ``run_NNN/config.json``, one JSON line per
 finished trial in ``trials.jsonl``, ``summary.json`` at the end, and - from the ROS learner - one
-rosbag2 folder per trial under ``bags/``.
+rosbag2 folder per trial under ``bags/`` and, when the imitation trial ran over the graph,
+``imitation.json`` and its bag ``bags/imitation``.
 
 A trial's line is appended and flushed to disk only when the trial is finished, so a crash loses at
 most the trial in flight; a torn last line (a crash mid-write) is dropped on reading.
@@ -23,15 +24,30 @@ class RunFolder:
     def trials_file(self) -> Path:
         return self.path / "trials.jsonl"
 
+    @property
+    def config_file(self) -> Path:
+        return self.path / "config.json"
+
     def bag_path(self, trial: int) -> Path:
         return self.path / "bags" / f"trial_{trial:05d}"
+
+    @property
+    def imitation_bag_path(self) -> Path:
+        return self.path / "bags" / "imitation"
+
+    def saved_config(self) -> dict[str, Any] | None:
+        """The configuration of the run in this folder, if there is one."""
+        if not self.config_file.exists():
+            return None
+        config: dict[str, Any] = json.loads(self.config_file.read_text(encoding="utf-8"))
+        return config
 
     def create(self, config: dict[str, Any]) -> None:
         """Make the folder, or check that an existing one was made with the same configuration."""
         self.path.mkdir(parents=True, exist_ok=True)
-        cfg = self.path / "config.json"
-        if cfg.exists():
-            old = json.loads(cfg.read_text(encoding="utf-8"))
+        cfg = self.config_file
+        old = self.saved_config()
+        if old is not None:
             if old != json.loads(json.dumps(config)):
                 raise ValueError(f"{self.path}: holds a run with another configuration; "
                                  f"choose another output folder to start afresh")
@@ -67,6 +83,13 @@ class RunFolder:
             os.fsync(f.fileno())
 
     def write_summary(self, summary: dict[str, Any]) -> None:
-        tmp = self.path / "summary.tmp"
-        tmp.write_text(json.dumps(summary, indent=2, sort_keys=True), encoding="utf-8")
-        os.replace(tmp, self.path / "summary.json")
+        self._write_json("summary.json", summary)
+
+    def write_imitation(self, info: dict[str, Any]) -> None:
+        self._write_json("imitation.json", info)
+
+    def _write_json(self, name: str, doc: dict[str, Any]) -> None:
+        self.path.mkdir(parents=True, exist_ok=True)
+        tmp = self.path / (name + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=2, sort_keys=True), encoding="utf-8")
+        os.replace(tmp, self.path / name)

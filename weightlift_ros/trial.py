@@ -9,7 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from .model import FloatArray, World, seconds
-from .motor_program import MotorProgram, pd_torque
+from .motor_program import SWITCH_TIME_RANGE, MotorProgram, pd_torque
 from .noise import SensorNoise
 from .plant import Plant
 from .task import TrialJudge, TrialResult
@@ -61,23 +61,42 @@ def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise |
     return Trial(judge.result, traj)
 
 
-class ImitationPolicy:
-    """The imitation trial (paper §3.2): PD to each via point in turn, then to the goal, each with
-    W = I, switching when the largest joint position error falls below the convergence threshold.
-    Records the switching times t*_i (time since the trial start at convergence)."""
+def untimed_program(world: World, via_points: FloatArray | None = None) -> MotorProgram:
+    """The program before learning as the imitation trial needs it: its targets, W = I, and
+    switch times not yet known (set to the end of their range; the imitation trial switches on
+    convergence and does not read them)."""
+    n = 1 + (1 if via_points is None else np.asarray(via_points).reshape(-1, 3).shape[0])
+    return MotorProgram.initial(world, np.full(n, SWITCH_TIME_RANGE[1]), via_points)
 
-    def __init__(self, world: World, via_points: FloatArray | None = None) -> None:
-        vias = np.array([world.program.via_point] if via_points is None else via_points,
-                        dtype=np.float64).reshape(-1, 3)
-        self.targets = np.vstack([vias, np.array(world.task.goal)[None, :]])
-        self.threshold = world.program.convergence_threshold
-        self.kp = world.program.kp
-        self.kv = world.program.kv
-        self.limit = world.arm.torque_limit
+
+class ImitationPolicy:
+    """The imitation trial (paper §3.2): PD to each target in turn (the via points, then the goal),
+    each with W = I, switching when the largest joint position error falls below the convergence
+    threshold. Records the switching times t*_i (time since the trial start at convergence)."""
+
+    def __init__(self, targets: FloatArray, kp: float, kv: float, torque_limit: float,
+                 threshold: float) -> None:
+        self.targets = np.array(targets, dtype=np.float64).reshape(-1, 3)
+        self.threshold = threshold
+        self.kp = kp
+        self.kv = kv
+        self.limit = torque_limit
         self.stage = 0
         self.switch_times: list[float] = []
         self._eye = np.eye(3)[None]
         self._never = np.array([np.inf])
+
+    @classmethod
+    def of(cls, world: World, program: MotorProgram) -> ImitationPolicy:
+        """Imitate ``program``'s targets with its kp, kv and saturation (its gains W and switch
+        times are not used), at the world's convergence threshold."""
+        return cls(program.targets, program.kp, program.kv, program.torque_limit,
+                   world.program.convergence_threshold)
+
+    @classmethod
+    def for_world(cls, world: World, via_points: FloatArray | None = None) -> ImitationPolicy:
+        """Through ``via_points`` (default: the world's via point) to the task's goal."""
+        return cls.of(world, untimed_program(world, via_points))
 
     def command(self, t: float, q: FloatArray, qd: FloatArray, out: FloatArray) -> FloatArray:
         while (self.stage < len(self.targets)
@@ -89,29 +108,38 @@ class ImitationPolicy:
                   self.limit, out)
         return out
 
+    def switch_times_of(self, result: TrialResult) -> list[float]:
+        return imitation_switch_times(self.switch_times, len(self.targets), result)
+
+
+def imitation_switch_times(converged: list[float], stages: int, result: TrialResult) -> list[float]:
+    """t*_1 .. t*_n of a finished imitation trial of ``stages`` controllers, from the times at
+    which they ``converged``; shorter if a stage never converged.
+
+    The goal region may end the trial before the goal controller's error fell below a threshold
+    tighter than the goal tolerance: entering the goal is then its convergence."""
+    times = list(converged)
+    if result.success and len(times) == stages - 1:
+        times.append(result.duration)
+    return times
+
 
 @dataclass(frozen=True)
 class Imitation:
     switch_times: list[float]       # t*_1 .. t*_n; shorter if a stage never converged
     trial: Trial
+    stages: int                     # n: the via points and the goal
 
     @property
     def complete(self) -> bool:
-        return self.trial.result.success and len(self.switch_times) == len(self.trial_targets)
-
-    trial_targets: tuple[int, ...] = ()
+        return self.trial.result.success and len(self.switch_times) == self.stages
 
 
 def imitate(world: World, via_points: FloatArray | None = None, record: bool = False) -> Imitation:
     """Run the imitation trial with no payload."""
-    policy = ImitationPolicy(world, via_points)
+    policy = ImitationPolicy.for_world(world, via_points)
     trial = run_trial(world, policy, 0.0, record=record)
-    times = list(policy.switch_times)
-    if trial.result.success and len(times) == len(policy.targets) - 1:
-        # The goal region ends the trial before the goal controller's error fell below a threshold
-        # that is tighter than the goal tolerance: entering the goal is its convergence.
-        times.append(trial.result.duration)
-    return Imitation(times, trial, tuple(range(len(policy.targets))))
+    return Imitation(policy.switch_times_of(trial.result), trial, len(policy.targets))
 
 
 def imitation_program(world: World, via_points: FloatArray | None = None) -> MotorProgram:

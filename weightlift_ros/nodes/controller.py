@@ -7,12 +7,20 @@ one answered gets exactly one command, tau = MotorProgram.command(seconds(stamp 
 ``~/stop`` disarms it. The policy is a set of ROS parameters, validated on set through the core's
 MotorProgram; a rejected set leaves the old policy in place.
 
+``~/start_imitation`` arms it for the imitation trial instead (paper §3.2, the core's
+:class:`~weightlift_ros.trial.ImitationPolicy`): PD to the policy's via points, then its goal, each
+with W = I and the policy's kp, kv and torque limit, switching when the largest joint error falls
+below ``convergence_threshold_deg`` of ``arm_file``; the policy's gains and switch times are not
+used. ``~/stop`` then also answers ``switch_times=[...]``: the times (s since t = 0) at which the
+controllers converged, for the learner to build the initial motor program from.
+
 The samples are served by a thread of its own (:class:`~weightlift_ros.nodes.common.HotSubscriptions`),
 the services and parameters by the executor; arming and disarming are handed to that thread.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -40,7 +48,7 @@ from ..motor_program import (
     TORQUE_LIMIT_RANGE,
     MotorProgram,
 )
-from ..trial import imitation_program
+from ..trial import ImitationPolicy, Policy, imitation_program
 from . import common
 
 # name: (allowed range, unit) - the same ranges the core's MotorProgram enforces.
@@ -124,6 +132,7 @@ class MotorProgramController(Node):
             default = imitation_program(world)
         except (ConfigError, RuntimeError) as e:
             raise common.StartupError(str(e)) from None
+        self.world = world
         self.joint_names = world.arm.joint_names
         self.declare_parameter("rt_priority", 0, common.int_descriptor(
             "SCHED_FIFO priority of the command thread for a realtime graph (0: normal "
@@ -152,10 +161,12 @@ class MotorProgramController(Node):
         self.hot = common.HotSubscriptions(self, [self.js_sub], self.hot_group)
         self.requests = common.HotRequests(self.hot)
         self.create_service(Trigger, "~/start_trial", self._on_start)
+        self.create_service(Trigger, "~/start_imitation", self._on_start_imitation)
         self.create_service(Trigger, "~/stop", self._on_stop)
 
         # Hot-thread state.
         self.armed = False
+        self.imitation: ImitationPolicy | None = None   # armed for the imitation trial
         self.t0_ns: int | None = None
         self.last_ns: int | None = None
         self.answered = 0
@@ -200,35 +211,46 @@ class MotorProgramController(Node):
             self.program = program_from(self._values())
 
     # --- services -----------------------------------------------------------------------
-    def _arm(self) -> None:
+    def _arm(self, imitation: ImitationPolicy | None) -> None:
+        self.imitation = imitation
         self.armed = True
         self.t0_ns = None
         self.last_ns = None
         self.answered = 0
 
-    def _disarm(self) -> tuple[int, int | None]:
+    def _disarm(self) -> tuple[int, int | None, ImitationPolicy | None]:
         self.armed = False
-        return self.answered, self.t0_ns
+        return self.answered, self.t0_ns, self.imitation
 
-    def _on_start(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    def _start(self, imitation: ImitationPolicy | None, res: Trigger.Response) -> Trigger.Response:
         try:
-            self.requests.call(self._arm)
+            self.requests.call(lambda: self._arm(imitation))
         except TimeoutError as e:
             res.success, res.message = False, str(e)
             return res
         res.success = True
-        res.message = "armed: the next /joint_states sample is t = 0"
+        res.message = ("armed: the next /joint_states sample is t = 0"
+                       + (" (imitation trial)" if imitation else ""))
         return res
+
+    def _on_start(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        return self._start(None, res)
+
+    def _on_start_imitation(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        return self._start(ImitationPolicy.of(self.world, self.program), res)
 
     def _on_stop(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         try:
-            answered, t0 = self.requests.call(self._disarm)
+            answered, t0, imitation = self.requests.call(self._disarm)
         except TimeoutError as e:
             res.success, res.message = False, str(e)
             return res
         res.success = True
         res.message = f"stopped: answered {answered} samples" + (
             f" since t0_ns={t0}" if t0 is not None else " (no sample since start_trial)")
+        if imitation is not None:
+            # repr-exact floats (json writes repr), so the learner gets the very times.
+            res.message += f"; switch_times={json.dumps(imitation.switch_times)}"
         return res
 
     # --- the hot loop -------------------------------------------------------------------
@@ -265,7 +287,9 @@ class MotorProgramController(Node):
                 elif self.last_ns is not None and stamp <= self.last_ns:
                     continue            # answered already (lockstep re-publishes sample 0)
                 self.last_ns = stamp
-                self.program.command(seconds(stamp - self.t0_ns), reader.q, reader.qd, tau)
+                # The program is read per sample: a policy set while armed takes effect at once.
+                policy: Policy = self.imitation or self.program
+                policy.command(seconds(stamp - self.t0_ns), reader.q, reader.qd, tau)
                 command.data[:] = tau
                 self.cmd_pub.publish(command.serialized())
                 self.answered += 1

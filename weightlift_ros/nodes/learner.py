@@ -12,10 +12,14 @@ evaluation a real trial over the graph, through nothing but the driver contract
    exactly the recorded messages (the reading ``weightlift evaluate`` makes of the bag),
 7. write the trial's bag, publish ``/learner/trials``, append the record to ``trials.jsonl``.
 
-The initial motor program is the imitation trial's, run in-process on the core model
-(:func:`weightlift_ros.trial.imitation_program`) from the same ``arm_file``/``arena_file``: the
-imitation trial is a demonstration, not a search step, and computing it in-process keeps the
-learner's starting point identical to the in-process runner's.
+The initial motor program comes from the imitation trial (paper §3.2). With ``imitation: graph``
+(the default) it is a trial over the graph like the others, at 0 kg and without sensor noise:
+the controller's ``~/start_imitation`` switches on convergence and its ``~/stop`` answer names the
+switching times t*_i; the trial is recorded to ``bags/imitation`` and summed up in
+``imitation.json``. On a lockstep graph its times equal the in-process
+:func:`weightlift_ros.trial.imitation_program` to the last digit; on a real arm they are the arm's
+own. ``imitation: in_process`` computes them on the core model instead. A resumed run takes the
+initial program from its ``config.json`` and does not repeat the demonstration.
 
 Resume: with the same ``output_dir`` and ``run``, the records in ``trials.jsonl`` are replayed
 (:meth:`ShapingRun.replay`) and learning continues at the first unfinished trial. A trial counts as
@@ -62,10 +66,11 @@ from ..noise import NOISE_STD_RANGE, SensorNoise
 from ..records import RunFolder
 from ..shaping import SCHEDULE_PARAMETERS, ShapingRun, ShapingSchedule, TrialRequest
 from ..task import TrialJudge, TrialResult, judge_stream
-from ..trial import imitation_program
+from ..trial import imitation_program, imitation_switch_times, untimed_program
 from . import common
 
 DRIVER = "/arm_simulator"
+IMITATION_MODES = ("graph", "in_process")
 CONTROLLER = "/motor_program"
 # The learner's own reader queues: deep, so that a burst (the lockstep driver runs as fast as it
 # can) never overwrites a sample or command before the learner took it. A reader's depth does not
@@ -118,6 +123,8 @@ OTHER_STRINGS = {
     "optimizer": ("srs", "the optimizer of both phases"),
     "output_dir": ("bags", "output folder (run_NNN/ below it); reused to resume"),
     "arm_file": ("arm.yaml", "arm/task parameter file of the judge and the imitation trial"),
+    "imitation": ("graph", "where the imitation trial runs: graph (a trial over the driver) or "
+                  "in_process (on the core model)"),
     "arena_file": ("arena.yaml", "arena parameter file of the imitation trial"),
 }
 
@@ -311,6 +318,9 @@ class Learner(Node):
         self.noise = SensorNoise(self.p("noise_q_std"), self.p("noise_qd_std"),
                                  self.p("noise_seed")).validate()
         self.folder = RunFolder(self.p("output_dir"), self.p("run"))
+        if self.p("imitation") not in IMITATION_MODES:
+            raise ConfigError(f"imitation: {self.p('imitation')!r} is not one of "
+                              f"{', '.join(IMITATION_MODES)}")
         self._recording: TrialRecording | None = None
         self.mode = "unknown"
 
@@ -339,6 +349,7 @@ class Learner(Node):
         self.policy_set = self.create_client(SetParametersAtomically,
                                              f"{CONTROLLER}/set_parameters_atomically")
         self.start_cli = self.create_client(Trigger, f"{CONTROLLER}/start_trial")
+        self.imitation_cli = self.create_client(Trigger, f"{CONTROLLER}/start_imitation")
         self.stop_cli = self.create_client(Trigger, f"{CONTROLLER}/stop")
 
     # parameters
@@ -413,6 +424,8 @@ class Learner(Node):
     def wait_for_graph(self) -> None:
         deadline = time.monotonic() + self.p("startup_timeout")
         clients = [self.reset_cli, self.driver_set, self.policy_set, self.start_cli, self.stop_cli]
+        if self.p("imitation") == "graph" and not self.folder.config_file.exists():
+            clients.append(self.imitation_cli)
         for c in clients:
             while not c.wait_for_service(timeout_sec=0.2):
                 if self.stop_event.is_set():
@@ -446,11 +459,11 @@ class Learner(Node):
             return str(res.values[0].string_value)
         return "unknown"
 
-    def set_driver(self, payload: float, noise_seed: int) -> None:
+    def set_driver(self, payload: float, noise: SensorNoise) -> None:
         params = [Parameter("payload_mass", Parameter.Type.DOUBLE, float(payload)),
-                  Parameter("noise_q_std", Parameter.Type.DOUBLE, float(self.noise.q_std)),
-                  Parameter("noise_qd_std", Parameter.Type.DOUBLE, float(self.noise.qd_std)),
-                  Parameter("noise_seed", Parameter.Type.INTEGER, int(noise_seed))]
+                  Parameter("noise_q_std", Parameter.Type.DOUBLE, float(noise.q_std)),
+                  Parameter("noise_qd_std", Parameter.Type.DOUBLE, float(noise.qd_std)),
+                  Parameter("noise_seed", Parameter.Type.INTEGER, int(noise.seed))]
         res = self.call(self.driver_set, SetParameters.Request(
             parameters=[p.to_parameter_msg() for p in params]), "set driver parameters")
         for prm, r in zip(params, res.results, strict=True):
@@ -466,25 +479,34 @@ class Learner(Node):
 
     # one trial
     def run_trial(self, req: TrialRequest) -> tuple[TrialResult, TrialRecording]:
-        noise_seed = self.noise.seed + req.trial
-        self.set_driver(req.payload, noise_seed)
+        noise = SensorNoise(self.noise.q_std, self.noise.qd_std, self.noise.seed + req.trial)
+        result, rec, _ = self._trial(f"trial {req.trial}", req.payload, noise, req.program,
+                                     self.start_cli)
+        return result, rec
+
+    def _trial(self, label: str, payload: float, noise: SensorNoise, program: MotorProgram,
+               start: Any) -> tuple[TrialResult, TrialRecording, str]:
+        """One trial over the graph, started by ``start`` (``~/start_trial`` or
+        ``~/start_imitation``); also returns the controller's answer to ``~/stop``."""
+        self.set_driver(payload, noise)
         msg = self.trigger(self.reset_cli, "reset")
         try:
             t0_reset = int(msg.split("t0_ns=", 1)[1].split()[0])
         except (IndexError, ValueError):
             raise LearnerError(f"reset: expected 't0_ns=<stamp>' in the answer, got {msg!r}") from None
-        self.set_policy(req.program)
+        self.set_policy(program)
         rec = TrialRecording(self.world.task, self.record, t0_reset, self.world.arm.dt_ns)
         self._recording = rec
+        said = ""
         try:
-            self.trigger(self.start_cli, "start_trial")
+            self.trigger(start, start.srv_name.rsplit("/", 1)[-1])
             deadline = time.monotonic() + self.p("trial_timeout")
             while not rec.decided.wait(0.02):
                 if self.stop_event.is_set():
                     raise Interrupted
                 if time.monotonic() > deadline:
                     state = "started" if rec.started.is_set() else "no trial_start seen"
-                    raise LearnerError(f"trial {req.trial}: not decided within "
+                    raise LearnerError(f"{label}: not decided within "
                                        f"{self.p('trial_timeout'):g} s ({state}, "
                                        f"{len(rec.stream.stamps)} samples)")
         finally:
@@ -502,7 +524,7 @@ class Learner(Node):
         with rec.lock:
             result = rec.stream.judge(self.world.task)
         if result is None:
-            raise LearnerError(f"trial {req.trial}: the recorded stream is undecided")
+            raise LearnerError(f"{label}: the recorded stream is undecided")
         assert rec.stream.t0_ns is not None
         lost_samples = rec.stream.missing_samples(rec.stream.t0_ns + round(result.duration * 1e9))
         lost_commands = 0
@@ -515,11 +537,48 @@ class Learner(Node):
             # The transport lost messages (a reliable writer repairs only from its history of
             # 1000): a lockstep trial is deterministic, so run it again rather than judge a
             # stream with a hole in it.
-            raise LostSamples(f"trial {req.trial}: messages lost in transport ({lost_samples} "
+            raise LostSamples(f"{label}: messages lost in transport ({lost_samples} "
                               f"samples, {lost_commands} commands: {samples} samples and "
                               f"{rec.commands} commands recorded)",
                               (result, rec))
-        return result, rec
+        return result, rec, said
+
+    def imitation_over_graph(self) -> MotorProgram:
+        """The imitation trial as a trial over the graph (0 kg, no sensor noise); the initial
+        motor program from the switching times the controller reports."""
+        untimed = untimed_program(self.world)
+        stages = untimed.n_controllers
+        tries = self.p("trial_retries") + 1
+        for i in range(tries):
+            try:
+                result, rec, said = self._trial("the imitation trial", 0.0, SensorNoise(),
+                                                untimed, self.imitation_cli)
+                break
+            except LearnerError as e:
+                if i + 1 >= tries:
+                    raise
+                self.get_logger().warning(f"{e}; retrying the imitation trial ({i + 1}/{tries - 1})")
+        m = re.search(r"switch_times=(\[[^\]]*\])", said)
+        if m is None:
+            raise LearnerError(f"imitation: expected 'switch_times=[...]' in the controller's stop "
+                               f"answer, got {said!r}")
+        times = imitation_switch_times(json.loads(m.group(1)), stages, result)
+        info = {"evaluator": "ros_graph", "mode": self.mode, "outcome": result.outcome,
+                "cost": result.cost, "duration": result.duration, "switch_times": times,
+                "t0_ns": rec.stream.t0_ns, "lost_messages": rec.missing}
+        if self.record:
+            custom = {f"weightlift_ros.{k}": json.dumps(v) for k, v in {
+                "run": self.p("run"), "trial": "imitation", "payload": 0.0, "phase": "imitation",
+                "mode": self.mode, "noise_q_std": 0.0, "noise_qd_std": 0.0, "noise_seed": 0,
+                "not_before_ns": rec.stream.not_before_ns, "t0_ns": rec.stream.t0_ns}.items()}
+            bagmod.write_bag(self.folder.imitation_bag_path, rec.recorded(), self.record, custom)
+        self.folder.write_imitation(info)
+        if not (result.success and len(times) == stages):
+            raise LearnerError(f"the imitation trial did not converge at every controller "
+                               f"(outcome {result.outcome}, switch times {times})")
+        self.get_logger().info(f"imitation trial over the graph: {result.outcome}, switch times "
+                               f"{[round(t, 4) for t in times]} s, cost {result.cost:.3f} Nm*s")
+        return MotorProgram.initial(self.world, times)
 
     def _settle(self, rec: TrialRecording, answered: int | None) -> None:
         """Keep recording after stop until what was sent before it has arrived. In lockstep the
@@ -553,30 +612,32 @@ class Learner(Node):
 
     # the run
     def learn(self) -> dict[str, Any]:
-        program = imitation_program(self.world)
-        noise = self.noise if self.noise.enabled else None
-        config = run_config(self.world, self.schedule, self.p("seed"), program, noise)
-        config["evaluator"] = "ros_graph"
-        self.folder.create(config)
-        done = self.folder.records()
-        shaping = ShapingRun(self.schedule, program, self.p("seed"), self.p("run"))
-        shaping.replay(done)
-        self.folder.truncate_to(done)
-        bagmod.remove_partials(self.folder.path / "bags")
         log = self.get_logger()
-        if done:
-            log.info(f"resuming run {shaping.run} at trial {shaping.trial} "
-                     f"({len(done)} finished trials in {self.folder.trials_file})")
+        program = self._initial_program()
+        if program is not None:
+            # A folder made with another configuration is refused before waiting for the graph.
+            self._create_folder(program)
         warm_up(self.world.task)
         self.wait_for_graph()
         mode = self.mode = self.driver_mode()
-        log.info(f"run {shaping.run}: driver mode {mode}, recording "
+        log.info(f"run {self.p('run')}: driver mode {mode}, recording "
                  f"{', '.join(self.record) if self.record else 'nothing'}, "
                  f"output {self.folder.path}")
         # A controller still armed by a learner that died mid-trial would drive the next trial's
         # first samples: stop it, and let any command in flight arrive before the first reset.
         self.trigger(self.stop_cli, "stop")
         time.sleep(max(self.p("settle_time"), 0.05))
+        if program is None:
+            program = self.imitation_over_graph()
+            self._create_folder(program)
+        done = self.folder.records()
+        shaping = ShapingRun(self.schedule, program, self.p("seed"), self.p("run"))
+        shaping.replay(done)
+        self.folder.truncate_to(done)
+        bagmod.remove_partials(self.folder.path / "bags")
+        if done:
+            log.info(f"resuming run {shaping.run} at trial {shaping.trial} "
+                     f"({len(done)} finished trials in {self.folder.trials_file})")
         t_start = time.monotonic()
         here = 0
         max_trials = self.p("max_trials")
@@ -592,7 +653,7 @@ class Learner(Node):
             record = shaping.tell(req, result)
             record.update({"t0_ns": rec.stream.t0_ns, "samples": rec.samples_since_start(),
                            "lost_messages": rec.missing,
-                           "noise_seed": self.noise.seed + req.trial if noise else None,
+                           "noise_seed": self.noise.seed + req.trial if self.noise.enabled else None,
                            "wall_time": time.monotonic() - t_trial})
             extra = {"t0_ns": rec.stream.t0_ns, "mode": mode,
                      "noise_seed": self.noise.seed + req.trial}
@@ -627,6 +688,22 @@ class Learner(Node):
                      f"last payload, {summary['wall_time']:.1f} s in this session; bags in "
                      f"{self.folder.path / 'bags'}")
         return summary
+
+    def _initial_program(self) -> MotorProgram | None:
+        """A resumed run's initial program (from its config.json), the in-process imitation's, or
+        None: the imitation trial is still to run over the graph."""
+        saved = self.folder.saved_config()
+        if saved is not None and "initial_program" in saved:
+            return MotorProgram.from_json(saved["initial_program"])
+        if self.p("imitation") == "in_process":
+            return imitation_program(self.world)
+        return None
+
+    def _create_folder(self, program: MotorProgram) -> None:
+        noise = self.noise if self.noise.enabled else None
+        config = run_config(self.world, self.schedule, self.p("seed"), program, noise)
+        config["evaluator"] = "ros_graph"
+        self.folder.create(config)
 
     def _with_retries(self, req: TrialRequest) -> tuple[TrialResult, TrialRecording]:
         tries = self.p("trial_retries") + 1
