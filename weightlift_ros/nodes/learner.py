@@ -545,7 +545,8 @@ class Learner(Node):
 
     def imitation_over_graph(self) -> MotorProgram:
         """The imitation trial as a trial over the graph (0 kg, no sensor noise); the initial
-        motor program from the switching times the controller reports."""
+        motor program from the switching times the controller reports. A demonstration that
+        did not converge at every controller (a realtime arm can stall) is tried again."""
         untimed = untimed_program(self.world)
         stages = untimed.n_controllers
         tries = self.p("trial_retries") + 1
@@ -553,16 +554,26 @@ class Learner(Node):
             try:
                 result, rec, said = self._trial("the imitation trial", 0.0, SensorNoise(),
                                                 untimed, self.imitation_cli)
+                m = re.search(r"switch_times=(\[[^\]]*\])", said)
+                if m is None:
+                    raise LearnerError(f"imitation: expected 'switch_times=[...]' in the "
+                                       f"controller's stop answer, got {said!r}")
+                times = imitation_switch_times(json.loads(m.group(1)), stages, result)
+                self._save_imitation(result, rec, times)
+                if not (result.success and len(times) == stages):
+                    raise LearnerError(f"the imitation trial did not converge at every "
+                                       f"controller (outcome {result.outcome}, switch times "
+                                       f"{times})")
                 break
             except LearnerError as e:
                 if i + 1 >= tries:
                     raise
                 self.get_logger().warning(f"{e}; retrying the imitation trial ({i + 1}/{tries - 1})")
-        m = re.search(r"switch_times=(\[[^\]]*\])", said)
-        if m is None:
-            raise LearnerError(f"imitation: expected 'switch_times=[...]' in the controller's stop "
-                               f"answer, got {said!r}")
-        times = imitation_switch_times(json.loads(m.group(1)), stages, result)
+        self.get_logger().info(f"imitation trial over the graph: {result.outcome}, switch times "
+                               f"{[round(t, 4) for t in times]} s, cost {result.cost:.3f} Nm*s")
+        return MotorProgram.initial(self.world, times)
+
+    def _save_imitation(self, result: TrialResult, rec: TrialRecording, times: list[float]) -> None:
         info = {"evaluator": "ros_graph", "mode": self.mode, "outcome": result.outcome,
                 "cost": result.cost, "duration": result.duration, "switch_times": times,
                 "t0_ns": rec.stream.t0_ns, "lost_messages": rec.missing}
@@ -573,12 +584,6 @@ class Learner(Node):
                 "not_before_ns": rec.stream.not_before_ns, "t0_ns": rec.stream.t0_ns}.items()}
             bagmod.write_bag(self.folder.imitation_bag_path, rec.recorded(), self.record, custom)
         self.folder.write_imitation(info)
-        if not (result.success and len(times) == stages):
-            raise LearnerError(f"the imitation trial did not converge at every controller "
-                               f"(outcome {result.outcome}, switch times {times})")
-        self.get_logger().info(f"imitation trial over the graph: {result.outcome}, switch times "
-                               f"{[round(t, 4) for t in times]} s, cost {result.cost:.3f} Nm*s")
-        return MotorProgram.initial(self.world, times)
 
     def _settle(self, rec: TrialRecording, answered: int | None) -> None:
         """Keep recording after stop until what was sent before it has arrived. In lockstep the
