@@ -13,6 +13,8 @@ export ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 90) + 10 )))
 setup: $(STAMP)
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml pyproject.toml
+	@# The pinned ROS 2 Jazzy wheels carry CPython 3.11 extension modules (_rclpy_pybind11.cpython-311-*).
+	@$(PY) -c 'import sys; v = sys.version_info[:2]; sys.exit(0 if v == (3, 11) else f"make: PY=$(PY) is Python {v[0]}.{v[1]}; the ROS 2 Jazzy wheels in requirements.txt need Python 3.11 (e.g. make PY=python3.11 ...)")'
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -r requirements-dev.txt
