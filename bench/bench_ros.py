@@ -166,7 +166,7 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
             params = REPO / "config" / f"graph_{mode}.yaml"
             procs.append(_start("learner", [str(BIN / "learner"), "--ros-args", "--params-file",
                                             str(params), "-p", f"output_dir:={bags}"], env, logdir))
-            time.sleep(15.0)       # the learner computes its imitation program, then drives trials
+            time.sleep(15.0)       # the learner runs its imitation trial, then drives trials
         else:
             listener.call("/arm_simulator/reset")
             listener.call("/motor_program/start_trial")

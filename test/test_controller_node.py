@@ -104,8 +104,15 @@ def test_start_imitation_switches_on_convergence_and_stop_names_the_switch_times
     """~/start_imitation: PD to the via point, then the goal, W = I, switching at the first sample
     within the convergence threshold; ~/stop answers the times; ~/start_trial runs the program."""
     c = controller
-    via, goal = PROGRAM.via_points[0], PROGRAM.goal
-    pd = ImitationPolicy.for_world(WORLD)        # the core's policy, fed the same samples
+    # A policy unlike the world's: the imitation takes its targets, kp, kv and torque limit,
+    # and not its gains or switch times.
+    policy = MotorProgram.initial(WORLD, [0.3, 0.6], [[-2.0, -1.5, -1.0]]).replace_arrays(
+        targets=np.array([[-2.0, -1.5, -1.0], PROGRAM.goal + 0.1]), gains=PROGRAM.gains * 1.5,
+        kp=600.0, kv=150.0, torque_limit=40.0)
+    ok, reason = c.set_params_atomically(NODE, policy_values(policy))
+    assert ok, reason
+    via, goal = policy.via_points[0], policy.goal
+    pd = ImitationPolicy.of(WORLD, policy)      # the core's policy, fed the same samples
     near = 0.5 * WORLD.program.convergence_threshold
     t0 = 3_000_000_000
     sent = [(t0, np.zeros(3)), (t0 + 400_000_000, via + 3 * near),     # not yet converged
@@ -120,18 +127,20 @@ def test_start_imitation_switches_on_convergence_and_stop_names_the_switch_times
         np.testing.assert_array_equal(c.commands()[-1], want)
     assert pd.switch_times == [1.0, 2.25]
     # the last command pulls to the goal with W = I (the program's gains are not used)
-    np.testing.assert_allclose(c.commands()[-1], np.clip(PROGRAM.kp * near - PROGRAM.kv * qds[-1],
-                                                         -PROGRAM.torque_limit, PROGRAM.torque_limit),
+    np.testing.assert_allclose(c.commands()[-1], np.clip(600.0 * near - 150.0 * qds[-1], -40.0, 40.0),
                                rtol=0, atol=1e-12)
     res = c.trigger("/motor_program/stop")
     assert res.success
     assert res.message == f"stopped: answered 5 samples since t0_ns={t0}; switch_times=[1.0, 2.25]"
+    assert "switch_times" not in c.trigger("/motor_program/stop").message     # said once
     # Back to the motor program on the next ~/start_trial; its stop answer names no switch times.
     assert c.trigger("/motor_program/start_trial").success
-    q, qd = RNG.normal(size=3), RNG.normal(size=3)
+    q, qd = RNG.normal(size=3) * 0.01 + via, RNG.normal(size=3) * 0.01    # unsaturated torques
     c.send_sample(t0 + 5_000_000_000, q, qd)
     c.wait_for(lambda: len(c.commands()) == 6, 5, "command 6")
-    np.testing.assert_array_equal(c.commands()[-1], expected(PROGRAM, 0, 0, q, qd))
+    np.testing.assert_array_equal(c.commands()[-1], expected(policy, 0, 0, q, qd))
+    assert not np.allclose(c.commands()[-1], ImitationPolicy.of(WORLD, policy).command(
+        0.0, q, qd, np.zeros(3)))
     assert "switch_times" not in c.trigger("/motor_program/stop").message
 
 

@@ -173,6 +173,11 @@ def test_learner_runs_a_trial_against_a_driver_written_from_the_contract(
     params = tmp_path / "learner.yaml"
     params.write_text(LEARNER_SCHEDULE)
     out = tmp_path / "out"
+    if imitation == "in_process":
+        # What an unfinished start over the graph left (crashed before config.json): not this run's.
+        stale = out / "run_000"
+        (stale / "bags" / "imitation").mkdir(parents=True)
+        (stale / "imitation.json").write_text('{"switch_times": [1.0, 2.0]}')
     swapped.start("learner", [sys.executable, "-m", "weightlift_ros.nodes.learner", "--ros-args",
                               "--params-file", str(params), "-p", f"output_dir:={out}",
                               "-p", f"imitation:={imitation}"])
@@ -193,7 +198,7 @@ def test_learner_runs_a_trial_against_a_driver_written_from_the_contract(
         times = json.loads(info.read_text())["switch_times"]
         assert times == pytest.approx(imitate(WORLD).switch_times, rel=0, abs=1e-12)
     else:
-        assert not info.exists()
+        assert not info.exists() and not (trials[0].parent / "bags" / "imitation").exists()
     config = json.loads((trials[0].parent / "config.json").read_text())
     want = imitation_program(WORLD).to_json()
     assert config["initial_program"].keys() == want.keys()

@@ -153,7 +153,7 @@ def test_learner_graph_records_resumes_after_sigkill_and_matches_in_process(
     # The imitation trial ran over the graph once (the resumed learner took the initial program
     # from config.json); its switch times are the in-process ones to the last digit.
     assert "imitation trial over the graph: goal" in processes.log("learner")
-    assert "imitation trial" not in log
+    assert "imitation trial over the graph" not in log and "the imitation trial is not repeated" in log
     info = json.loads((folder.path / "imitation.json").read_text())
     assert info["outcome"] == "goal" and info["switch_times"] == imitate(WORLD).switch_times
     config = json.loads(folder.config_file.read_text())

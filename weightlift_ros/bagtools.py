@@ -17,7 +17,7 @@ from typing import Any
 from .bag import Bag, BagError, agrees, evaluate_bag
 from .config import ConfigError
 from .model import Task, World
-from .records import RunFolder
+from .records import IMITATION_FILE, RunFolder
 
 TOLERANCE = 1e-9
 
@@ -48,7 +48,7 @@ def jsonl_record(bag_path: Path, trial: int | None) -> dict[str, Any] | None:
 def imitation_record(bag_path: Path) -> dict[str, Any] | None:
     """The run's ``imitation.json`` beside a bag at ``run_NNN/bags/imitation``."""
     p = bag_path.resolve()
-    info = p.parent.parent / "imitation.json"
+    info = p.parent.parent / IMITATION_FILE
     if p.parent.name != "bags" or not info.exists():
         return None
     rec: dict[str, Any] = json.loads(info.read_text(encoding="utf-8"))
@@ -150,7 +150,8 @@ def register(sub: Any) -> None:
     from .cli import float_arg
 
     p = sub.add_parser("evaluate", help="judge a trial bag; compare with the live run's record")
-    p.add_argument("bag", metavar="BAG", help="a trial bag folder (run_NNN/bags/trial_NNNNN)")
+    p.add_argument("bag", metavar="BAG",
+                   help="a trial bag folder (run_NNN/bags/trial_NNNNN, or run_NNN/bags/imitation)")
     p.add_argument("--arm", default="arm.yaml", help="arm/task parameter file (default: config/arm.yaml)")
     p.add_argument("--tolerance", type=float_arg("--tolerance", 0.0, 1e6), default=TOLERANCE,
                    help=f"cost agreement tolerance, Nm*s (default {TOLERANCE:g})")

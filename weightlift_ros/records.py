@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 from typing import Any
+
+IMITATION_FILE = "imitation.json"
 
 
 class RunFolder:
@@ -34,6 +37,15 @@ class RunFolder:
     @property
     def imitation_bag_path(self) -> Path:
         return self.path / "bags" / "imitation"
+
+    @property
+    def imitation_file(self) -> Path:
+        return self.path / IMITATION_FILE
+
+    def remove_imitation(self) -> None:
+        """Drop an imitation trial's record and bag (a run that will not use them)."""
+        self.imitation_file.unlink(missing_ok=True)
+        shutil.rmtree(self.imitation_bag_path, ignore_errors=True)
 
     def saved_config(self) -> dict[str, Any] | None:
         """The configuration of the run in this folder, if there is one."""
@@ -86,7 +98,7 @@ class RunFolder:
         self._write_json("summary.json", summary)
 
     def write_imitation(self, info: dict[str, Any]) -> None:
-        self._write_json("imitation.json", info)
+        self._write_json(IMITATION_FILE, info)
 
     def _write_json(self, name: str, doc: dict[str, Any]) -> None:
         self.path.mkdir(parents=True, exist_ok=True)

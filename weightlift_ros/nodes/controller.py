@@ -220,7 +220,8 @@ class MotorProgramController(Node):
 
     def _disarm(self) -> tuple[int, int | None, ImitationPolicy | None]:
         self.armed = False
-        return self.answered, self.t0_ns, self.imitation
+        imitation, self.imitation = self.imitation, None    # a second stop names no times
+        return self.answered, self.t0_ns, imitation
 
     def _start(self, imitation: ImitationPolicy | None, res: Trigger.Response) -> Trigger.Response:
         try:
@@ -287,7 +288,8 @@ class MotorProgramController(Node):
                 elif self.last_ns is not None and stamp <= self.last_ns:
                     continue            # answered already (lockstep re-publishes sample 0)
                 self.last_ns = stamp
-                # The program is read per sample: a policy set while armed takes effect at once.
+                # The program is read per sample: a policy set while armed takes effect at once
+                # (an imitation trial keeps the targets it was armed with).
                 policy: Policy = self.imitation or self.program
                 policy.command(seconds(stamp - self.t0_ns), reader.q, reader.qd, tau)
                 command.data[:] = tau

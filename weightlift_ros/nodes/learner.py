@@ -47,6 +47,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rclpy.client import Client
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -96,9 +97,14 @@ class Interrupted(Exception):
 
 
 class LostSamples(LearnerError):
-    def __init__(self, msg: str, judged: tuple[TrialResult, TrialRecording]) -> None:
+    def __init__(self, msg: str, judged: tuple[TrialResult, TrialRecording], said: str) -> None:
         super().__init__(msg)
         self.judged = judged
+        self.said = said            # the controller's answer to ~/stop
+
+
+class Unrepeatable(LearnerError):
+    """An error that trying again would only repeat."""
 
 
 # --- parameters -----------------------------------------------------------------------------
@@ -421,18 +427,23 @@ class Learner(Node):
             raise LearnerError(f"{what} refused: {res.message}")
         return str(res.message)
 
-    def wait_for_graph(self) -> None:
+    def wait_for_graph(self, imitation: bool) -> None:
+        """The driver's and controller's services (``~/start_imitation`` too if ``imitation``)
+        and the streams' publishers."""
         deadline = time.monotonic() + self.p("startup_timeout")
         clients = [self.reset_cli, self.driver_set, self.policy_set, self.start_cli, self.stop_cli]
-        if self.p("imitation") == "graph" and not self.folder.config_file.exists():
+        if imitation:
             clients.append(self.imitation_cli)
         for c in clients:
             while not c.wait_for_service(timeout_sec=0.2):
                 if self.stop_event.is_set():
                     raise Interrupted
                 if time.monotonic() > deadline:
+                    hint = (" (a controller without the imitation trial? imitation: in_process "
+                            "computes it on the model)" if c is self.imitation_cli
+                            else " (is the graph running?)")
                     raise LearnerError(f"service {c.srv_name} not available within "
-                                       f"{self.p('startup_timeout'):g} s (is the graph running?)")
+                                       f"{self.p('startup_timeout'):g} s{hint}")
         # A service being up does not mean the topics are matched: wait until every recorded
         # stream has its publisher, or the first trial's bag would miss its beginning.
         # (/diagnostics and /motor_program/trial_start may have no publisher yet: transient local
@@ -485,7 +496,7 @@ class Learner(Node):
         return result, rec
 
     def _trial(self, label: str, payload: float, noise: SensorNoise, program: MotorProgram,
-               start: Any) -> tuple[TrialResult, TrialRecording, str]:
+               start: Client) -> tuple[TrialResult, TrialRecording, str]:
         """One trial over the graph, started by ``start`` (``~/start_trial`` or
         ``~/start_imitation``); also returns the controller's answer to ``~/stop``."""
         self.set_driver(payload, noise)
@@ -540,48 +551,60 @@ class Learner(Node):
             raise LostSamples(f"{label}: messages lost in transport ({lost_samples} "
                               f"samples, {lost_commands} commands: {samples} samples and "
                               f"{rec.commands} commands recorded)",
-                              (result, rec))
+                              (result, rec), said)
         return result, rec, said
 
     def imitation_over_graph(self) -> MotorProgram:
         """The imitation trial as a trial over the graph (0 kg, no sensor noise); the initial
-        motor program from the switching times the controller reports. A demonstration that
-        did not converge at every controller (a realtime arm can stall) is tried again."""
+        motor program from the switching times the controller reports. On a realtime graph a
+        demonstration that did not converge at every controller (the arm can stall) is tried
+        again; a lockstep one would only repeat itself."""
         untimed = untimed_program(self.world)
         stages = untimed.n_controllers
         tries = self.p("trial_retries") + 1
         for i in range(tries):
             try:
-                result, rec, said = self._trial("the imitation trial", 0.0, SensorNoise(),
-                                                untimed, self.imitation_cli)
+                try:
+                    result, rec, said = self._trial("the imitation trial", 0.0, SensorNoise(),
+                                                    untimed, self.imitation_cli)
+                except LostSamples as e:
+                    if i + 1 < tries:
+                        raise
+                    (result, rec), said = e.judged, e.said    # judged as recorded
                 m = re.search(r"switch_times=(\[[^\]]*\])", said)
                 if m is None:
-                    raise LearnerError(f"imitation: expected 'switch_times=[...]' in the "
+                    raise Unrepeatable(f"imitation: expected 'switch_times=[...]' in the "
                                        f"controller's stop answer, got {said!r}")
                 times = imitation_switch_times(json.loads(m.group(1)), stages, result)
                 self._save_imitation(result, rec, times)
                 if not (result.success and len(times) == stages):
-                    raise LearnerError(f"the imitation trial did not converge at every "
-                                       f"controller (outcome {result.outcome}, switch times "
-                                       f"{times})")
+                    error = Unrepeatable if self.mode == "lockstep" else LearnerError
+                    raise error(f"the imitation trial did not converge at every controller "
+                                f"(outcome {result.outcome}, switch times {times})")
                 break
             except LearnerError as e:
-                if i + 1 >= tries:
+                if isinstance(e, Unrepeatable) or i + 1 >= tries:
                     raise
                 self.get_logger().warning(f"{e}; retrying the imitation trial ({i + 1}/{tries - 1})")
         self.get_logger().info(f"imitation trial over the graph: {result.outcome}, switch times "
                                f"{[round(t, 4) for t in times]} s, cost {result.cost:.3f} Nm*s")
         return MotorProgram.initial(self.world, times)
 
+    def _bag_custom_data(self, trial: int | str, payload: float, phase: str, noise: SensorNoise,
+                         rec: TrialRecording) -> dict[str, str]:
+        """What a trial's bag says of itself (``weightlift evaluate`` and ``replay`` read it)."""
+        return {f"weightlift_ros.{k}": json.dumps(v) for k, v in {
+            "run": self.p("run"), "trial": trial, "payload": payload, "phase": phase,
+            "mode": self.mode, "noise_q_std": noise.q_std, "noise_qd_std": noise.qd_std,
+            "noise_seed": noise.seed, "not_before_ns": rec.stream.not_before_ns,
+            "t0_ns": rec.stream.t0_ns}.items()}
+
     def _save_imitation(self, result: TrialResult, rec: TrialRecording, times: list[float]) -> None:
         info = {"evaluator": "ros_graph", "mode": self.mode, "outcome": result.outcome,
                 "cost": result.cost, "duration": result.duration, "switch_times": times,
                 "t0_ns": rec.stream.t0_ns, "lost_messages": rec.missing}
         if self.record:
-            custom = {f"weightlift_ros.{k}": json.dumps(v) for k, v in {
-                "run": self.p("run"), "trial": "imitation", "payload": 0.0, "phase": "imitation",
-                "mode": self.mode, "noise_q_std": 0.0, "noise_qd_std": 0.0, "noise_seed": 0,
-                "not_before_ns": rec.stream.not_before_ns, "t0_ns": rec.stream.t0_ns}.items()}
+            custom = self._bag_custom_data("imitation", 0.0, "imitation", SensorNoise(), rec)
             bagmod.write_bag(self.folder.imitation_bag_path, rec.recorded(), self.record, custom)
         self.folder.write_imitation(info)
 
@@ -623,7 +646,7 @@ class Learner(Node):
             # A folder made with another configuration is refused before waiting for the graph.
             self._create_folder(program)
         warm_up(self.world.task)
-        self.wait_for_graph()
+        self.wait_for_graph(imitation=program is None)
         mode = self.mode = self.driver_mode()
         log.info(f"run {self.p('run')}: driver mode {mode}, recording "
                  f"{', '.join(self.record) if self.record else 'nothing'}, "
@@ -663,11 +686,8 @@ class Learner(Node):
             extra = {"t0_ns": rec.stream.t0_ns, "mode": mode,
                      "noise_seed": self.noise.seed + req.trial}
             status = status_of(req, record, extra)
-            custom = {f"weightlift_ros.{k}": json.dumps(v) for k, v in {
-                "run": req.run, "trial": req.trial, "payload": req.payload, "phase": req.phase,
-                "mode": mode, "noise_q_std": self.noise.q_std, "noise_qd_std": self.noise.qd_std,
-                "noise_seed": self.noise.seed + req.trial,
-                "not_before_ns": rec.stream.not_before_ns, "t0_ns": rec.stream.t0_ns}.items()}
+            custom = self._bag_custom_data(req.trial, req.payload, req.phase, SensorNoise(
+                self.noise.q_std, self.noise.qd_std, self.noise.seed + req.trial), rec)
             self.write_bag(req, rec, status, custom)
             self.trials_pub.publish(status)
             self.folder.append(record)
@@ -699,8 +719,12 @@ class Learner(Node):
         None: the imitation trial is still to run over the graph."""
         saved = self.folder.saved_config()
         if saved is not None and "initial_program" in saved:
+            self.get_logger().info(f"initial motor program from {self.folder.config_file} (the "
+                                   f"imitation trial is not repeated on resume)")
             return MotorProgram.from_json(saved["initial_program"])
         if self.p("imitation") == "in_process":
+            # What an earlier, unfinished start over the graph left is not this run's.
+            self.folder.remove_imitation()
             return imitation_program(self.world)
         return None
 

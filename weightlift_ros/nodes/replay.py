@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from rcl_interfaces.srv import SetParameters
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -162,6 +163,9 @@ def play(node: Node, bag: bagmod.Bag, rate: float, clock: bool, topics: Sequence
     if markers is not None:
         markers.finish()
         counts[common.MARKERS] = markers.count
+    # The last messages reach reliable readers before the node goes away.
+    for p in listened:
+        p.wait_for_all_acked(Duration(seconds=2))
     return counts
 
 
