@@ -122,14 +122,20 @@ class MotorProgram:
         _check("torque_limit", np.array([self.torque_limit]), *TORQUE_LIMIT_RANGE)
 
     # --- construction -------------------------------------------------------------------
+    @staticmethod
+    def initial_targets(world: World, via_points: list[list[float]] | FloatArray | None = None
+                        ) -> FloatArray:
+        """(N + 1, 3): ``via_points`` (default: the world's via point), then the task's goal."""
+        vias = np.array([world.program.via_point] if via_points is None else via_points,
+                        dtype=np.float64).reshape(-1, 3)
+        return np.vstack([vias, np.array(world.task.goal, dtype=np.float64)[None, :]])
+
     @classmethod
     def initial(cls, world: World, switch_times: list[float] | FloatArray,
                 via_points: list[list[float]] | FloatArray | None = None) -> MotorProgram:
         """Targets at the via points then the goal, every W = I (the program before learning)."""
-        vias = np.array([world.program.via_point] if via_points is None else via_points,
-                        dtype=np.float64).reshape(-1, 3)
-        goal = np.array(world.task.goal)
-        targets = np.vstack([vias, goal[None, :]])
+        targets = cls.initial_targets(world, via_points)
+        goal = targets[-1].copy()
         n = targets.shape[0]
         return cls(targets=targets, gains=np.tile(np.eye(3), (n, 1, 1)),
                    switch_times=np.asarray(switch_times, dtype=np.float64), final_target=goal,

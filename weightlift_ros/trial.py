@@ -65,7 +65,7 @@ def untimed_program(world: World, via_points: FloatArray | None = None) -> Motor
     """The program before learning as the imitation trial needs it: its targets, W = I, and
     switch times not yet known (set to the end of their range; the imitation trial switches on
     convergence and does not read them)."""
-    n = 1 + (1 if via_points is None else np.asarray(via_points).reshape(-1, 3).shape[0])
+    n = MotorProgram.initial_targets(world, via_points).shape[0]
     return MotorProgram.initial(world, np.full(n, SWITCH_TIME_RANGE[1]), via_points)
 
 

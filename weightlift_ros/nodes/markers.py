@@ -26,7 +26,6 @@ class ArmMarkers:
     """One MarkerArray, built once; :meth:`message` moves the arm and payload and restamps it."""
 
     def __init__(self, world: World) -> None:
-        self.world = world
         self._packed = world.arm.packed()
         arena = world.arena
         arm = Marker(ns="arm", id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
