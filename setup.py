@@ -25,7 +25,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "weightlift = weightlift_ros.cli:main",
+            "weightlift = weightlift_ros.app.cli:main",
             "simulator = weightlift_ros.nodes.simulator:main",
             "controller = weightlift_ros.nodes.controller:main",
             "learner = weightlift_ros.nodes.learner:main",

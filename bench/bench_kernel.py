@@ -2,8 +2,8 @@
 
     .venv/bin/python bench/bench_kernel.py [--repeat N] [--json]
 
-- kernel: weightlift_ros.kernel.Kernel.evaluate - the whole trial in one compiled loop;
-- run_trial (jit leaves): weightlift_ros.trial.run_trial, the step-by-step in-process trial
+- kernel: weightlift_ros.engine.kernel.Kernel.evaluate - the whole trial in one compiled loop;
+- run_trial (jit leaves): weightlift_ros.engine.trial.run_trial, the step-by-step in-process trial
   (Plant, MotorProgram.command, TrialJudge), its numba-compiled formulas called from Python;
 - run_trial (pure Python): the same, in a subprocess with NUMBA_DISABLE_JIT=1, i.e. the very same
   source with every formula interpreted;
@@ -34,20 +34,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from mujoco_arm import model as mujoco_model
 
-from weightlift_ros.dynamics import forward_dynamics
-from weightlift_ros.kernel import Kernel
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.trial import imitation_program, run_trial
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.sim.dynamics import forward_dynamics
 
 STEPS = 5000
 REPO = Path(__file__).resolve().parent.parent
 
 _PURE = """
 import json, sys, time
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.trial import run_trial
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.jit import HAVE_NUMBA
 import numba
 assert numba.config.DISABLE_JIT, "NUMBA_DISABLE_JIT not in effect"

@@ -4,7 +4,7 @@
 
 1. one run in this process, timed trial by trial: the kernel's share and the rest (the shaping
    loop, the optimizer, building each trial's MotorProgram, the trial record);
-2. ``--runs`` runs on a process pool of ``--workers`` (weightlift_ros.parallel), wall clock.
+2. ``--runs`` runs on a process pool of ``--workers`` (weightlift_ros.run.parallel), wall clock.
 """
 
 from __future__ import annotations
@@ -17,13 +17,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from weightlift_ros.learn import kernel_evaluator, learn_run
-from weightlift_ros.model import World
-from weightlift_ros.noise import SensorNoise
-from weightlift_ros.parallel import default_workers, run_many, specs, summarize
-from weightlift_ros.shaping import ShapingSchedule, TrialRequest
-from weightlift_ros.task import TrialResult
-from weightlift_ros.trial import imitation_program
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.model.world import World
+from weightlift_ros.run.learn import kernel_evaluator, learn_run
+from weightlift_ros.run.parallel import default_workers, run_many, specs, summarize
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.search.shaping import TrialRequest
+from weightlift_ros.sim.judge import TrialResult
+from weightlift_ros.sim.noise import SensorNoise
 
 
 def main() -> int:

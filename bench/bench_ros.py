@@ -25,6 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from weightlift_ros.nodes import hot, qos
+from weightlift_ros.rosio import cdr, contract
+
 REPO = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 
@@ -60,17 +63,16 @@ class Listener:
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
 
-        from weightlift_ros.nodes import common
 
         rclpy.init()
         self.rclpy = rclpy
         self.node = rclpy.create_node("bench_ros_listener")
-        self.group = common.HotCallbackGroup()
-        self.sub = self.node.create_subscription(JointState, common.JOINT_STATES, lambda _m: None,
-                                                 common.JOINT_STATES_QOS, callback_group=self.group,
+        self.group = hot.HotCallbackGroup()
+        self.sub = self.node.create_subscription(JointState, contract.JOINT_STATES, lambda _m: None,
+                                                 qos.JOINT_STATES_QOS, callback_group=self.group,
                                                  raw=True)
-        self.hot = common.HotSubscriptions(self.node, [self.sub], self.group)
-        self.reader = common.JointStateReader()
+        self.hot = hot.HotSubscriptions(self.node, [self.sub], self.group)
+        self.reader = cdr.JointStateReader()
         self.Trigger = Trigger
 
     def call(self, service: str, timeout: float = 30.0) -> str:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from weightlift_ros.model import ArmModel
+from weightlift_ros.model.world import ArmModel
 
 _AXIAL = 1e-9       # kg m^2 per kg: inertia about a rod's own axis (must be > 0 in MuJoCo)
 

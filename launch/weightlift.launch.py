@@ -9,10 +9,11 @@ documented launch / launch_ros API is used.
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, Shutdown
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, TextSubstitution
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 PACKAGE = "weightlift_ros"
 

@@ -25,9 +25,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
-from weightlift_ros.model import Task
-from weightlift_ros.nodes import common
-from weightlift_ros.task import TrialResult, judge_stream
+from weightlift_ros.model.world import Task
+from weightlift_ros.nodes import hot, qos
+from weightlift_ros.rosio import cdr, contract
+from weightlift_ros.sim.judge import TrialResult, judge_stream
 
 
 @dataclass
@@ -54,7 +55,7 @@ class Stream:
 
 
 class GraphClient:
-    TOPICS = (common.JOINT_STATES, common.DIAGNOSTICS, common.TRIAL_START, common.COMMANDS)
+    TOPICS = (contract.JOINT_STATES, contract.DIAGNOSTICS, contract.TRIAL_START, contract.COMMANDS)
 
     def __init__(self, domain: int, name: str = "test_client") -> None:
         self.context = Context()
@@ -62,20 +63,20 @@ class GraphClient:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.group = common.HotCallbackGroup()
+        self.group = hot.HotCallbackGroup()
         types = (JointState, DiagnosticArray, Header, Float64MultiArray)
-        qos = (common.JOINT_STATES_QOS, common.DIAGNOSTICS_QOS, common.TRIAL_START_QOS,
-               common.COMMANDS_QOS)
+        profiles = (qos.JOINT_STATES_QOS, qos.DIAGNOSTICS_QOS, qos.TRIAL_START_QOS,
+               qos.COMMANDS_QOS)
         self.subs = [self.node.create_subscription(t, topic, lambda _m: None, q,
                                                    callback_group=self.group, raw=True)
-                     for t, topic, q in zip(types, self.TOPICS, qos, strict=True)]
-        self.hot = common.HotSubscriptions(self.node, self.subs, self.group)
+                     for t, topic, q in zip(types, self.TOPICS, profiles, strict=True)]
+        self.hot = hot.HotSubscriptions(self.node, self.subs, self.group)
         self.lock = threading.Lock()
         self.messages: dict[str, list[tuple[int, bytes]]] = {t: [] for t in self.TOPICS}
-        self.cmd_pub = self.node.create_publisher(Float64MultiArray, common.COMMANDS,
-                                                  common.COMMANDS_QOS)
-        self.js_pub = self.node.create_publisher(JointState, common.JOINT_STATES,
-                                                 common.JOINT_STATES_QOS)
+        self.cmd_pub = self.node.create_publisher(Float64MultiArray, contract.COMMANDS,
+                                                  qos.COMMANDS_QOS)
+        self.js_pub = self.node.create_publisher(JointState, contract.JOINT_STATES,
+                                                 qos.JOINT_STATES_QOS)
         self._stop = threading.Event()
         self._spin = threading.Thread(target=self._spin_main, daemon=True)
         self._rec = threading.Thread(target=self._record_main, daemon=True)
@@ -172,12 +173,12 @@ class GraphClient:
             return list(self.messages[topic])
 
     def samples(self) -> Stream:
-        reader = common.JointStateReader()
+        reader = cdr.JointStateReader()
         rows = []
-        for _, b in self.raw(common.JOINT_STATES):
+        for _, b in self.raw(contract.JOINT_STATES):
             stamp = reader.read(b)
             rows.append((stamp, reader.q.copy(), reader.qd.copy(), reader.effort.copy()))
-        starts = [common.read_header_stamp(b) for _, b in self.raw(common.TRIAL_START)]
+        starts = [cdr.read_header_stamp(b) for _, b in self.raw(contract.TRIAL_START)]
         return Stream(np.array([r[0] for r in rows], dtype=np.int64),
                       np.array([r[1] for r in rows]).reshape(-1, 3),
                       np.array([r[2] for r in rows]).reshape(-1, 3),
@@ -185,9 +186,9 @@ class GraphClient:
                       self.events(), starts[-1] if starts else None)
 
     def diagnostics(self) -> list[DiagnosticArray]:
-        return [deserialize_message(b, DiagnosticArray) for _, b in self.raw(common.DIAGNOSTICS)]
+        return [deserialize_message(b, DiagnosticArray) for _, b in self.raw(contract.DIAGNOSTICS)]
 
-    def statuses(self, name: str = common.DRIVER_STATUS) -> list[dict[str, str]]:
+    def statuses(self, name: str = contract.DRIVER_STATUS) -> list[dict[str, str]]:
         out = []
         for m in self.diagnostics():
             for s in m.status:
@@ -199,11 +200,11 @@ class GraphClient:
         return out
 
     def events(self) -> list[tuple[int, str]]:
-        return [(int(d["stamp_ns"]), d["event"]) for d in self.statuses(common.DRIVER_EVENT)
+        return [(int(d["stamp_ns"]), d["event"]) for d in self.statuses(contract.DRIVER_EVENT)
                 if d.get("event")]
 
     def commands(self) -> list[np.ndarray]:
-        return [common.read_command(b).copy() for _, b in self.raw(common.COMMANDS)]
+        return [cdr.read_command(b).copy() for _, b in self.raw(contract.COMMANDS)]
 
     def judge(self, task: Task) -> TrialResult | None:
         s = self.samples()
@@ -218,7 +219,7 @@ class GraphClient:
         self.cmd_pub.publish(Float64MultiArray(data=[float(v) for v in values]))
 
     def send_sample(self, stamp_ns: int, q: Any, qd: Any, effort: Any = (0.0, 0.0, 0.0),
-                    names: tuple[str, ...] = common.JOINT_NAMES) -> None:
+                    names: tuple[str, ...] = contract.JOINT_NAMES) -> None:
         m = JointState(name=list(names), position=[float(x) for x in q],
                        velocity=[float(x) for x in qd], effort=[float(x) for x in effort])
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)

@@ -20,13 +20,15 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from weightlift_ros import bag
-from weightlift_ros.cli import main as cli_main
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.records import RunFolder
-from weightlift_ros.task import TrialResult
-from weightlift_ros.trial import imitation_program, run_trial
+from weightlift_ros.app.cli import main as cli_main
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.world import World
+from weightlift_ros.nodes import qos
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.rosio import bag_reader, bag_writer, cdr, contract, errors, stream, typestore
+from weightlift_ros.run.records import RunFolder
+from weightlift_ros.sim.judge import TrialResult
 
 WORLD = World.load()
 DT = WORLD.arm.dt_ns
@@ -34,46 +36,46 @@ T0 = 7_000_000_000      # a trial that does not start at 0 ns
 
 
 def _t(ns: int) -> Any:
-    return bag.typestore().types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    return typestore.typestore().types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
 
 
 def _header(ns: int) -> Any:
-    return bag.typestore().types["std_msgs/msg/Header"](stamp=_t(ns), frame_id="")
+    return typestore.typestore().types["std_msgs/msg/Header"](stamp=_t(ns), frame_id="")
 
 
 def joint_state(ns: int, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> bytes:
-    T = bag.typestore().types
+    T = typestore.typestore().types
     m = T["sensor_msgs/msg/JointState"](header=_header(ns), name=list(WORLD.arm.joint_names),
                                         position=np.asarray(q, dtype=np.float64),
                                         velocity=np.asarray(qd, dtype=np.float64),
                                         effort=np.asarray(tau, dtype=np.float64))
-    return bag.encode("sensor_msgs/msg/JointState", m)
+    return typestore.encode("sensor_msgs/msg/JointState", m)
 
 
 def command(tau: np.ndarray) -> bytes:
-    T = bag.typestore().types
+    T = typestore.typestore().types
     layout = T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
-    return bag.encode("std_msgs/msg/Float64MultiArray", T["std_msgs/msg/Float64MultiArray"](
+    return typestore.encode("std_msgs/msg/Float64MultiArray", T["std_msgs/msg/Float64MultiArray"](
         layout=layout, data=np.asarray(tau, dtype=np.float64)))
 
 
 def key_values(d: dict[str, str]) -> list[Any]:
-    KV = bag.typestore().types["diagnostic_msgs/msg/KeyValue"]
+    KV = typestore.typestore().types["diagnostic_msgs/msg/KeyValue"]
     return [KV(key=k, value=v) for k, v in d.items()]
 
 
 def event_array(ns: int, event: str) -> bytes:
-    T = bag.typestore().types
+    T = typestore.typestore().types
     st = T["diagnostic_msgs/msg/DiagnosticStatus"](
         level=2, name="arm_simulator: driver", message=f"protective stop: {event}",
         hardware_id="", values=key_values({"event": event, "stamp_ns": str(ns)}))
-    return bag.encode("diagnostic_msgs/msg/DiagnosticArray",
+    return typestore.encode("diagnostic_msgs/msg/DiagnosticArray",
                       T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(ns), status=[st]))
 
 
 def trial_record(values: dict[str, str]) -> bytes:
-    T = bag.typestore().types
-    return bag.encode("diagnostic_msgs/msg/DiagnosticStatus", T["diagnostic_msgs/msg/DiagnosticStatus"](
+    T = typestore.typestore().types
+    return typestore.encode("diagnostic_msgs/msg/DiagnosticStatus", T["diagnostic_msgs/msg/DiagnosticStatus"](
         level=0, name="learner: run 0 trial 0", message="", hardware_id="",
         values=key_values(values)))
 
@@ -93,19 +95,19 @@ def synthetic_messages(program: MotorProgram, payload: float, resend_first: int 
     msgs: list[tuple[str, int, bytes]] = []
     n = len(tr.t)
     for _ in range(resend_first):
-        msgs.append((bag.JOINT_STATES, T0, joint_state(T0, tr.q[0], tr.qd[0], tr.tau[0])))
-    msgs.append((bag.TRIAL_START, T0, bag.encode("std_msgs/msg/Header", _header(T0))))
+        msgs.append((contract.JOINT_STATES, T0, joint_state(T0, tr.q[0], tr.qd[0], tr.tau[0])))
+    msgs.append((contract.TRIAL_START, T0, typestore.encode("std_msgs/msg/Header", _header(T0))))
     for k in range(n):
         s = T0 + k * DT
         if k > 0:
-            msgs.append((bag.JOINT_STATES, s, joint_state(s, tr.q[k], tr.qd[k], tr.tau[k])))
+            msgs.append((contract.JOINT_STATES, s, joint_state(s, tr.q[k], tr.qd[k], tr.tau[k])))
         if k + 1 < n:
-            msgs.append((bag.COMMANDS, s, command(program.command(k * DT * 1e-9, tr.q[k], tr.qd[k]))))
+            msgs.append((contract.COMMANDS, s, command(program.command(k * DT * 1e-9, tr.q[k], tr.qd[k]))))
     if r.outcome not in ("goal", "timeout"):
         s = T0 + r.steps * DT
-        msgs.append((bag.DIAGNOSTICS, s, event_array(s, r.outcome)))
+        msgs.append((contract.DIAGNOSTICS, s, event_array(s, r.outcome)))
     cost = r.cost if record_cost is None else record_cost
-    msgs.append((bag.TRIALS, T0 + (n - 1) * DT, trial_record(
+    msgs.append((contract.TRIALS, T0 + (n - 1) * DT, trial_record(
         {"outcome": r.outcome, "cost": repr(cost), "trial": "0", "run": "0"})))
     return msgs, r, tr
 
@@ -125,7 +127,7 @@ def imitation() -> MotorProgram:
 def goal_bag(tmp_path_factory: pytest.TempPathFactory, imitation: MotorProgram) -> Fixture:
     msgs, r, tr = synthetic_messages(imitation, 0.5)
     assert r.outcome == "goal"
-    path = bag.write_bag(tmp_path_factory.mktemp("bags") / "trial_00000", msgs, custom_data=CUSTOM)
+    path = bag_writer.write_bag(tmp_path_factory.mktemp("bags") / "trial_00000", msgs, custom_data=CUSTOM)
     return path, r, tr
 
 
@@ -133,7 +135,7 @@ def goal_bag(tmp_path_factory: pytest.TempPathFactory, imitation: MotorProgram) 
 def contact_bag(tmp_path_factory: pytest.TempPathFactory) -> Fixture:
     msgs, r, tr = synthetic_messages(MotorProgram.single_pd(WORLD), 0.0)
     assert r.outcome.startswith("contact:"), r      # the direct path sweeps through the obstacle
-    path = bag.write_bag(tmp_path_factory.mktemp("bags") / "trial_00001", msgs, custom_data=CUSTOM)
+    path = bag_writer.write_bag(tmp_path_factory.mktemp("bags") / "trial_00001", msgs, custom_data=CUSTOM)
     return path, r, tr
 
 
@@ -156,8 +158,8 @@ def test_folder_layout_and_metadata_v9(goal_bag: Fixture) -> None:
     assert info["starting_time"]["nanoseconds_since_epoch"] == T0
     assert info["duration"]["nanoseconds"] == (n_samples - 1) * DT
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
-    assert counts == {bag.JOINT_STATES: n_samples + 2, bag.COMMANDS: n_samples - 1,
-                      bag.DIAGNOSTICS: 0, bag.TRIAL_START: 1, bag.TRIALS: 1}
+    assert counts == {contract.JOINT_STATES: n_samples + 2, contract.COMMANDS: n_samples - 1,
+                      contract.DIAGNOSTICS: 0, contract.TRIAL_START: 1, contract.TRIALS: 1}
     assert info["message_count"] == sum(counts.values())
     assert info["files"] == [{"path": "trial_00000_0.mcap",
                               "starting_time": {"nanoseconds_since_epoch": T0},
@@ -166,7 +168,7 @@ def test_folder_layout_and_metadata_v9(goal_bag: Fixture) -> None:
     assert info["custom_data"] == CUSTOM
     for t in info["topics_with_message_count"]:
         meta = t["topic_metadata"]
-        spec = bag.TOPICS[meta["name"]]
+        spec = contract.TOPICS[meta["name"]]
         assert list(meta) == ["name", "type", "serialization_format", "offered_qos_profiles",
                               "type_description_hash"]
         assert meta["type"] == spec.msgtype and meta["serialization_format"] == "cdr"
@@ -182,17 +184,17 @@ def test_metadata_matches_rosbags_writer_layout(tmp_path: Path) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
-    ts = bag.typestore()
+    ts = typestore.typestore()
     ref = tmp_path / "ref"
     w = Writer(ref, version=9, storage_plugin=StoragePlugin.MCAP)
     w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     w.open()
     w.set_custom_data("k", "v")
-    c = w.add_connection(bag.JOINT_STATES, "sensor_msgs/msg/JointState", typestore=ts)
+    c = w.add_connection(contract.JOINT_STATES, "sensor_msgs/msg/JointState", typestore=ts)
     w.write(c, T0, joint_state(T0, np.zeros(3), np.zeros(3), np.zeros(3)))
     w.close()
-    ours = bag.write_bag(tmp_path / "ours", [(bag.JOINT_STATES, T0, joint_state(
-        T0, np.zeros(3), np.zeros(3), np.zeros(3)))], [bag.JOINT_STATES], {"k": "v"})
+    ours = bag_writer.write_bag(tmp_path / "ours", [(contract.JOINT_STATES, T0, joint_state(
+        T0, np.zeros(3), np.zeros(3), np.zeros(3)))], [contract.JOINT_STATES], {"k": "v"})
 
     a = yaml.safe_load((ref / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     b = yaml.safe_load((ours / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -212,23 +214,23 @@ def test_read_back_with_rosbags(goal_bag: Fixture,
     from rosbags.highlevel import AnyReader
 
     for path, r, tr in (goal_bag, contact_bag):
-        with AnyReader([path], default_typestore=bag.typestore()) as reader:
+        with AnyReader([path], default_typestore=typestore.typestore()) as reader:
             conns = {c.topic: c for c in reader.connections}
-            assert set(conns) == set(bag.RECORDED)
-            assert conns[bag.JOINT_STATES].msgtype == "sensor_msgs/msg/JointState"
+            assert set(conns) == set(contract.RECORDED)
+            assert conns[contract.JOINT_STATES].msgtype == "sensor_msgs/msg/JointState"
             pos: list[Any] = []
             stamps: list[int] = []
             events: list[tuple[int, str]] = []
             for c, t, raw in reader.messages():
                 m: Any = reader.deserialize(raw, c.msgtype)
-                if c.topic == bag.JOINT_STATES:
-                    s = bag.stamp_ns(m.header.stamp)
+                if c.topic == contract.JOINT_STATES:
+                    s = typestore.stamp_ns(m.header.stamp)
                     assert t == s
                     if not stamps or s > stamps[-1]:
                         stamps.append(s)
                         pos.append(m.position)
-                elif c.topic == bag.DIAGNOSTICS:
-                    events += bag.events_of(m)
+                elif c.topic == contract.DIAGNOSTICS:
+                    events += stream.events_of(m)
         np.testing.assert_array_equal(np.array(pos), tr.q)
         assert stamps == [T0 + k * DT for k in range(len(tr.t))]
         assert [e for _, e in events] == ([] if r.success else [r.outcome])
@@ -253,11 +255,11 @@ def test_read_back_with_mcap_ros2(goal_bag: Fixture) -> None:
         assert {ci.compression for ci in summary.chunk_indexes} == {"zstd"}
         q, effort, cmds = [], [], []
         for _schema, channel, msg, decoded in reader.iter_decoded_messages(log_time_order=False):
-            if channel.topic == bag.JOINT_STATES:
+            if channel.topic == contract.JOINT_STATES:
                 q.append(decoded.position)
                 effort.append(decoded.effort)
                 assert msg.log_time == decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
-            elif channel.topic == bag.COMMANDS:
+            elif channel.topic == contract.COMMANDS:
                 cmds.append(decoded.data)
         rosbag2_meta = {m.name: m.metadata for m in reader.iter_metadata()}
     assert len(q) == len(tr.t) + 2
@@ -326,15 +328,15 @@ def test_corruption_is_detected(goal_bag: Fixture, tmp_path: Path) -> None:
     d = corrupted(index[0] + index[1] - 3, "index")
     with open(d / "trial_00000_0.mcap", "rb") as f, pytest.raises(CRCValidationError):
         list(StreamReader(f, validate_crcs=True).records)
-    with pytest.raises(bag.BagError, match="CRCValidationError"):
-        list(bag.Bag.open(d).messages())
+    with pytest.raises(errors.BagError, match="CRCValidationError"):
+        list(bag_reader.Bag.open(d).messages())
     # The same file without validation reads "fine": the CRC is what catches it.
     with open(d / "trial_00000_0.mcap", "rb") as f:
         assert list(StreamReader(f, validate_crcs=False).records)
     # A byte inside the compressed chunk: the reader refuses it (zstd or the chunk CRC).
     d = corrupted(chunk[0] + chunk[1] // 2, "chunk")
-    with pytest.raises(bag.BagError):
-        list(bag.Bag.open(d).messages())
+    with pytest.raises(errors.BagError):
+        list(bag_reader.Bag.open(d).messages())
     assert cli_main(["evaluate", str(goal_bag[0])]) == 0
     with pytest.raises(SystemExit) as e:
         cli_main(["evaluate", str(d)])
@@ -345,14 +347,14 @@ def test_corruption_is_detected(goal_bag: Fixture, tmp_path: Path) -> None:
 CRASH_SCRIPT = r"""
 import sys, time, numpy as np
 sys.path.insert(0, {repo!r})
-from weightlift_ros import bag
 from test.test_bag import joint_state
+from weightlift_ros.rosio import bag_writer, contract
 out = {out!r}
 z = np.zeros(3)
-bag.write_bag(out + "/trial_00000", [(bag.JOINT_STATES, 0, joint_state(0, z, z, z))])
-w = bag.BagWriter(out + "/trial_00001")
+bag_writer.write_bag(out + "/trial_00000", [(contract.JOINT_STATES, 0, joint_state(0, z, z, z))])
+w = bag_writer.BagWriter(out + "/trial_00001")
 for k in range(20000):
-    w.write(bag.JOINT_STATES, k, joint_state(k, np.ones(3), np.ones(3), np.ones(3)))
+    w.write(contract.JOINT_STATES, k, joint_state(k, np.ones(3), np.ones(3), np.ones(3)))
 print("writing", flush=True)
 time.sleep(60)
 """
@@ -371,32 +373,32 @@ def test_crash_mid_trial_leaves_no_half_bag(tmp_path: Path) -> None:
     assert not (tmp_path / "trial_00001").exists()          # no bag where a finished one belongs
     assert (tmp_path / ".trial_00001.partial").is_dir()       # the torn one is set apart
     # the earlier bag is whole
-    msgs = list(bag.Bag.open(tmp_path / "trial_00000").messages())
-    assert len(msgs) == 1 and msgs[0].topic == bag.JOINT_STATES
-    assert bag.remove_partials(tmp_path) == [tmp_path / ".trial_00001.partial"]
+    msgs = list(bag_reader.Bag.open(tmp_path / "trial_00000").messages())
+    assert len(msgs) == 1 and msgs[0].topic == contract.JOINT_STATES
+    assert bag_writer.remove_partials(tmp_path) == [tmp_path / ".trial_00001.partial"]
     assert not (tmp_path / ".trial_00001.partial").exists()
 
 
 def test_rewriting_a_trial_replaces_its_bag(tmp_path: Path) -> None:
     zero = np.zeros(3)
     p = tmp_path / "trial_00003"
-    bag.write_bag(p, [(bag.JOINT_STATES, 1, joint_state(1, zero, zero, zero))])
-    bag.write_bag(p, [(bag.JOINT_STATES, 2, joint_state(2, zero, zero, zero)),
-                      (bag.JOINT_STATES, 3, joint_state(3, zero, zero, zero))])
-    assert [m.log_time_ns for m in bag.Bag.open(p).messages()] == [2, 3]
+    bag_writer.write_bag(p, [(contract.JOINT_STATES, 1, joint_state(1, zero, zero, zero))])
+    bag_writer.write_bag(p, [(contract.JOINT_STATES, 2, joint_state(2, zero, zero, zero)),
+                      (contract.JOINT_STATES, 3, joint_state(3, zero, zero, zero))])
+    assert [m.log_time_ns for m in bag_reader.Bag.open(p).messages()] == [2, 3]
     assert sorted(x.name for x in tmp_path.iterdir()) == ["trial_00003"]
 
 
 def test_unknown_topic_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(bag.BagError, match="unknown topic"):
-        bag.BagWriter(tmp_path / "x", ["/nope"])
+    with pytest.raises(errors.BagError, match="unknown topic"):
+        bag_writer.BagWriter(tmp_path / "x", ["/nope"])
 
 
 # --- judging ----------------------------------------------------------------------------------
 def test_stream_judgement_equals_in_process_trial(goal_bag: Fixture,
                                                   contact_bag: Fixture) -> None:
     for path, r, _ in (goal_bag, contact_bag):
-        out = bag.evaluate_bag(path, WORLD.task)
+        out = stream.evaluate_bag(path, WORLD.task)
         assert out["outcome"] == r.outcome
         assert abs(out["cost"] - r.cost) <= 1e-9
         assert abs(out["effort"] - r.effort) <= 1e-9
@@ -423,7 +425,7 @@ def test_evaluate_reports_a_disagreeing_record(tmp_path: Path, imitation: MotorP
     folder.create({"x": 1})
     folder.append({"trial": 0, "payload": 0.5, "phase": "timing", "outcome": r.outcome,
                    "cost": r.cost})
-    p = bag.write_bag(folder.bag_path(0), msgs, custom_data=CUSTOM)
+    p = bag_writer.write_bag(folder.bag_path(0), msgs, custom_data=CUSTOM)
     assert cli_main(["evaluate", str(p), "--json"]) == 1
     out = json.loads(capsys.readouterr().out)
     assert out["agrees"] is False
@@ -442,7 +444,8 @@ def test_evaluate_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "BAG" in err[0] and "metadata.yaml" in err[0]
     zero = np.zeros(3)
-    p = bag.write_bag(tmp_path / "trial_00000", [(bag.COMMANDS, 1, command(zero))], [bag.COMMANDS])
+    p = bag_writer.write_bag(tmp_path / "trial_00000", [(contract.COMMANDS, 1, command(zero))],
+                             [contract.COMMANDS])
     with pytest.raises(SystemExit) as e:
         cli_main(["evaluate", str(p)])
     assert e.value.code == 2
@@ -450,14 +453,13 @@ def test_evaluate_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 
 
 def test_topic_qos_is_the_contracts() -> None:
-    from weightlift_ros.nodes import common
 
-    for name, profile in ((bag.JOINT_STATES, common.JOINT_STATES_QOS),
-                          (bag.COMMANDS, common.COMMANDS_QOS),
-                          (bag.DIAGNOSTICS, common.DIAGNOSTICS_QOS),
-                          (bag.TRIAL_START, common.TRIAL_START_QOS),
-                          (bag.TRIALS, common.TRIALS_QOS), (bag.CLOCK, common.CLOCK_QOS)):
-        spec = bag.TOPICS[name]
+    for name, profile in ((contract.JOINT_STATES, qos.JOINT_STATES_QOS),
+                          (contract.COMMANDS, qos.COMMANDS_QOS),
+                          (contract.DIAGNOSTICS, qos.DIAGNOSTICS_QOS),
+                          (contract.TRIAL_START, qos.TRIAL_START_QOS),
+                          (contract.TRIALS, qos.TRIALS_QOS), (contract.CLOCK, qos.CLOCK_QOS)):
+        spec = contract.TOPICS[name]
         assert profile.depth == spec.depth, name
         assert (profile.reliability.name == "RELIABLE") == spec.reliable, name
         assert (profile.durability.name == "TRANSIENT_LOCAL") == spec.transient_local, name
@@ -473,7 +475,7 @@ def test_type_hashes_are_the_ones_rclpy_announces(ros_domain: int) -> None:
     try:
         node = rclpy.create_node("hash_probe")
         pubs = {}
-        for i, spec in enumerate(bag.TOPICS.values()):
+        for i, spec in enumerate(contract.TOPICS.values()):
             pkg, _, name = spec.msgtype.split("/")
             cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
             pubs[spec.msgtype] = (f"/hash_probe_{i}", node.create_publisher(cls, f"/hash_probe_{i}", 1))
@@ -483,7 +485,7 @@ def test_type_hashes_are_the_ones_rclpy_announces(ros_domain: int) -> None:
             while not info and time.monotonic() < deadline:
                 info = node.get_publishers_info_by_topic(topic)
                 time.sleep(0.02)
-            assert str(info[0].topic_type_hash) == bag.message_definition(msgtype)[1], msgtype
+            assert str(info[0].topic_type_hash) == typestore.message_definition(msgtype)[1], msgtype
         node.destroy_node()
     finally:
         rclpy.shutdown()
@@ -495,7 +497,7 @@ def test_type_hashes_are_the_ones_rclpy_announces(ros_domain: int) -> None:
        data=st.data())
 def test_fast_joint_state_decoder_equals_rosbags(frame: str, names: list[str], n: int, sec: int,
                                                  nsec: int, data: st.DataObject) -> None:
-    T = bag.typestore().types
+    T = typestore.typestore().types
     floats = st.floats(allow_nan=False, width=64)
     arrays = [np.array(data.draw(st.lists(floats, min_size=k, max_size=k)), dtype=np.float64)
               for k in (n, data.draw(st.integers(0, 4)), n)]
@@ -503,10 +505,10 @@ def test_fast_joint_state_decoder_equals_rosbags(frame: str, names: list[str], n
         header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
                                         frame_id=frame),
         name=names, position=arrays[0], velocity=arrays[1], effort=arrays[2])
-    raw = bag.encode("sensor_msgs/msg/JointState", m)
-    s, q, qd, eff = bag.decode_joint_state(raw)
+    raw = typestore.encode("sensor_msgs/msg/JointState", m)
+    s, q, qd, eff = cdr.decode_joint_state(raw)
     assert s == sec * 10**9 + nsec
     for got, want in zip((q, qd, eff), arrays, strict=True):
         np.testing.assert_array_equal(got, want)
-    with pytest.raises(bag.BagError):
-        bag.decode_joint_state(raw[: len(raw) - 1 - 8 * len(arrays[2])] if len(arrays[2]) else raw[:10])
+    with pytest.raises(errors.BagError):
+        cdr.decode_joint_state(raw[: len(raw) - 1 - 8 * len(arrays[2])] if len(arrays[2]) else raw[:10])

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from weightlift_ros import cli
-from weightlift_ros.kernel import Kernel
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.trial import imitation_program
+from weightlift_ros.app import cli
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
 
 REPO = Path(__file__).resolve().parent.parent
 EXE = REPO / ".venv" / "bin" / "weightlift"
@@ -268,14 +268,14 @@ def test_learn(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_help_runs() -> None:
-    p = subprocess.run([sys.executable, "-m", "weightlift_ros.cli", "--help"], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "--help"], capture_output=True,
                        text=True, timeout=60, cwd=REPO)
     assert p.returncode == 0 and "trial" in p.stdout and "learn" in p.stdout
 
 
 # --- calibrate -------------------------------------------------------------------------------------
 def test_calibrate_baseline(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from weightlift_ros.cli import capacity
+    from weightlift_ros.app.cli import capacity
 
     out_dir = tmp_path / "cal"
     code, out, _ = run(["calibrate", "--only", "baseline", "--json", "--out", str(out_dir)], capsys)
@@ -313,7 +313,7 @@ def cap_or_zero(c: float | None) -> float:
 def test_calibrate_variants_are_world_replacements() -> None:
     from dataclasses import fields
 
-    from weightlift_ros.calibration import variants
+    from weightlift_ros.experiments.calibration import variants
 
     vs = variants(WORLD)
     assert vs[0].name == "baseline" and vs[0].world == WORLD

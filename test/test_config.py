@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from weightlift_ros.config import ConfigError, config_dir, flatten, load_parameters, resolve
-from weightlift_ros.model import Arena, ArmModel, ProgramDefaults, World
+from weightlift_ros.model.config import config_dir, flatten, load_parameters, resolve
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.world import Arena, ArmModel, ProgramDefaults, World
 
 REPO = Path(__file__).resolve().parent.parent
 

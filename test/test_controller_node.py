@@ -14,11 +14,13 @@ import pytest
 
 from test.conftest import Processes
 from test.ros_graph_client import GraphClient
-from weightlift_ros.model import World, seconds
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.nodes import common
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.model.units import seconds
+from weightlift_ros.model.world import World
 from weightlift_ros.nodes.controller import POLICY_PARAMS, policy_values
-from weightlift_ros.trial import ImitationPolicy, imitation_program
+from weightlift_ros.policy.imitation import ImitationPolicy
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.rosio import cdr, contract
 
 pytestmark = [pytest.mark.ros]
 
@@ -81,7 +83,7 @@ def test_each_sample_stamp_is_answered_once_from_the_first_sample_after_start(
     for cmd, i in zip(c.commands(), answered, strict=True):
         stamp, q, qd = sent[i]
         np.testing.assert_array_equal(cmd, expected(PROGRAM, t0, stamp, q, qd))
-    assert [common.read_header_stamp(b) for _, b in c.raw(common.TRIAL_START)] == [t0]
+    assert [cdr.read_header_stamp(b) for _, b in c.raw(contract.TRIAL_START)] == [t0]
     # A driver listing its joints in another order is read by name.
     c.send_sample(t0 + 1_600_000_000, q0[[2, 0, 1]], qd0[[2, 0, 1]], names=("wrist", "shoulder", "elbow"))
     c.wait_for(lambda: len(c.commands()) == 5, 5, "command 5")
@@ -95,8 +97,8 @@ def test_each_sample_stamp_is_answered_once_from_the_first_sample_after_start(
     c.send_sample(t0 + 4_000_000, q0, qd0)
     c.wait_for(lambda: len(c.commands()) == 6, 5, "command 6")
     np.testing.assert_array_equal(c.commands()[-1], expected(PROGRAM, 0, 0, q0, qd0))
-    c.wait_for(lambda: len(c.raw(common.TRIAL_START)) == 2, 5, "the second trial_start")
-    assert common.read_header_stamp(c.raw(common.TRIAL_START)[-1][1]) == t0 + 4_000_000
+    c.wait_for(lambda: len(c.raw(contract.TRIAL_START)) == 2, 5, "the second trial_start")
+    assert cdr.read_header_stamp(c.raw(contract.TRIAL_START)[-1][1]) == t0 + 4_000_000
 
 
 def test_start_imitation_switches_on_convergence_and_stop_names_the_switch_times(

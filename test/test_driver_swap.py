@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from test.conftest import Processes
-from weightlift_ros.model import World
+from weightlift_ros.model.world import World
 
 pytestmark = [pytest.mark.ros]
 
@@ -33,7 +33,7 @@ def driver_main() -> int:
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
-    from weightlift_ros.dynamics import euler_step
+    from weightlift_ros.sim.dynamics import euler_step
 
     def qos(depth: int) -> QoSProfile:
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
@@ -130,7 +130,8 @@ def swapped(processes: Processes) -> Iterator[Processes]:
 def test_controller_completes_a_trial_against_a_driver_written_from_the_contract(
         swapped: Processes, ros_domain: int) -> None:
     from test.ros_graph_client import GraphClient, run_graph_trial
-    from weightlift_ros.trial import imitation_program, run_trial
+    from weightlift_ros.engine.imitation import imitation_program
+    from weightlift_ros.engine.trial import run_trial
 
     program = imitation_program(WORLD)
     ref = run_trial(WORLD, program, 0.0).result
@@ -163,8 +164,9 @@ learner:
 @pytest.mark.parametrize("imitation", ["graph", "in_process"])
 def test_learner_runs_a_trial_against_a_driver_written_from_the_contract(
         swapped: Processes, tmp_path: Path, imitation: str) -> None:
-    from weightlift_ros.motor_program import MotorProgram
-    from weightlift_ros.trial import imitate, imitation_program, run_trial
+    from weightlift_ros.engine.imitation import imitate, imitation_program
+    from weightlift_ros.engine.trial import run_trial
+    from weightlift_ros.policy.motor_program import MotorProgram
 
     try:
         import weightlift_ros.nodes.learner  # noqa: F401

@@ -15,14 +15,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from weightlift_ros.dynamics import (
-    energy,
-    euler_step,
-    forward_dynamics,
-    inverse_dynamics,
-    step_inplace,
-)
-from weightlift_ros.model import ArmModel, World
+from weightlift_ros.model.world import ArmModel, World
+from weightlift_ros.sim.dynamics import energy, euler_step, forward_dynamics, inverse_dynamics, step_inplace
 
 ARM = World.load().arm
 L = 1.0      # SPEC §1: every link 1 m, 1 kg, a uniform slender rod

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros.cli import main
+from weightlift_ros.app.cli import main
+from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.experiments import common
-from weightlift_ros.model import World
-from weightlift_ros.trial import imitation_program
+from weightlift_ros.model.world import World
 
 TINY = ["--schedule", "learning_short.yaml", "--workers", "1", "--no-progress", "--seed", "3"]
 

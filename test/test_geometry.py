@@ -10,7 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from weightlift_ros.geometry import (
+from weightlift_ros.model.world import Arena, ArmModel, World
+from weightlift_ros.sim.events import EVENT_FIRST_OBSTACLE, EVENT_JOINT_LIMIT, EVENT_NONE, EVENT_SELF_CONTACT
+from weightlift_ros.sim.geometry import (
     contact_at,
     joint_points,
     limit_violated,
@@ -19,15 +21,6 @@ from weightlift_ros.geometry import (
     seg_seg_d2,
     step_event,
     sweep_resolution,
-)
-from weightlift_ros.model import (
-    EVENT_FIRST_OBSTACLE,
-    EVENT_JOINT_LIMIT,
-    EVENT_NONE,
-    EVENT_SELF_CONTACT,
-    Arena,
-    ArmModel,
-    World,
 )
 
 WORLD = World.load()

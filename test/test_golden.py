@@ -4,8 +4,9 @@ the judge shows up here.
 The literals were computed once, with the default config (config/arm.yaml: explicit Euler,
 dt = 1 ms, 5 deg convergence threshold; config/arena.yaml: 0.05 m capsules), by
 
-    .venv/bin/python -c "from weightlift_ros.model import World; \
-        from weightlift_ros.trial import imitation_program, run_trial; w = World.load(); \
+    .venv/bin/python -c "from weightlift_ros.model.world import World; \
+        from weightlift_ros.engine.imitation import imitation_program; \
+        from weightlift_ros.engine.trial import run_trial; w = World.load(); \
         p = imitation_program(w); print(p.switch_times, \
         [repr(run_trial(w, p, m).result) for m in (0.0, 0.5)])"
 
@@ -18,10 +19,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from weightlift_ros.dynamics import forward_dynamics
-from weightlift_ros.kernel import Kernel
-from weightlift_ros.model import World
-from weightlift_ros.trial import imitate, imitation_program, run_trial
+from weightlift_ros.engine.imitation import imitate, imitation_program
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.world import World
+from weightlift_ros.sim.dynamics import forward_dynamics
 
 WORLD = World.load()
 

@@ -21,14 +21,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros import geometry
-from weightlift_ros.dynamics import _bias, _mass_matrix, _rnea, forward_dynamics
-from weightlift_ros.kernel import Kernel
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.noise import SensorNoise
-from weightlift_ros.task import TrialResult
-from weightlift_ros.trial import imitation_program, run_trial
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.sim import geometry
+from weightlift_ros.sim.dynamics import _bias, _mass_matrix, _rnea, forward_dynamics
+from weightlift_ros.sim.judge import TrialResult
+from weightlift_ros.sim.noise import SensorNoise
 
 REPO = Path(__file__).resolve().parent.parent
 GOLDEN_COST = 228.6388471106368     # the imitation program at 0 kg (core issue)
@@ -133,11 +134,11 @@ _PURE = """
 import json, sys
 import numba
 assert numba.config.DISABLE_JIT
-from weightlift_ros.kernel import Kernel
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.noise import SensorNoise
-from weightlift_ros.trial import run_trial
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.sim.noise import SensorNoise
+from weightlift_ros.engine.trial import run_trial
 w = World.load()
 out = []
 for c in json.load(sys.stdin):
@@ -187,7 +188,7 @@ def test_specialised_rnea_passes_are_bit_identical() -> None:
 
 
 def test_forward_dynamics_solves_inverse_dynamics() -> None:
-    from weightlift_ros.dynamics import inverse_dynamics
+    from weightlift_ros.sim.dynamics import inverse_dynamics
 
     rng = np.random.default_rng(9)
     for _ in range(50):
@@ -233,8 +234,8 @@ def test_contact_early_outs_change_no_decision() -> None:
 
 def test_noise_rows_are_the_noise_stream() -> None:
     """The kernel draws noise in chunks on demand; the rows are NoiseStream's, bit for bit."""
-    from weightlift_ros.kernel import NoiseRows
-    from weightlift_ros.noise import NoiseStream
+    from weightlift_ros.engine.kernel import NoiseRows
+    from weightlift_ros.sim.noise import NoiseStream
 
     noise = SensorNoise(0.02, 0.3, 12345)
     ref = NoiseStream(noise).table(5001)

@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros.kernel import Kernel
-from weightlift_ros.learn import Progress, kernel_evaluator, learn_run, load_records, python_evaluator
-from weightlift_ros.model import World
-from weightlift_ros.noise import NoiseStream, SensorNoise
-from weightlift_ros.shaping import ShapingSchedule
-from weightlift_ros.trial import imitation_program, run_trial
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.world import World
+from weightlift_ros.run.learn import Progress, kernel_evaluator, learn_run, load_records, python_evaluator
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.sim.noise import NoiseStream, SensorNoise
 
 WORLD = World.load()
 PROGRAM = imitation_program(WORLD)

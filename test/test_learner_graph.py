@@ -21,13 +21,13 @@ import numpy as np
 import pytest
 
 from test.conftest import REPO, Processes
-from weightlift_ros import bag
-from weightlift_ros.bagtools import evaluate
-from weightlift_ros.learn import learn_run
-from weightlift_ros.model import World
-from weightlift_ros.records import RunFolder
-from weightlift_ros.shaping import ShapingSchedule
-from weightlift_ros.trial import imitate, imitation_program
+from weightlift_ros.app.bagtools import evaluate
+from weightlift_ros.engine.imitation import imitate, imitation_program
+from weightlift_ros.model.world import World
+from weightlift_ros.rosio import bag_reader, contract, typestore
+from weightlift_ros.run.learn import learn_run
+from weightlift_ros.run.records import RunFolder
+from weightlift_ros.search.schedule import ShapingSchedule
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -101,14 +101,14 @@ def read_back_with_both_readers(path: Path) -> None:
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
-    b = bag.Bag.open(path)
+    b = bag_reader.Bag.open(path)
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in b.info["topics_with_message_count"]}
     seen: dict[str, int] = dict.fromkeys(counts, 0)
     q_rosbags = []
-    with AnyReader([path], default_typestore=bag.typestore()) as reader:
+    with AnyReader([path], default_typestore=typestore.typestore()) as reader:
         for c, _, raw in reader.messages():
             seen[c.topic] += 1
-            if c.topic == bag.JOINT_STATES:
+            if c.topic == contract.JOINT_STATES:
                 m: Any = reader.deserialize(raw, c.msgtype)
                 q_rosbags.append(list(m.position))
     assert seen == counts
@@ -116,12 +116,12 @@ def read_back_with_both_readers(path: Path) -> None:
     with open(b.mcap_path, "rb") as f:
         r = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
         for _, channel, _, decoded in r.iter_decoded_messages():
-            if channel.topic == bag.JOINT_STATES:
+            if channel.topic == contract.JOINT_STATES:
                 q_mcap.append(list(decoded.position))
-            if channel.topic == bag.TRIALS:
+            if channel.topic == contract.TRIALS:
                 assert {kv.key for kv in decoded.values} >= {"run", "trial", "payload", "phase",
                                                              "sigma", "cost", "outcome", "gains"}
-    assert q_mcap == q_rosbags and len(q_mcap) == counts[bag.JOINT_STATES] > 100
+    assert q_mcap == q_rosbags and len(q_mcap) == counts[contract.JOINT_STATES] > 100
 
 
 def test_learner_graph_records_resumes_after_sigkill_and_matches_in_process(

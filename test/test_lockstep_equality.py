@@ -14,10 +14,11 @@ import pytest
 
 from test.conftest import Processes
 from test.ros_graph_client import GraphClient, run_graph_trial
-from weightlift_ros.model import World
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.world import World
 from weightlift_ros.nodes.controller import policy_values
-from weightlift_ros.noise import SensorNoise
-from weightlift_ros.trial import imitation_program, run_trial
+from weightlift_ros.sim.noise import SensorNoise
 
 pytestmark = [pytest.mark.ros]
 

@@ -10,9 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import GAIN_RANGE, MotorProgram, coupling, pd_torque
-from weightlift_ros.trial import ImitationPolicy, imitate, imitation_program
+from weightlift_ros.engine.imitation import imitate, imitation_program
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.coupling import coupling
+from weightlift_ros.policy.imitation import ImitationPolicy
+from weightlift_ros.policy.motor_program import GAIN_RANGE, MotorProgram, pd_torque
 
 WORLD = World.load()
 KP, KV = 1000.0, 250.0

@@ -11,14 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros import optimizers
-from weightlift_ros.learn import learn_run
-from weightlift_ros.model import World
-from weightlift_ros.shaping import OPTIMIZERS, ShapingSchedule
-from weightlift_ros.srs import Optimizer, SRSSettings
+from weightlift_ros.model.world import World
+from weightlift_ros.run.learn import learn_run
+from weightlift_ros.search import evolution
+from weightlift_ros.search.optimizer import OPTIMIZERS, Optimizer
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.search.srs import SRSSettings
 
 SETTINGS = SRSSettings(sigma=0.3, sigma_min=0.01, gamma=0.99)
-NAMES = list(optimizers.NAMES)
+NAMES = list(evolution.NAMES)
 
 
 def make(name: str, x0: np.ndarray, seed: int = 0, lo: float = -10.0, hi: float = 10.0,
@@ -120,7 +121,7 @@ def test_one_plus_one_fifth_rule() -> None:
         x = opt2.ask()
         opt2.tell(x, 500.0)
     assert math.isclose(opt2.sigma, 0.2 * math.exp(-10 / 12))
-    assert isinstance(opt2, optimizers.OnePlusOneES) and np.array_equal(opt2.parent, x)
+    assert isinstance(opt2, evolution.OnePlusOneES) and np.array_equal(opt2.parent, x)
 
 
 @pytest.mark.parametrize("name", NAMES)

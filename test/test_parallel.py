@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from weightlift_ros import parallel
-from weightlift_ros.model import World
-from weightlift_ros.noise import SensorNoise
-from weightlift_ros.shaping import ShapingSchedule
+from weightlift_ros.model.world import World
+from weightlift_ros.run import parallel
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.sim.noise import SensorNoise
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -85,7 +85,7 @@ def test_bad_worker_count() -> None:
 
 
 def _learn(*extra: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "weightlift_ros.cli", "learn", "--runs", "2",
+    return subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "learn", "--runs", "2",
                            "--schedule", "learning_short.yaml", "--max-payload", "0.25", "--json",
                            "--seed", "11", *extra], cwd=REPO, capture_output=True, text=True,
                           timeout=240)
@@ -101,7 +101,7 @@ def test_cli_learn_workers_matches_sequential() -> None:
 
 
 def test_cli_learn_rejects_bad_worker_count(capsys: pytest.CaptureFixture[str]) -> None:
-    from weightlift_ros.cli import main
+    from weightlift_ros.app.cli import main
 
     with pytest.raises(SystemExit) as e:
         main(["learn", "--workers", "0"])

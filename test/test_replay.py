@@ -15,9 +15,10 @@ from typing import Any
 import pytest
 
 from test.test_bag import CUSTOM, WORLD, synthetic_messages
-from weightlift_ros import bag
-from weightlift_ros.geometry import joint_points
-from weightlift_ros.trial import imitation_program
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.nodes import qos
+from weightlift_ros.rosio import bag_writer, contract, typestore
+from weightlift_ros.sim.geometry import joint_points
 
 pytestmark = pytest.mark.ros
 
@@ -28,7 +29,7 @@ REPLAY = [sys.executable, "-c", "import sys; from weightlift_ros.nodes.replay im
 def lockstep_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
     """A lockstep trial bag made from the in-process trial at 0.5 kg (payload in custom_data)."""
     msgs, _, tr = synthetic_messages(imitation_program(WORLD), 0.5)
-    path = bag.write_bag(tmp_path_factory.mktemp("replay") / "trial_00000", msgs, custom_data=CUSTOM)
+    path = bag_writer.write_bag(tmp_path_factory.mktemp("replay") / "trial_00000", msgs, custom_data=CUSTOM)
     return path, tr
 
 
@@ -45,7 +46,6 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
     from sensor_msgs.msg import JointState
     from visualization_msgs.msg import MarkerArray
 
-    from weightlift_ros.nodes import common
 
     path, tr = lockstep_bag
     rclpy.init()
@@ -58,17 +58,17 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
         def on_state(m: Any) -> None:
             if not t_first:
                 t_first.append(time.monotonic())
-            got.append(bag.stamp_ns(m.header.stamp))
+            got.append(typestore.stamp_ns(m.header.stamp))
 
         def on_clock(m: Any) -> None:
-            clock.append(bag.stamp_ns(m.clock))
+            clock.append(typestore.stamp_ns(m.clock))
 
-        deep = QoSProfile(depth=20000, reliability=common.JOINT_STATES_QOS.reliability)
-        node.create_subscription(JointState, bag.JOINT_STATES, on_state, deep)
-        node.create_subscription(Clock, "/clock", on_clock, common.CLOCK_QOS)
+        deep = QoSProfile(depth=20000, reliability=qos.JOINT_STATES_QOS.reliability)
+        node.create_subscription(JointState, contract.JOINT_STATES, on_state, deep)
+        node.create_subscription(Clock, "/clock", on_clock, qos.CLOCK_QOS)
         # Deeper than the publisher's history of one: every marker array that arrives is kept.
-        node.create_subscription(MarkerArray, common.MARKERS, markers.append,
-                                 QoSProfile(depth=1000, reliability=common.MARKERS_QOS.reliability))
+        node.create_subscription(MarkerArray, contract.MARKERS, markers.append,
+                                 QoSProfile(depth=1000, reliability=qos.MARKERS_QOS.reliability))
         ex = SingleThreadedExecutor()
         ex.add_node(node)
         spin = threading.Thread(target=ex.spin, daemon=True)
@@ -86,7 +86,7 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
     assert r.returncode == 0, r.stderr
     counts = json.loads(r.stdout)
     n = len(tr.t)
-    assert counts[bag.JOINT_STATES] == n + 2 and counts[bag.COMMANDS] == n - 1
+    assert counts[contract.JOINT_STATES] == n + 2 and counts[contract.COMMANDS] == n - 1
     # every sample, in order (the re-sent sample 0 included), none lost
     assert got[:3] == [got[0]] * 3 and got[2:] == sorted(set(got))
     assert len(got) == n + 2
@@ -98,11 +98,11 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
     # /arm/markers drawn from the recorded samples: every 0.1 s of sample time and the last one,
     # the arm where the trial put it, the payload the bag records, the arena of the simulator.
     span = got[-1] - got[0]
-    assert counts[common.MARKERS] == span // 100_000_000 + 1 + (span % 100_000_000 > 0)
+    assert counts[contract.MARKERS] == span // 100_000_000 + 1 + (span % 100_000_000 > 0)
     # The publisher keeps one (a late subscriber gets the newest pose), so a quickly superseded
     # array may be skipped under load; the final pose always arrives.
-    assert counts[common.MARKERS] - 2 <= len(markers) <= counts[common.MARKERS]
-    stamps = [bag.stamp_ns(m.markers[0].header.stamp) for m in markers]
+    assert counts[contract.MARKERS] - 2 <= len(markers) <= counts[contract.MARKERS]
+    stamps = [typestore.stamp_ns(m.markers[0].header.stamp) for m in markers]
     assert stamps[0] == got[0] and stamps[-1] == got[-1]
     assert all(b - a >= 100_000_000 for a, b in itertools.pairwise(stamps[:-1]))
     for m, stamp in zip(markers, stamps, strict=True):
@@ -131,7 +131,7 @@ def test_verify_notices_another_trajectory(lockstep_bag: tuple[Path, Any], ros_e
     """The same commands at another payload (the bag claims 0 kg; they were computed at 0.5 kg)
     do not reproduce the recorded samples."""
     msgs, _, _ = synthetic_messages(imitation_program(WORLD), 0.5)
-    wrong = bag.write_bag(tmp_path / "trial_00000", msgs,
+    wrong = bag_writer.write_bag(tmp_path / "trial_00000", msgs,
                           custom_data={**CUSTOM, "weightlift_ros.payload": "0.0"})
     r = _run(ros_env, str(wrong), "--verify", "--json")
     assert r.returncode == 1, r.stdout + r.stderr
@@ -142,7 +142,7 @@ def test_verify_notices_another_trajectory(lockstep_bag: tuple[Path, Any], ros_e
 def test_verify_refuses_a_realtime_bag(lockstep_bag: tuple[Path, Any], ros_env: dict[str, str],
                                        tmp_path: Path) -> None:
     msgs, _, _ = synthetic_messages(imitation_program(WORLD), 0.0)
-    rt = bag.write_bag(tmp_path / "trial_00000", msgs,
+    rt = bag_writer.write_bag(tmp_path / "trial_00000", msgs,
                        custom_data={**CUSTOM, "weightlift_ros.mode": '"realtime"'})
     r = _run(ros_env, str(rt), "--verify", "--no-spawn", "--timeout", "5")
     assert r.returncode == 2

@@ -11,15 +11,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from weightlift_ros.config import ConfigError, load_parameters
-from weightlift_ros.learn import kernel_evaluator, learn_run
-from weightlift_ros.model import World
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.records import RunFolder
-from weightlift_ros.shaping import PD, TIMING, ShapingRun, ShapingSchedule, TrialRequest
-from weightlift_ros.srs import SRSSettings
-from weightlift_ros.task import TrialResult
-from weightlift_ros.trial import imitation_program
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.model.config import load_parameters
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.run.learn import kernel_evaluator, learn_run
+from weightlift_ros.run.records import RunFolder
+from weightlift_ros.search.schedule import PD, TIMING, ShapingSchedule
+from weightlift_ros.search.shaping import ShapingRun, TrialRequest
+from weightlift_ros.search.srs import SRSSettings
+from weightlift_ros.sim.judge import TrialResult
 
 WORLD = World.load()
 PROGRAM = imitation_program(WORLD)

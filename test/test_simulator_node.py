@@ -15,10 +15,11 @@ from visualization_msgs.msg import MarkerArray
 
 from test.conftest import Processes
 from test.ros_graph_client import GraphClient
-from weightlift_ros.model import World
-from weightlift_ros.nodes import common
-from weightlift_ros.noise import SensorNoise
-from weightlift_ros.plant import Plant
+from weightlift_ros.model.world import World
+from weightlift_ros.nodes import qos
+from weightlift_ros.rosio import cdr, contract
+from weightlift_ros.sim.noise import SensorNoise
+from weightlift_ros.sim.plant import Plant
 
 pytestmark = [pytest.mark.ros]
 
@@ -31,7 +32,7 @@ def start_sim(processes: Processes, ros_domain: int, *params: str) -> GraphClien
     args = [a for p in params for a in ("-p", p)]
     processes.start_module("simulator", "weightlift_ros.nodes.simulator", "--ros-args", *args)
     client = GraphClient(ros_domain)
-    client.wait_for(lambda: client.raw(common.JOINT_STATES), 30, "the first sample")
+    client.wait_for(lambda: client.raw(contract.JOINT_STATES), 30, "the first sample")
     return client
 
 
@@ -50,8 +51,8 @@ def realtime(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
 
 
 def newest(client: GraphClient) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    msgs = client.wait_for(lambda: client.raw(common.JOINT_STATES), 10, "a sample", 0.0002)
-    reader = common.JointStateReader()
+    msgs = client.wait_for(lambda: client.raw(contract.JOINT_STATES), 10, "a sample", 0.0002)
+    reader = cdr.JointStateReader()
     stamp = reader.read(msgs[-1][1])
     return stamp, reader.q.copy(), reader.qd.copy(), reader.effort.copy()
 
@@ -100,7 +101,7 @@ def test_parameters_are_validated_and_rejections_keep_the_old_value(
 
 def test_markers_reach_a_late_subscriber_with_the_arena(lockstep: GraphClient) -> None:
     got: list[MarkerArray] = []
-    lockstep.node.create_subscription(MarkerArray, common.MARKERS, got.append, common.MARKERS_QOS)
+    lockstep.node.create_subscription(MarkerArray, contract.MARKERS, got.append, qos.MARKERS_QOS)
     lockstep.wait_for(lambda: got, 10, "/arm/markers")
     arena = {m.text: m for m in got[0].markers if m.ns == "arena"}
     assert set(arena) == set(WORLD.arena.names)
@@ -151,7 +152,7 @@ def test_lockstep_republishes_sample_0_and_is_deterministic(lockstep: GraphClien
         t0 = c.reset()
         # Nobody answers: sample 0 comes again every 5 ms, the same bytes.
         def copies(t0: int = t0) -> list[tuple[int, bytes]]:
-            return [(t, b) for t, b in c.raw(common.JOINT_STATES) if common.read_header_stamp(b) == t0]
+            return [(t, b) for t, b in c.raw(contract.JOINT_STATES) if cdr.read_header_stamp(b) == t0]
 
         c.wait_for(lambda: len(copies()) >= 5, 5, "re-published sample 0")
         assert len({b for _, b in copies()}) == 1
@@ -183,8 +184,8 @@ def test_realtime_publishes_at_1khz_with_exact_sim_time_stamps(realtime: GraphCl
     time.sleep(0.5)
     c.clear()
     time.sleep(2.0)
-    msgs = c.raw(common.JOINT_STATES)
-    reader = common.JointStateReader()
+    msgs = c.raw(contract.JOINT_STATES)
+    reader = cdr.JointStateReader()
     stamps = np.array([reader.read(b) for _, b in msgs])
     wall = (msgs[-1][0] - msgs[0][0]) * 1e-9
     rate = (len(msgs) - 1) / wall
@@ -210,7 +211,7 @@ def test_realtime_holds_the_command_and_the_watchdog_zeroes_a_stale_one(realtime
         time.sleep(0.005)
     c.wait_for(lambda: applied([1.5, 0.0, 0.0]), 2, "the held command", 0.05)
     c.wait_for(lambda: np.array_equal(newest(c)[3], [0.0, 0.0, 0.0]), 2, "the watchdog's zero torque")
-    trips = c.wait_for(lambda: [s for s in c.statuses(common.DRIVER_EVENT)
+    trips = c.wait_for(lambda: [s for s in c.statuses(contract.DRIVER_EVENT)
                                 if s["_message"].startswith("watchdog")], 2, "the watchdog event")
     assert trips[0]["watchdog_trips"] == "1" and trips[0]["_level"] == "1"
     # Zero-order hold: between commands 20 ms apart (< 50 ms timeout) the torque never drops.

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from weightlift_ros.srs import SimpleRandomSearch, SRSSettings
+from weightlift_ros.search.srs import SimpleRandomSearch, SRSSettings
 
 
 def bowl(center: np.ndarray, noise: float, rng: np.random.Generator):  # type: ignore[no-untyped-def]

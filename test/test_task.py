@@ -9,11 +9,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from weightlift_ros.geometry import step_event
-from weightlift_ros.model import EVENT_NONE, Task, World, event_name
-from weightlift_ros.motor_program import MotorProgram
-from weightlift_ros.task import GOAL, TIMEOUT, TrialJudge, in_goal, judge_stream
-from weightlift_ros.trial import imitation_program, run_trial
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.world import Task, World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.sim.events import EVENT_NONE, event_name
+from weightlift_ros.sim.geometry import step_event
+from weightlift_ros.sim.judge import GOAL, TIMEOUT, TrialJudge, in_goal, judge_stream
 
 WORLD = World.load()
 TASK = WORLD.task
@@ -192,7 +194,8 @@ def test_trial_records_the_controller_command_saturated() -> None:
 
 
 def test_task_from_params_validates() -> None:
-    from weightlift_ros.config import ConfigError, load_parameters
+    from weightlift_ros.model.config import load_parameters
+    from weightlift_ros.model.errors import ConfigError
 
     p = load_parameters("arm.yaml")
     assert Task.from_params(p) == TASK

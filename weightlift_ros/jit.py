@@ -25,14 +25,14 @@ def _drop_stale_cache() -> None:
     on a digest of every module that compiles formulas; any change there drops all of it."""
     pkg = Path(__file__).resolve().parent
     try:
-        sources = [p.read_bytes() for p in sorted(pkg.glob("*.py"))]
-        digest = hashlib.sha256(b"\0".join(s for s in sources if b"from .jit import" in s
+        sources = [p.read_bytes() for p in sorted(pkg.rglob("*.py"))]
+        digest = hashlib.sha256(b"\0".join(s for s in sources if b"weightlift_ros.jit import" in s
                                             or b"def leaf(" in s)).hexdigest()
         cache = pkg / "__pycache__"
         stamp = cache / "numba-sources.sha256"
         if stamp.is_file() and stamp.read_text(encoding="ascii") == digest:
             return
-        for f in cache.glob("*.nb[ic]"):
+        for f in pkg.rglob("__pycache__/*.nb[ic]"):
             f.unlink(missing_ok=True)
         cache.mkdir(exist_ok=True)
         tmp = cache / f"numba-sources.{os.getpid()}.tmp"

@@ -10,8 +10,8 @@ import json
 import math
 from typing import Any
 
-from ..cli import float_arg, int_arg
-from ..model import PAYLOAD_RANGE, SEED_RANGE
+from weightlift_ros.app.args import add_world_args, float_arg, int_arg, schedule_from, world_from
+from weightlift_ros.model.units import PAYLOAD_RANGE, SEED_RANGE
 
 NAMES = {
     "fig2": "configuration-space trajectories: single PD, imitation, learned 4.5 kg, reversal",
@@ -40,8 +40,7 @@ def _floats(name: str, n: int | None, lo: float, hi: float) -> Any:
 
 
 def register(subparsers: Any) -> None:
-    from ..cli import add_world_args
-    from ..parallel import default_workers
+    from weightlift_ros.run.parallel import default_workers
 
     p = subparsers.add_parser("experiment", help="the paper's experiments (Figures 2-5) and more")
     sub = p.add_subparsers(dest="experiment", required=True, parser_class=type(p))
@@ -70,7 +69,6 @@ def _module(name: str) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..cli import schedule_from, world_from
 
     schedule = schedule_from(args)
     world = world_from(args)

@@ -17,13 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from ..kernel import Kernel
-from ..model import FloatArray, World
-from ..motor_program import MotorProgram
-from ..noise import SensorNoise
-from ..shaping import ShapingSchedule
-from ..task import TrialResult
-from . import coaching
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.experiments import coaching
+from weightlift_ros.model.units import FloatArray
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.sim.judge import TrialResult
+from weightlift_ros.sim.noise import SensorNoise
 
 # --- the reversal detector -----------------------------------------------------------------------
 # The standard solution keeps the elbow and the wrist bent clockwise (q2, q3 < 0, like the via
@@ -104,7 +105,7 @@ def reversal_via_points_deg(solution: dict[str, Any] | None = None) -> list[list
 
 
 def coached_program(world: World, vias_deg: Sequence[Sequence[float]]) -> MotorProgram:
-    from ..trial import imitation_program
+    from weightlift_ros.engine.imitation import imitation_program
 
     return imitation_program(world, np.radians(np.asarray(vias_deg, dtype=np.float64)))
 

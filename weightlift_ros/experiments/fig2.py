@@ -14,13 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import plots
-from ..model import World
-from ..motor_program import MotorProgram
-from ..parallel import run_many, specs
-from ..shaping import ShapingSchedule
-from ..trial import imitation_program, run_trial
-from .common import Output, classify, load_solution, trajectory
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.experiments import plots
+from weightlift_ros.experiments.common import Output, classify, load_solution, trajectory
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.run.parallel import run_many, specs
+from weightlift_ros.search.schedule import ShapingSchedule
 
 
 def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:

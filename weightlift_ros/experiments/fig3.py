@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from .. import plots
-from ..model import World
-from ..parallel import RunResult, run_many, specs
-from ..shaping import ShapingSchedule
-from ..trial import imitation_program
-from .common import Output, mann_whitney, welch
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.experiments import plots
+from weightlift_ros.experiments.common import Output, mann_whitney, welch
+from weightlift_ros.model.world import World
+from weightlift_ros.run.parallel import RunResult, run_many, specs
+from weightlift_ros.search.schedule import ShapingSchedule
 
 
 def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:

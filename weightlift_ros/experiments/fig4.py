@@ -9,12 +9,19 @@ from typing import Any
 
 import numpy as np
 
-from .. import plots
-from ..cli import fail
-from ..model import World
-from ..motor_program import MotorProgram
-from ..shaping import ShapingSchedule
-from .common import VIA_TIMES, Output, classify, configuration_at, load_solution, trajectory
+from weightlift_ros.app.args import fail
+from weightlift_ros.experiments import plots
+from weightlift_ros.experiments.common import (
+    VIA_TIMES,
+    Output,
+    classify,
+    configuration_at,
+    load_solution,
+    trajectory,
+)
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.search.schedule import ShapingSchedule
 
 
 def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:

@@ -20,12 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import plots
-from ..cli import fail
-from ..model import World
-from ..parallel import RunResult, run_many, run_noise, specs, summarize
-from ..shaping import ShapingSchedule
-from .common import (
+from weightlift_ros.app.args import fail
+from weightlift_ros.experiments import plots
+from weightlift_ros.experiments.common import (
     Output,
     classify,
     coached_program,
@@ -38,6 +35,9 @@ from .common import (
     trajectory,
     welch,
 )
+from weightlift_ros.model.world import World
+from weightlift_ros.run.parallel import RunResult, run_many, run_noise, specs, summarize
+from weightlift_ros.search.schedule import ShapingSchedule
 
 CONDITIONS = ("standard", "extra", "reversal")
 LABELS = {"standard": "standard", "extra": "extra via point", "reversal": "reversal via points"}
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
     vias = via_points(args, world)
     noise = None
     if args.noise is not None:
-        from ..noise import SensorNoise
+        from weightlift_ros.sim.noise import SensorNoise
 
         noise = SensorNoise(args.noise[0], args.noise[1], args.noise_seed)
     results: dict[str, list[RunResult]] = {}

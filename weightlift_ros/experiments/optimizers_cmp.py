@@ -19,20 +19,21 @@ from typing import Any
 
 import numpy as np
 
-from .. import optimizers as _optimizers
-from .. import plots
-from ..cli import fail
-from ..model import World
-from ..parallel import RunResult, run_many, specs, summarize
-from ..shaping import OPTIMIZERS, ShapingSchedule
-from ..trial import imitation_program
-from .common import Output, mann_whitney, mean_sd, welch
+from weightlift_ros.app.args import fail
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.experiments import plots
+from weightlift_ros.experiments.common import Output, mann_whitney, mean_sd, welch
+from weightlift_ros.model.world import World
+from weightlift_ros.run.parallel import RunResult, run_many, specs, summarize
+from weightlift_ros.search import evolution
+from weightlift_ros.search.optimizer import OPTIMIZERS
+from weightlift_ros.search.schedule import ShapingSchedule
 
 MILESTONES = (2.0, 4.0, 6.0)
 
 
 def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:
-    p.add_argument("--optimizers", default=",".join(("srs", *_optimizers.NAMES)),
+    p.add_argument("--optimizers", default=",".join(("srs", *evolution.NAMES)),
                    help="comma-separated registered optimizers (first = the reference)")
 
 

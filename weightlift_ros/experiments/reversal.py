@@ -18,13 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import plots
-from ..model import World
-from ..noise import SensorNoise
-from ..parallel import RunResult, run_many, specs, summarize
-from ..shaping import ShapingSchedule
-from ..trial import imitation_program
-from .common import (
+from weightlift_ros.app.args import fail
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.experiments import plots
+from weightlift_ros.experiments.common import (
     ELBOW_REVERSAL,
     REVERSAL,
     STANDARD,
@@ -34,6 +31,10 @@ from .common import (
     shape_of,
     solution_record,
 )
+from weightlift_ros.model.world import World
+from weightlift_ros.run.parallel import RunResult, run_many, specs, summarize
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.sim.noise import SensorNoise
 
 DEFAULT_NOISE = (0.01, 0.05)        # rad, rad/s: about 0.6 deg and 3 deg/s
 
@@ -56,7 +57,6 @@ def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> dict[str, Any]:
-    from ..cli import fail
 
     names = [c.strip() for c in args.conditions.split(",") if c.strip()]
     allowed = ("plain", "noise", "large-sigma", "noise+large-sigma")

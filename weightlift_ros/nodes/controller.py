@@ -1,5 +1,5 @@
 """The motor-program controller (node ``motor_program``, docs/interfaces.md): a thin ROS shell over
-:meth:`weightlift_ros.motor_program.MotorProgram.command`.
+:meth:`weightlift_ros.policy.motor_program.MotorProgram.command`.
 
 ``~/start_trial`` arms it: the first ``/joint_states`` sample taken after that is t = 0 (announced
 on ``/motor_program/trial_start``), and from then on every sample with a newer stamp than the last
@@ -8,13 +8,13 @@ one answered gets exactly one command, tau = MotorProgram.command(seconds(stamp 
 MotorProgram; a rejected set leaves the old policy in place.
 
 ``~/start_imitation`` arms it for the imitation trial instead (paper §3.2, the core's
-:class:`~weightlift_ros.trial.ImitationPolicy`): PD to the policy's via points, then its goal, each
+:class:`~weightlift_ros.policy.imitation.ImitationPolicy`): PD to the policy's via points, then its goal, each
 with W = I and the policy's kp, kv and torque limit, switching when the largest joint error falls
 below ``convergence_threshold_deg`` of ``arm_file``; the policy's gains and switch times are not
 used. ``~/stop`` then also answers ``switch_times=[...]``: the times (s since t = 0) at which the
 controllers converged, for the learner to build the initial motor program from.
 
-The samples are served by a thread of its own (:class:`~weightlift_ros.nodes.common.HotSubscriptions`),
+The samples are served by a thread of its own (:class:`~weightlift_ros.nodes.hot.HotSubscriptions`),
 the services and parameters by the executor; arming and disarming are handed to that thread.
 """
 
@@ -36,9 +36,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
-from ..config import ConfigError
-from ..model import World, seconds
-from ..motor_program import (
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.trial import Policy
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import seconds
+from weightlift_ros.model.world import World
+from weightlift_ros.nodes import descriptors, hot, qos, runner
+from weightlift_ros.policy.imitation import ImitationPolicy
+from weightlift_ros.policy.motor_program import (
     GAIN_RANGE,
     KP_RANGE,
     KV_RANGE,
@@ -48,8 +53,7 @@ from ..motor_program import (
     TORQUE_LIMIT_RANGE,
     MotorProgram,
 )
-from ..trial import ImitationPolicy, Policy, imitation_program
-from . import common
+from weightlift_ros.rosio import cdr, contract, errors
 
 # name: (allowed range, unit) - the same ranges the core's MotorProgram enforces.
 ARRAY_PARAMS: dict[str, tuple[tuple[float, float], str, str]] = {
@@ -97,7 +101,7 @@ def program_from(values: dict[str, Any]) -> MotorProgram:
                              f"[{lo:g}, {hi:g}]{u}")
         arrays[name] = a
     for name, ((lo, hi), unit, _) in SCALAR_PARAMS.items():
-        err = common.range_error(name, values[name], lo, hi, unit)
+        err = descriptors.range_error(name, values[name], lo, hi, unit)
         if err:
             raise ValueError(err)
     vias = arrays["via_points"]
@@ -121,45 +125,45 @@ def program_from(values: dict[str, Any]) -> MotorProgram:
 
 class MotorProgramController(Node):
     def __init__(self) -> None:
-        super().__init__(common.CONTROLLER_NODE)
-        self.declare_parameter("arm_file", "arm.yaml", common.string_descriptor(
+        super().__init__(contract.CONTROLLER_NODE)
+        self.declare_parameter("arm_file", "arm.yaml", descriptors.string_descriptor(
             "arm and task parameter file for the default program (the imitation trial's)", True))
-        self.declare_parameter("arena_file", "arena.yaml", common.string_descriptor(
+        self.declare_parameter("arena_file", "arena.yaml", descriptors.string_descriptor(
             "arena parameter file for the default program", True))
         try:
             world = World.load(str(self.get_parameter("arm_file").value),
                                str(self.get_parameter("arena_file").value))
             default = imitation_program(world)
         except (ConfigError, RuntimeError) as e:
-            raise common.StartupError(str(e)) from None
+            raise runner.StartupError(str(e)) from None
         self.world = world
         self.joint_names = world.arm.joint_names
-        self.declare_parameter("rt_priority", 0, common.int_descriptor(
+        self.declare_parameter("rt_priority", 0, descriptors.int_descriptor(
             "SCHED_FIFO priority of the command thread for a realtime graph (0: normal "
             "scheduling); the node's other threads run one below", 0, 98, read_only=True))
         for name, value in policy_values(default).items():
             (lo, hi), unit, text = {**ARRAY_PARAMS, **SCALAR_PARAMS}[name]
             u = f" {unit}" if unit else ""
             if name in ARRAY_PARAMS:
-                d = common.float_array_descriptor(f"{text}; each in [{lo:g}, {hi:g}]{u}")
+                d = descriptors.float_array_descriptor(f"{text}; each in [{lo:g}, {hi:g}]{u}")
             else:
-                d = common.float_descriptor(f"{text} ({unit})", lo, hi)
+                d = descriptors.float_descriptor(f"{text} ({unit})", lo, hi)
             self.declare_parameter(name, value, d)
         try:
             self.program = program_from(self._values())
         except ValueError as e:
-            raise common.StartupError(str(e)) from None
+            raise runner.StartupError(str(e)) from None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._after_set)
 
-        self.hot_group = common.HotCallbackGroup()
-        self.cmd_pub = self.create_publisher(Float64MultiArray, common.COMMANDS, common.COMMANDS_QOS)
-        self.start_pub = self.create_publisher(Header, common.TRIAL_START, common.TRIAL_START_QOS)
-        self.js_sub = self.create_subscription(JointState, common.JOINT_STATES, lambda _m: None,
-                                               common.JOINT_STATES_QOS, callback_group=self.hot_group,
+        self.hot_group = hot.HotCallbackGroup()
+        self.cmd_pub = self.create_publisher(Float64MultiArray, contract.COMMANDS, qos.COMMANDS_QOS)
+        self.start_pub = self.create_publisher(Header, contract.TRIAL_START, qos.TRIAL_START_QOS)
+        self.js_sub = self.create_subscription(JointState, contract.JOINT_STATES, lambda _m: None,
+                                               qos.JOINT_STATES_QOS, callback_group=self.hot_group,
                                                raw=True)
-        self.hot = common.HotSubscriptions(self, [self.js_sub], self.hot_group)
-        self.requests = common.HotRequests(self.hot)
+        self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group)
+        self.requests = hot.HotRequests(self.hot)
         self.create_service(Trigger, "~/start_trial", self._on_start)
         self.create_service(Trigger, "~/start_imitation", self._on_start_imitation)
         self.create_service(Trigger, "~/stop", self._on_stop)
@@ -171,8 +175,8 @@ class MotorProgramController(Node):
         self.last_ns: int | None = None
         self.answered = 0
         self.bad_samples = 0
-        self.reader = common.JointStateReader(self.joint_names)
-        self.command = common.CommandWriter()
+        self.reader = cdr.JointStateReader(self.joint_names)
+        self.command = cdr.CommandWriter()
         self.tau = np.zeros(3)
         self._stop = threading.Event()
         self.exit_code = 0
@@ -182,7 +186,7 @@ class MotorProgramController(Node):
         self._thread.start()
         self._hot_ready.wait(5.0)
         if self.rt_priority:
-            common.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
+            hot.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
                                       keep=[self._thread.native_id or 0])
         self.get_logger().info(
             f"motor program ready: {self.program.n_controllers} controllers, switch times "
@@ -198,12 +202,12 @@ class MotorProgramController(Node):
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         if not any(p.name in POLICY_PARAMS for p in params):
-            return common.accepted()
+            return descriptors.accepted()
         try:
             program_from(self._values(params))
         except ValueError as e:
-            return common.rejected(str(e))
-        return common.accepted()
+            return descriptors.rejected(str(e))
+        return descriptors.accepted()
 
     def _after_set(self, params: list[Parameter]) -> None:
         if any(p.name in POLICY_PARAMS for p in params):
@@ -256,8 +260,8 @@ class MotorProgramController(Node):
 
     # --- the hot loop -------------------------------------------------------------------
     def _hot_main(self) -> None:
-        common.lower_timer_slack()
-        self.rt_priority = common.raise_priority(int(self.get_parameter("rt_priority").value),
+        hot.lower_timer_slack()
+        self.rt_priority = hot.raise_priority(int(self.get_parameter("rt_priority").value),
                                                  self.get_logger())
         self._hot_ready.set()
         try:
@@ -278,7 +282,7 @@ class MotorProgramController(Node):
                     continue
                 try:
                     stamp = reader.read(b)
-                except common.CdrError as e:
+                except errors.CdrError as e:
                     self.bad_samples += 1
                     self.get_logger().warn(f"ignored a sample: {e}", throttle_duration_sec=1.0)
                     continue
@@ -309,7 +313,7 @@ class MotorProgramController(Node):
 
 def main(args: list[str] | None = None) -> int:
     sys.setswitchinterval(0.0002)
-    return common.run_node(MotorProgramController, args)
+    return runner.run_node(MotorProgramController, args)
 
 
 if __name__ == "__main__":

@@ -6,9 +6,9 @@ evaluation a real trial over the graph, through nothing but the driver contract
 2. ``/arm_simulator/reset`` (its answer names the first sample's stamp),
 3. set the policy (``/motor_program/set_parameters_atomically``),
 4. clear the recording, ``/motor_program/start_trial``,
-5. judge live (:class:`weightlift_ros.task.TrialJudge`) from ``/joint_states``, the driver's
+5. judge live (:class:`weightlift_ros.sim.judge.TrialJudge`) from ``/joint_states``, the driver's
    ``/diagnostics`` events and t = 0 from ``/motor_program/trial_start``, until decided,
-6. ``/motor_program/stop``; the final judgement is :func:`weightlift_ros.task.judge_stream` over
+6. ``/motor_program/stop``; the final judgement is :func:`weightlift_ros.sim.judge.judge_stream` over
    exactly the recorded messages (the reading ``weightlift evaluate`` makes of the bag),
 7. write the trial's bag, publish ``/learner/trials``, append the record to ``trials.jsonl``.
 
@@ -17,7 +17,7 @@ The initial motor program comes from the imitation trial (paper §3.2). With ``i
 the controller's ``~/start_imitation`` switches on convergence and its ``~/stop`` answer names the
 switching times t*_i; the trial is recorded to ``bags/imitation`` and summed up in
 ``imitation.json``. On a lockstep graph its times equal the in-process
-:func:`weightlift_ros.trial.imitation_program` to the last digit; on a real arm they are the arm's
+:func:`weightlift_ros.engine.imitation.imitation_program` to the last digit; on a real arm they are the arm's
 own. ``imitation: in_process`` computes them on the core model instead. A resumed run takes the
 initial program from its ``config.json`` and does not repeat the demonstration.
 
@@ -58,17 +58,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
-from .. import bag as bagmod
-from ..config import ConfigError
-from ..learn import run_config
-from ..model import SEED_RANGE, World
-from ..motor_program import MotorProgram
-from ..noise import NOISE_STD_RANGE, SensorNoise
-from ..records import RunFolder
-from ..shaping import SCHEDULE_PARAMETERS, ShapingRun, ShapingSchedule, TrialRequest
-from ..task import TrialJudge, TrialResult, judge_stream
-from ..trial import imitation_program, imitation_switch_times, untimed_program
-from . import common
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
+from weightlift_ros.model.world import World
+from weightlift_ros.nodes import descriptors, hot, qos
+from weightlift_ros.policy.imitation import imitation_switch_times, untimed_program
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.rosio import bag_writer, contract, stream, typestore
+from weightlift_ros.run.learn import run_config
+from weightlift_ros.run.records import RunFolder
+from weightlift_ros.search.schedule import SCHEDULE_PARAMETERS, ShapingSchedule
+from weightlift_ros.search.shaping import ShapingRun, TrialRequest
+from weightlift_ros.sim.judge import TrialJudge, TrialResult, judge_stream
+from weightlift_ros.sim.noise import SensorNoise
 
 DRIVER = "/arm_simulator"
 IMITATION_MODES = ("graph", "in_process")
@@ -149,15 +152,15 @@ def _nest(flat: dict[str, Any]) -> dict[str, Any]:
 def record_topics(value: Any) -> tuple[str, ...]:
     """``record``: true (every recorded topic), false (no bags) or a list of topic names."""
     if isinstance(value, bool):
-        return bagmod.RECORDED if value else ()
+        return contract.RECORDED if value else ()
     if isinstance(value, (list, tuple)) and all(isinstance(t, str) for t in value):
-        bad = [t for t in value if t not in bagmod.RECORDED]
+        bad = [t for t in value if t not in contract.RECORDED]
         if bad:
             raise ConfigError(f"record: unknown topic(s) {bad}; allowed: true, false or a list "
-                              f"from {list(bagmod.RECORDED)}")
-        return tuple(t for t in bagmod.RECORDED if t in value)
+                              f"from {list(contract.RECORDED)}")
+        return tuple(t for t in contract.RECORDED if t in value)
     raise ConfigError(f"record: expected true, false or a list of topics from "
-                      f"{list(bagmod.RECORDED)}, got {value!r}")
+                      f"{list(contract.RECORDED)}, got {value!r}")
 
 
 def status_of(req: TrialRequest, rec: dict[str, Any], extra: dict[str, Any]) -> DiagnosticStatus:
@@ -223,10 +226,10 @@ def warm_up(task: Any) -> None:
     z = np.zeros((2, 3))
     judge_stream(task, 0, np.array([0, 1], dtype=np.int64), z, z, z, [])
     # rosbags builds its CDR readers on first use
-    ts = bagmod.typestore()
-    for topic in (bagmod.DIAGNOSTICS, bagmod.TRIAL_START):
-        msgtype = bagmod.TOPICS[topic].msgtype
-        bagmod.decode(msgtype, bagmod.encode(msgtype, _empty(ts, msgtype)))
+    ts = typestore.typestore()
+    for topic in (contract.DIAGNOSTICS, contract.TRIAL_START):
+        msgtype = contract.TOPICS[topic].msgtype
+        typestore.decode(msgtype, typestore.encode(msgtype, _empty(ts, msgtype)))
 
 
 def _empty(ts: Any, msgtype: str) -> Any:
@@ -246,7 +249,7 @@ class TrialRecording:
         self.task = task
         self.topics = topics
         self.messages: list[tuple[str, int, bytes]] = []
-        self.stream = bagmod.TrialStream(not_before_ns=not_before_ns, dt_ns=dt_ns)
+        self.stream = stream.TrialStream(not_before_ns=not_before_ns, dt_ns=dt_ns)
         self.clock_ns = not_before_ns       # the newest sample stamp seen: the sim clock
         self.judge: TrialJudge | None = None
         self._next = 0
@@ -261,18 +264,18 @@ class TrialRecording:
     def add(self, topic: str, data: bytes) -> None:
         self.last_add = time.monotonic()
         with self.lock:
-            if topic == bagmod.JOINT_STATES:
+            if topic == contract.JOINT_STATES:
                 new = self.stream.add(topic, data)
                 if new:
                     self.clock_ns = self.stream.stamps[-1]
                 log_time = self.stream.stamps[-1] if self.stream.stamps else self.clock_ns
             else:
-                if topic in bagmod.JUDGED:
+                if topic in contract.JUDGED:
                     self.stream.add(topic, data)
                 log_time = self.clock_ns
-            if topic in self.topics or topic in bagmod.JUDGED:
+            if topic in self.topics or topic in contract.JUDGED:
                 self.messages.append((topic, log_time, data))
-            if topic == bagmod.COMMANDS:
+            if topic == contract.COMMANDS:
                 self.commands += 1
             if self.stream.t0_ns is not None:
                 self.started.set()
@@ -330,25 +333,25 @@ class Learner(Node):
         self._recording: TrialRecording | None = None
         self.mode = "unknown"
 
-        subscribed = set(bagmod.JUDGED) | set(self.record)
-        qos = {bagmod.JOINT_STATES: deep(common.JOINT_STATES_QOS),
-               bagmod.COMMANDS: deep(common.COMMANDS_QOS),
-               bagmod.DIAGNOSTICS: deep(common.DIAGNOSTICS_QOS),
-               bagmod.TRIAL_START: common.TRIAL_START_QOS}
-        types = {bagmod.JOINT_STATES: JointState, bagmod.COMMANDS: Float64MultiArray,
-                 bagmod.DIAGNOSTICS: DiagnosticArray, bagmod.TRIAL_START: Header}
+        subscribed = set(contract.JUDGED) | set(self.record)
+        profiles = {contract.JOINT_STATES: deep(qos.JOINT_STATES_QOS),
+               contract.COMMANDS: deep(qos.COMMANDS_QOS),
+               contract.DIAGNOSTICS: deep(qos.DIAGNOSTICS_QOS),
+               contract.TRIAL_START: qos.TRIAL_START_QOS}
+        types = {contract.JOINT_STATES: JointState, contract.COMMANDS: Float64MultiArray,
+                 contract.DIAGNOSTICS: DiagnosticArray, contract.TRIAL_START: Header}
         # The streams are taken by a thread of our own from an rcl wait set, outside the
         # executor (docs/running.md): an executor callback costs more than a lockstep step.
         self._topics = [t for t in sorted(subscribed) if t in types]
-        self._hot_group = common.HotCallbackGroup()
-        self._subs = [self.create_subscription(types[t], t, _ignore, qos[t], raw=True,
+        self._hot_group = hot.HotCallbackGroup()
+        self._subs = [self.create_subscription(types[t], t, _ignore, profiles[t], raw=True,
                                                callback_group=self._hot_group)
                       for t in self._topics]
-        self._hot = common.HotSubscriptions(self, self._subs, self._hot_group)
+        self._hot = hot.HotSubscriptions(self, self._subs, self._hot_group)
         self._closing = threading.Event()
         self._taker = threading.Thread(target=self._take_loop, name="learner-streams", daemon=True)
         self._taker.start()
-        self.trials_pub = self.create_publisher(DiagnosticStatus, bagmod.TRIALS, common.TRIALS_QOS)
+        self.trials_pub = self.create_publisher(DiagnosticStatus, contract.TRIALS, qos.TRIALS_QOS)
         self.reset_cli = self.create_client(Trigger, f"{DRIVER}/reset")
         self.driver_set = self.create_client(SetParameters, f"{DRIVER}/set_parameters")
         self.driver_get = self.create_client(GetParameters, f"{DRIVER}/get_parameters")
@@ -361,11 +364,11 @@ class Learner(Node):
     # parameters
     def _declare(self) -> None:
         for name, (default, lo, hi, text) in {**SCHEDULE_DOUBLES, **OTHER_DOUBLES}.items():
-            self.declare_parameter(name, float(default), common.float_descriptor(text, lo, hi))
+            self.declare_parameter(name, float(default), descriptors.float_descriptor(text, lo, hi))
         for name, (idefault, ilo, ihi, text) in {**SCHEDULE_INTS, **OTHER_INTS}.items():
-            self.declare_parameter(name, int(idefault), common.int_descriptor(text, int(ilo), int(ihi)))
+            self.declare_parameter(name, int(idefault), descriptors.int_descriptor(text, int(ilo), int(ihi)))
         for name, (sdefault, text) in OTHER_STRINGS.items():
-            self.declare_parameter(name, sdefault, common.string_descriptor(text))
+            self.declare_parameter(name, sdefault, descriptors.string_descriptor(text))
         self.declare_parameter("record", True, ParameterDescriptor(
             dynamic_typing=True, description="true, false or a list of topics to record"))
         self.declare_parameter("verbose", False, ParameterDescriptor(
@@ -448,7 +451,7 @@ class Learner(Node):
         # stream has its publisher, or the first trial's bag would miss its beginning.
         # (/diagnostics and /motor_program/trial_start may have no publisher yet: transient local
         # or sent only on events.)
-        needed = [s for s in self._subs if s.topic_name in (bagmod.JOINT_STATES, bagmod.COMMANDS)]
+        needed = [s for s in self._subs if s.topic_name in (contract.JOINT_STATES, contract.COMMANDS)]
         while not all(s.get_publisher_count() > 0 for s in needed):
             if self.stop_event.is_set():
                 raise Interrupted
@@ -540,7 +543,7 @@ class Learner(Node):
         lost_samples = rec.stream.missing_samples(rec.stream.t0_ns + round(result.duration * 1e9))
         lost_commands = 0
         samples = rec.samples_since_start()
-        if self.mode == "lockstep" and bagmod.COMMANDS in self.record:
+        if self.mode == "lockstep" and contract.COMMANDS in self.record:
             # Lockstep: one command per sample from t = 0 on, none for the last one.
             lost_commands = abs(samples - 1 - rec.commands)
         rec.missing = lost_samples + lost_commands
@@ -605,7 +608,7 @@ class Learner(Node):
                 "t0_ns": rec.stream.t0_ns, "lost_messages": rec.missing}
         if self.record:
             custom = self._bag_custom_data("imitation", 0.0, "imitation", SensorNoise(), rec)
-            bagmod.write_bag(self.folder.imitation_bag_path, rec.recorded(), self.record, custom)
+            bag_writer.write_bag(self.folder.imitation_bag_path, rec.recorded(), self.record, custom)
         self.folder.write_imitation(info)
 
     def _settle(self, rec: TrialRecording, answered: int | None) -> None:
@@ -634,9 +637,9 @@ class Learner(Node):
         if not self.record:
             return None
         msgs = rec.recorded()
-        if bagmod.TRIALS in self.record:
-            msgs.append((bagmod.TRIALS, rec.clock_ns, bytes(serialize_message(status))))
-        return bagmod.write_bag(self.folder.bag_path(req.trial), msgs, self.record, custom)
+        if contract.TRIALS in self.record:
+            msgs.append((contract.TRIALS, rec.clock_ns, bytes(serialize_message(status))))
+        return bag_writer.write_bag(self.folder.bag_path(req.trial), msgs, self.record, custom)
 
     # the run
     def learn(self) -> dict[str, Any]:
@@ -662,7 +665,7 @@ class Learner(Node):
         shaping = ShapingRun(self.schedule, program, self.p("seed"), self.p("run"))
         shaping.replay(done)
         self.folder.truncate_to(done)
-        bagmod.remove_partials(self.folder.path / "bags")
+        bag_writer.remove_partials(self.folder.path / "bags")
         if done:
             log.info(f"resuming run {shaping.run} at trial {shaping.trial} "
                      f"({len(done)} finished trials in {self.folder.trials_file})")

@@ -12,8 +12,8 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..geometry import joint_points
-from ..model import World
+from weightlift_ros.model.world import World
+from weightlift_ros.sim.geometry import joint_points
 
 FRAME = "world"
 

@@ -43,12 +43,12 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from .. import bag as bagmod
-from ..cli import float_arg
-from ..config import ConfigError
-from ..model import World
-from . import common
-from .markers import ArmMarkers
+from weightlift_ros.app.args import float_arg
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.world import World
+from weightlift_ros.nodes import qos
+from weightlift_ros.nodes.markers import ArmMarkers
+from weightlift_ros.rosio import bag_reader, cdr, contract, errors, stream, typestore
 
 DRIVER = "/arm_simulator"
 
@@ -62,7 +62,7 @@ def msg_class(msgtype: str) -> Any:
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-def qos_of(bag: bagmod.Bag, topic: str) -> QoSProfile:
+def qos_of(bag: bag_reader.Bag, topic: str) -> QoSProfile:
     """The QoS the bag recorded for ``topic`` (rosbag2 v9 names)."""
     for t in bag.info["topics_with_message_count"]:
         meta = t["topic_metadata"]
@@ -88,11 +88,11 @@ class MarkerTrack:
     payload, from the same geometry the simulator draws."""
 
     def __init__(self, node: Node, world: World, payload: float, period_ns: int) -> None:
-        self.pub = node.create_publisher(MarkerArray, common.MARKERS, common.MARKERS_QOS)
+        self.pub = node.create_publisher(MarkerArray, contract.MARKERS, qos.MARKERS_QOS)
         self.markers = ArmMarkers(world)
         self.payload = payload
         self.period_ns = period_ns
-        self.reader = common.JointStateReader()
+        self.reader = cdr.JointStateReader()
         self.last_ns: int | None = None
         self.pending: bytes | None = None
         self.count = 0
@@ -117,7 +117,7 @@ class MarkerTrack:
         self.count += 1
 
 
-def play(node: Node, bag: bagmod.Bag, rate: float, clock: bool, topics: Sequence[str] | None,
+def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequence[str] | None,
          stop: threading.Event, wait_for_subscribers: float = 0.0,
          markers: MarkerTrack | None = None) -> dict[str, int]:
     """Publish every message at its recorded time, scaled by ``rate``; returns counts per topic
@@ -125,10 +125,10 @@ def play(node: Node, bag: bagmod.Bag, rate: float, clock: bool, topics: Sequence
     types = bag.topics
     wanted = [t for t in types if topics is None or t in topics]
     pubs = {t: node.create_publisher(msg_class(types[t]), t, qos_of(bag, t)) for t in wanted}
-    clock_pub = node.create_publisher(Clock, "/clock", common.CLOCK_QOS) if clock else None
-    if markers is not None and bagmod.JOINT_STATES not in types:
+    clock_pub = node.create_publisher(Clock, "/clock", qos.CLOCK_QOS) if clock else None
+    if markers is not None and contract.JOINT_STATES not in types:
         markers = None
-    read = [*wanted, bagmod.JOINT_STATES] if markers and bagmod.JOINT_STATES not in wanted else wanted
+    read = [*wanted, contract.JOINT_STATES] if markers and contract.JOINT_STATES not in wanted else wanted
     msgs = sorted(bag.messages(read), key=lambda m: m.log_time_ns)
     counts = dict.fromkeys(wanted, 0)
     if not msgs:
@@ -158,11 +158,11 @@ def play(node: Node, bag: bagmod.Bag, rate: float, clock: bool, topics: Sequence
         if m.topic in pubs:
             pubs[m.topic].publish(m.data)
             counts[m.topic] += 1
-        if markers is not None and m.topic == bagmod.JOINT_STATES:
+        if markers is not None and m.topic == contract.JOINT_STATES:
             markers.sample(m.data)
     if markers is not None:
         markers.finish()
-        counts[common.MARKERS] = markers.count
+        counts[contract.MARKERS] = markers.count
     # The last messages reach reliable readers before the node goes away.
     for p in listened:
         p.wait_for_all_acked(Duration(seconds=2))
@@ -175,14 +175,14 @@ class Verifier:
         self.node = node
         self.timeout = timeout
         self.samples: queue.Queue[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = queue.Queue()
-        node.create_subscription(JointState, bagmod.JOINT_STATES, self._on_state,
+        node.create_subscription(JointState, contract.JOINT_STATES, self._on_state,
                                  QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
-        self.commands = node.create_publisher(Float64MultiArray, bagmod.COMMANDS, common.COMMANDS_QOS)
+        self.commands = node.create_publisher(Float64MultiArray, contract.COMMANDS, qos.COMMANDS_QOS)
         self.set_cli = node.create_client(SetParameters, f"{DRIVER}/set_parameters")
         self.reset_cli = node.create_client(Trigger, f"{DRIVER}/reset")
 
     def _on_state(self, m: JointState) -> None:
-        self.samples.put((bagmod.stamp_ns(m.header.stamp), np.array(m.position),
+        self.samples.put((typestore.stamp_ns(m.header.stamp), np.array(m.position),
                           np.array(m.velocity), np.array(m.effort)))
 
     def _call(self, client: Any, req: Any, what: str) -> Any:
@@ -204,29 +204,29 @@ class Verifier:
             if s[0] > after_ns:
                 return s
 
-    def run(self, bag: bagmod.Bag) -> dict[str, Any]:
+    def run(self, bag: bag_reader.Bag) -> dict[str, Any]:
         cd = {k.removeprefix("weightlift_ros."): json.loads(v) for k, v in bag.custom_data.items()
               if k.startswith("weightlift_ros.")}
         if cd.get("mode") not in (None, "lockstep", "unknown"):
             raise ReplayError(f"{bag.path}: recorded in {cd['mode']} mode; --verify needs a lockstep "
                               f"bag (one command per sample)")
-        missing = [t for t in (bagmod.JOINT_STATES, bagmod.COMMANDS, bagmod.TRIAL_START)
+        missing = [t for t in (contract.JOINT_STATES, contract.COMMANDS, contract.TRIAL_START)
                    if t not in bag.topics]
         if missing:
             raise ReplayError(f"{bag.path}: --verify needs {', '.join(missing)} in the bag")
-        stream = bagmod.TrialStream(not_before_ns=int(cd.get("not_before_ns", 0)))
+        ts = stream.TrialStream(not_before_ns=int(cd.get("not_before_ns", 0)))
         cmds: list[bytes] = []
-        for m in bag.messages((bagmod.JOINT_STATES, bagmod.COMMANDS, bagmod.TRIAL_START)):
-            if m.topic == bagmod.COMMANDS:
+        for m in bag.messages((contract.JOINT_STATES, contract.COMMANDS, contract.TRIAL_START)):
+            if m.topic == contract.COMMANDS:
                 cmds.append(m.data)
             else:
-                stream.add(m.topic, m.data)
-        stamps, q, qd, eff = stream.arrays()
-        if stream.t0_ns is None:
+                ts.add(m.topic, m.data)
+        stamps, q, qd, eff = ts.arrays()
+        if ts.t0_ns is None:
             raise ReplayError(f"{bag.path}: no trial start recorded")
-        j0 = int(np.searchsorted(stamps, stream.t0_ns))
-        if j0 >= len(stamps) or stamps[j0] != stream.t0_ns:
-            raise ReplayError(f"{bag.path}: the start sample {stream.t0_ns} ns is not in the bag")
+        j0 = int(np.searchsorted(stamps, ts.t0_ns))
+        if j0 >= len(stamps) or stamps[j0] != ts.t0_ns:
+            raise ReplayError(f"{bag.path}: the start sample {ts.t0_ns} ns is not in the bag")
         for c in (self.set_cli, self.reset_cli):
             if not c.wait_for_service(timeout_sec=self.timeout):
                 raise ReplayError(f"service {c.srv_name} not available (is a simulator running?)")
@@ -262,7 +262,7 @@ class Verifier:
                 "max_deviation_effort": dev["effort"]}
 
 
-def bag_payload(bag: bagmod.Bag) -> float:
+def bag_payload(bag: bag_reader.Bag) -> float:
     """The trial's payload in kg as the learner recorded it (0 if the bag does not say)."""
     return float(json.loads(bag.custom_data.get("weightlift_ros.payload", "0")))
 
@@ -323,8 +323,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ros_args = raw[raw.index("--ros-args"):] if "--ros-args" in raw else []
     args = parse_args(raw[:len(raw) - len(ros_args)])
     try:
-        bag = bagmod.Bag.open(args.bag)
-    except bagmod.BagError as e:
+        bag = bag_reader.Bag.open(args.bag)
+    except errors.BagError as e:
         print(f"replay: error: BAG: {e}", file=sys.stderr)
         return 2
     world = None
@@ -365,7 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           args.wait_for_subscribers, markers)
             print(json.dumps(counts) if args.json else
                   "replayed " + ", ".join(f"{n} on {t}" for t, n in counts.items()), flush=True)
-    except (ReplayError, bagmod.BagError) as e:
+    except (ReplayError, errors.BagError) as e:
         print(f"replay: error: {e}", file=sys.stderr)
         code = 2
     finally:

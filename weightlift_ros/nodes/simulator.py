@@ -1,5 +1,5 @@
 """The arm driver (node ``arm_simulator``, docs/interfaces.md): a thin ROS shell over
-:class:`weightlift_ros.plant.Plant`, the object the in-process trial steps too.
+:class:`weightlift_ros.sim.plant.Plant`, the object the in-process trial steps too.
 
 One thread of its own (the hot loop) owns the plant: it waits on the command subscription, steps,
 and publishes ``/joint_states`` and ``/clock``. Services, parameters, the 1 Hz status and the
@@ -36,12 +36,14 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ..config import ConfigError
-from ..model import PAYLOAD_RANGE, World
-from ..noise import NOISE_STD_RANGE, SensorNoise
-from ..plant import Plant
-from . import common
-from .markers import ArmMarkers, time_msg
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import NOISE_STD_RANGE, PAYLOAD_RANGE
+from weightlift_ros.model.world import World
+from weightlift_ros.nodes import descriptors, hot, qos, runner
+from weightlift_ros.nodes.markers import ArmMarkers, time_msg
+from weightlift_ros.rosio import cdr, contract, errors
+from weightlift_ros.sim.noise import SensorNoise
+from weightlift_ros.sim.plant import Plant
 
 MODES = ("realtime", "lockstep")
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
@@ -79,45 +81,45 @@ def _kv(values: dict[str, Any]) -> list[KeyValue]:
 
 class ArmSimulator(Node):
     def __init__(self) -> None:
-        super().__init__(common.DRIVER_NODE)
+        super().__init__(contract.DRIVER_NODE)
         for name, (default, lo, hi, text) in FLOAT_PARAMS.items():
-            self.declare_parameter(name, default, common.float_descriptor(text, lo, hi))
-        self.declare_parameter("noise_seed", 0, common.int_descriptor(
+            self.declare_parameter(name, default, descriptors.float_descriptor(text, lo, hi))
+        self.declare_parameter("noise_seed", 0, descriptors.int_descriptor(
             "seed of the sensor noise stream; next ~/reset", *SEED_RANGE))
-        self.declare_parameter("rt_priority", 50, common.int_descriptor(
+        self.declare_parameter("rt_priority", 50, descriptors.int_descriptor(
             "realtime mode: SCHED_FIFO priority of the step thread, as ros2_control's controller "
             "manager uses (0: normal scheduling; lockstep never raises it)", *PRIORITY_RANGE,
             read_only=True))
-        self.declare_parameter("mode", "realtime", common.string_descriptor(
+        self.declare_parameter("mode", "realtime", descriptors.string_descriptor(
             "realtime: wall-clock 1 kHz; lockstep: one step per command", True, MODES))
-        self.declare_parameter("arm_file", "arm.yaml", common.string_descriptor(
+        self.declare_parameter("arm_file", "arm.yaml", descriptors.string_descriptor(
             "arm and task parameter file (path, or name in the package's config folder)", True))
-        self.declare_parameter("arena_file", "arena.yaml", common.string_descriptor(
+        self.declare_parameter("arena_file", "arena.yaml", descriptors.string_descriptor(
             "arena parameter file (path, or name in the package's config folder)", True))
         self.mode = str(self.get_parameter("mode").value)
         if self.mode not in MODES:
-            raise common.StartupError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
+            raise runner.StartupError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
         try:
             self.world = World.load(str(self.get_parameter("arm_file").value),
                                     str(self.get_parameter("arena_file").value))
         except ConfigError as e:
-            raise common.StartupError(str(e)) from None
+            raise runner.StartupError(str(e)) from None
         self.dt_ns = self.world.arm.dt_ns
         self.plant = self._new_plant()
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._after_set)
         self._watchdog_ns = round(float(self.get_parameter("watchdog_timeout").value) * 1e9)
 
-        self.hot_group = common.HotCallbackGroup()
-        self.js_pub = self.create_publisher(JointState, common.JOINT_STATES, common.JOINT_STATES_QOS)
-        self.clock_pub = self.create_publisher(ClockMsg, common.CLOCK, common.CLOCK_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, common.DIAGNOSTICS,
-                                              common.DIAGNOSTICS_QOS)
-        self.marker_pub = self.create_publisher(MarkerArray, common.MARKERS, common.MARKERS_QOS)
-        self.cmd_sub = self.create_subscription(Float64MultiArray, common.COMMANDS, lambda _m: None,
-                                                common.COMMANDS_QOS, callback_group=self.hot_group,
+        self.hot_group = hot.HotCallbackGroup()
+        self.js_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos.JOINT_STATES_QOS)
+        self.clock_pub = self.create_publisher(ClockMsg, contract.CLOCK, qos.CLOCK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos.DIAGNOSTICS_QOS)
+        self.marker_pub = self.create_publisher(MarkerArray, contract.MARKERS, qos.MARKERS_QOS)
+        self.cmd_sub = self.create_subscription(Float64MultiArray, contract.COMMANDS, lambda _m: None,
+                                                qos.COMMANDS_QOS, callback_group=self.hot_group,
                                                 raw=True)
-        self.hot = common.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
+        self.hot = hot.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
         self.create_service(Trigger, "~/reset", self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_status, clock=steady)
@@ -125,8 +127,8 @@ class ArmSimulator(Node):
                                               self._publish_markers, clock=steady)
 
         # Hot-loop state: written by the hot thread only (the executor reads some of it).
-        self.sample = common.JointStateWriter(self.world.arm.joint_names)
-        self.clock = common.ClockWriter()
+        self.sample = cdr.JointStateWriter(self.world.arm.joint_names)
+        self.clock = cdr.ClockWriter()
         self.cmd = np.zeros(3)              # the last valid command, held
         self.cmd_time: int | None = None    # monotonic ns of its arrival; None: none since reset
         self.zero = np.zeros(3)
@@ -144,7 +146,7 @@ class ArmSimulator(Node):
         self.n_steps = 0                    # steps since the node started (indexes step_times)
         self._stats_from = 0
         self._stats_time = time.monotonic_ns()
-        self.requests = common.HotRequests(self.hot)
+        self.requests = hot.HotRequests(self.hot)
         self._published = False             # any sample yet (sim time starts at 0)
         self._stop = threading.Event()
         self.exit_code = 0
@@ -157,7 +159,7 @@ class ArmSimulator(Node):
         self._thread.start()
         self._hot_ready.wait(5.0)
         if self.rt_priority:
-            common.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
+            hot.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
                                       keep=[self._thread.native_id or 0])
         gc.freeze()     # what exists now lives as long as the node: no collector passes over it
         self.get_logger().info(
@@ -175,15 +177,15 @@ class ArmSimulator(Node):
         for p in params:
             if p.name in FLOAT_PARAMS:
                 _, lo, hi, _ = FLOAT_PARAMS[p.name]
-                err = common.range_error(p.name, p.value, lo, hi)
+                err = descriptors.range_error(p.name, p.value, lo, hi)
                 if err:
-                    return common.rejected(err)
+                    return descriptors.rejected(err)
             elif p.name == "noise_seed":
                 v = p.value
                 if isinstance(v, bool) or not isinstance(v, int) or not SEED_RANGE[0] <= v <= SEED_RANGE[1]:
-                    return common.rejected(f"noise_seed: {v!r} is outside the allowed range "
+                    return descriptors.rejected(f"noise_seed: {v!r} is outside the allowed range "
                                            f"[0, 2^63 - 1]")
-        return common.accepted()
+        return descriptors.accepted()
 
     def _after_set(self, params: list[Parameter]) -> None:
         for p in params:
@@ -254,8 +256,8 @@ class ArmSimulator(Node):
     def _take_command(self, b: bytes) -> bool:
         """Validate a serialized command; a valid one becomes the held command."""
         try:
-            data = common.read_command(b)
-        except common.CdrError as e:
+            data = cdr.read_command(b)
+        except errors.CdrError as e:
             return self._reject(f"undecodable command ({e})")
         if data.shape[0] != 3:
             return self._reject(f"command has {data.shape[0]} values, expected 3 (joint order "
@@ -274,9 +276,9 @@ class ArmSimulator(Node):
         return False
 
     def _hot_main(self) -> None:
-        common.lower_timer_slack()
+        hot.lower_timer_slack()
         if self.mode == "realtime":
-            self.rt_priority = common.raise_priority(int(self.get_parameter("rt_priority").value),
+            self.rt_priority = hot.raise_priority(int(self.get_parameter("rt_priority").value),
                                                      self.get_logger())
         self._hot_ready.set()
         try:
@@ -342,8 +344,8 @@ class ArmSimulator(Node):
     def _event(self, level: int, message: str, values: dict[str, Any]) -> None:
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)
-        msg.status = [DiagnosticStatus(level=level, name=common.DRIVER_EVENT, message=message,
-                                       hardware_id=common.DRIVER_NODE, values=_kv(values))]
+        msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_EVENT, message=message,
+                                       hardware_id=contract.DRIVER_NODE, values=_kv(values))]
         self.diag_pub.publish(msg)
 
     def _period_stats(self) -> tuple[float, float, float]:
@@ -381,8 +383,8 @@ class ArmSimulator(Node):
         }
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)
-        msg.status = [DiagnosticStatus(level=level, name=common.DRIVER_STATUS, message=message,
-                                       hardware_id=common.DRIVER_NODE, values=_kv(values))]
+        msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_STATUS, message=message,
+                                       hardware_id=contract.DRIVER_NODE, values=_kv(values))]
         self.diag_pub.publish(msg)
 
     def _publish_markers(self) -> None:
@@ -399,7 +401,7 @@ class ArmSimulator(Node):
 def main(args: list[str] | None = None) -> int:
     # The executor thread must hand the GIL to the step loop within 0.2 ms, not CPython's 5 ms.
     sys.setswitchinterval(0.0002)
-    return common.run_node(ArmSimulator, args)
+    return runner.run_node(ArmSimulator, args)
 
 
 if __name__ == "__main__":

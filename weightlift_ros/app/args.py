@@ -1,0 +1,158 @@
+"""The command line's argument types and shared options: each bad value is one line naming the
+option and its allowed range (exit code 2)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, NoReturn
+
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import NOISE_STD_RANGE, PAYLOAD_RANGE, SEED_RANGE
+from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.sim.noise import SensorNoise
+
+
+def fail(msg: str) -> NoReturn:
+    print(f"weightlift: error: {msg}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def payload_type(name: str) -> Callable[[str], float]:
+    """An argparse type for a payload in kg; errors name the option ``name``."""
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number in kg, got {s!r}") from None
+        if not (math.isfinite(v) and PAYLOAD_RANGE[0] <= v <= PAYLOAD_RANGE[1]):
+            raise argparse.ArgumentTypeError(
+                f"{name}: {s} is outside the allowed range "
+                f"[{PAYLOAD_RANGE[0]:g}, {PAYLOAD_RANGE[1]:g}] kg")
+        return v
+    return parse
+
+
+payload_arg = payload_type("--payload")
+
+
+def int_arg(name: str, lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type for an integer in [lo, hi]; errors name the option ``name``."""
+    def parse(s: str) -> int:
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name}: {v} is outside the allowed range [{lo}, {hi}]")
+        return v
+    return parse
+
+
+def float_arg(name: str, lo: float, hi: float) -> Callable[[str], float]:
+    """An argparse type for a finite number in [lo, hi]; errors name the option ``name``."""
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {s!r}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"{name}: {s} is outside the allowed range [{lo:g}, {hi:g}]")
+        return v
+    return parse
+
+
+def noise_arg(s: str) -> tuple[float, float]:
+    parts = s.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--noise: expected Q_STD[,QD_STD], got {s!r}") from None
+    if len(vals) == 1:
+        vals = [vals[0], vals[0]]
+    lo, hi = NOISE_STD_RANGE
+    if len(vals) != 2 or not all(math.isfinite(v) and lo <= v <= hi for v in vals):
+        raise argparse.ArgumentTypeError(f"--noise: {s} is outside the allowed range: Q_STD[,QD_STD], "
+                                         f"each in [{lo:g}, {hi:g}] (rad, rad/s)")
+    return vals[0], vals[1]
+
+
+def add_world_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arm", default="arm.yaml", help="arm/task parameter file (default: config/arm.yaml)")
+    p.add_argument("--arena", default="arena.yaml", help="arena parameter file (default: config/arena.yaml)")
+    p.add_argument("--no-obstacles", action="store_true", help="drop every obstacle rectangle")
+    p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",
+                   help="sensor noise std on measured q (rad) and qd (rad/s)")
+    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=0)
+
+
+def world_from(args: argparse.Namespace) -> World:
+    try:
+        return World.load(args.arm, args.arena, obstacles=not args.no_obstacles)
+    except ConfigError as e:
+        fail(str(e))
+
+
+def noise_from(args: argparse.Namespace) -> SensorNoise | None:
+    if args.noise is None:
+        return None
+    return SensorNoise(args.noise[0], args.noise[1], args.noise_seed)
+
+
+def policy_from(world: World, spec: str) -> MotorProgram:
+    if spec == "single-pd":
+        return MotorProgram.single_pd(world)
+    if spec == "imitation":
+        from weightlift_ros.engine.imitation import imitation_program
+
+        return imitation_program(world)
+    path = Path(spec)
+    if not path.is_file():
+        fail(f"--policy: expected single-pd, imitation or a policy JSON file; no file {spec!r}")
+    try:
+        return MotorProgram.load(path)
+    except ValueError as e:
+        fail(f"--policy {spec}: {e}")
+
+
+def emit(args: argparse.Namespace, obj: dict[str, Any], text: str) -> None:
+    print(json.dumps(obj) if args.json else text)
+
+
+def schedule_from(args: argparse.Namespace) -> ShapingSchedule:
+    """``--schedule FILE`` with ``--max-payload`` as an optional cap over it."""
+    try:
+        schedule = ShapingSchedule.load(args.schedule)
+    except ConfigError as e:
+        fail(str(e))
+    if args.max_payload is not None:
+        schedule = replace(schedule, max_payload=args.max_payload)
+    return schedule
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is the one line that names the field (exit code 2)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse takes "-inf" or "-0.1,0.2" for an option and says only "expected one argument";
+        # read them as values, so that the type check can name the allowed range
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+    def error(self, message: str) -> NoReturn:
+        message = message.replace("argument --", "--")
+        # "--payload: --payload: ..." when our own type function named the field already
+        head, _, rest = message.partition(": ")
+        if rest.startswith(head + ":"):
+            message = rest
+        if message.startswith("unrecognized arguments"):
+            message += " (the allowed options: weightlift COMMAND --help)"
+        fail(message)

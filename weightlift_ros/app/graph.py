@@ -1,0 +1,312 @@
+"""``weightlift graph``: the three-node graph - ``simulator``, ``controller`` and ``learner`` as
+separate processes, each with ``--ros-args --params-file`` - run through a learning session.
+
+It shows the nodes' output and a progress line, stops every process cleanly on Ctrl-C (SIGINT to
+each process group, a grace period, then SIGKILL), leaves the bags, prints what was learned and
+then checks a few bags with the ``weightlift evaluate`` judgement. Running it again with the same
+``--out`` and ``--run`` resumes the run where it stopped.
+
+ROS traffic stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``); the domain is
+``$ROS_DOMAIN_ID`` if set, else one derived from the process id.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+
+from weightlift_ros.app.args import fail, float_arg, int_arg, noise_arg
+from weightlift_ros.model.config import resolve
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.run.records import RunFolder
+
+MODES = ("lockstep", "realtime")
+DEFAULT_SCHEDULE = "learning_short.yaml"
+# node executable -> (module with main(), ROS node name)
+NODES = {"simulator": ("weightlift_ros.nodes.simulator", "arm_simulator"),
+         "controller": ("weightlift_ros.nodes.controller", "motor_program"),
+         "learner": ("weightlift_ros.nodes.learner", "learner")}
+GRACE = 10.0        # s between SIGINT and SIGKILL
+
+
+def config_for(mode: str) -> str:
+    return f"graph_{mode}.yaml"
+
+
+def ros_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not env.get("ROS_DOMAIN_ID"):
+        env["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def overrides_file(folder: Path, name: str, params: dict[str, Any]) -> Path | None:
+    """A parameter file with this command's settings for node ``name``, passed last: a ``-p``
+    override counts as ``/**`` and loses against a node's own section in a params file, a later
+    params file wins."""
+    if not params:
+        return None
+    folder.mkdir(parents=True, exist_ok=True)
+    f = folder / f"{name}.yaml"
+    f.write_text(yaml.safe_dump({NODES[name][1]: {"ros__parameters": params}}, sort_keys=False))
+    return f
+
+
+def node_argv(name: str, params_files: Sequence[Path | None]) -> list[str]:
+    module = NODES[name][0]
+    argv = [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())",
+            "--ros-args"]
+    for f in params_files:
+        if f is not None:
+            argv += ["--params-file", str(f)]
+    return argv
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen[bytes]
+    pump: threading.Thread | None = None
+    lines: list[str] = field(default_factory=list)
+
+
+class Graph:
+    """The node processes, their output on ``out`` (each line prefixed by the node's name)."""
+
+    def __init__(self, env: dict[str, str], out: IO[str] = sys.stdout, quiet: bool = False) -> None:
+        self.env = env
+        self.out = out
+        self.quiet = quiet
+        self.procs: dict[str, Proc] = {}
+        self._lock = threading.Lock()
+
+    def start(self, name: str, argv: list[str]) -> Proc:
+        p = subprocess.Popen(argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, start_new_session=True)
+        proc = Proc(name, p)
+        self.say(f"graph: started {name} (pid={p.pid})")
+        proc.pump = threading.Thread(target=self._pump, args=(proc,), daemon=True)
+        proc.pump.start()
+        self.procs[name] = proc
+        return proc
+
+    def _pump(self, proc: Proc) -> None:
+        assert proc.popen.stdout is not None
+        for raw in proc.popen.stdout:
+            line = raw.decode(errors="replace").rstrip()
+            proc.lines.append(line)
+            if not self.quiet:
+                self.say(f"[{proc.name}] {line}")
+
+    def say(self, text: str) -> None:
+        with self._lock:
+            print(text, file=self.out, flush=True)
+
+    def alive(self, name: str) -> bool:
+        return self.procs[name].popen.poll() is None
+
+    def stop(self, names: Sequence[str] | None = None, grace: float = GRACE) -> dict[str, int]:
+        """SIGINT to each process group, wait up to ``grace`` s, then SIGKILL what is left."""
+        procs = [self.procs[n] for n in (names or list(self.procs)) if n in self.procs]
+        for p in procs:
+            if p.popen.poll() is None:
+                try:
+                    os.killpg(p.popen.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + grace
+        codes = {}
+        for p in procs:
+            try:
+                codes[p.name] = p.popen.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.say(f"graph: {p.name} did not stop within {grace:g} s; killing it")
+                try:
+                    os.killpg(p.popen.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                codes[p.name] = p.popen.wait()
+            if p.pump is not None:
+                p.pump.join(timeout=2.0)
+        return codes
+
+
+def progress_line(folder: RunFolder, t0: float) -> str | None:
+    recs = folder.records()
+    if not recs:
+        return None
+    last = recs[-1]
+    lifted = [r["payload"] for r in recs if r["outcome"] == "goal"]
+    dt = time.monotonic() - t0
+    return (f"graph: {len(recs)} trials, payload {last['payload']:.2f} kg ({last['phase']}), "
+            f"best cost {last['best_cost']:.2f} Nm*s, heaviest lift {max(lifted):.2f} kg, "
+            if lifted else
+            f"graph: {len(recs)} trials, payload {last['payload']:.2f} kg ({last['phase']}), "
+            f"no lift yet, ") + f"{dt:.0f} s"
+
+
+def learned(folder: RunFolder) -> dict[str, Any]:
+    """What the run learned, from its records (and its summary when it finished)."""
+    recs = folder.records()
+    summary_file = folder.path / "summary.json"
+    summary = json.loads(summary_file.read_text()) if summary_file.exists() else None
+    lifted = [r for r in recs if r["outcome"] == "goal"]
+    max_payload = max((r["payload"] for r in lifted), default=None)
+    best = min((r["cost"] for r in lifted if r["payload"] == max_payload), default=None)
+    return {"trials": len(recs), "max_payload": max_payload, "best_cost_at_max_payload": best,
+            "finished": summary is not None,
+            "end_reason": summary.get("end_reason") if summary else None,
+            "bags": str(folder.path / "bags"), "run_folder": str(folder.path)}
+
+
+def check_bags(folder: RunFolder, arm: str, count: int) -> list[dict[str, Any]]:
+    """``weightlift evaluate`` on ``count`` bags spread over the run (first, last, between)."""
+    from weightlift_ros.app.bagtools import evaluate
+    from weightlift_ros.model.world import World
+
+    recs = folder.records()
+    have = [r["trial"] for r in recs if (folder.bag_path(r["trial"]) / "metadata.yaml").exists()]
+    if not have or count <= 0:
+        return []
+    picks = sorted({have[round(i * (len(have) - 1) / max(1, count - 1))] for i in range(count)})
+    task = World.load(arm).task
+    return [evaluate(folder.bag_path(t), task) for t in picks]
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+
+    mode = args.mode
+    try:
+        config = resolve(args.config or config_for(mode or "lockstep"))
+        schedule = resolve(args.schedule)
+    except ConfigError as e:
+        fail(f"--config/--schedule: {e}")
+    out = Path(args.out)
+    env = ros_env()
+    graph = Graph(env, quiet=args.quiet)
+    folder = RunFolder(out, args.run)
+    sim_params: dict[str, Any] = {}
+    if mode is not None:
+        sim_params["mode"] = mode
+    learner_params: dict[str, Any] = {"output_dir": str(out.resolve()), "run": args.run}
+    if args.seed is not None:
+        learner_params["seed"] = args.seed
+    if args.noise is not None:
+        learner_params.update(noise_q_std=float(args.noise[0]), noise_qd_std=float(args.noise[1]))
+    if args.noise_seed is not None:
+        learner_params["noise_seed"] = args.noise_seed
+    if args.no_record:
+        learner_params["record"] = False
+    tmp = tempfile.TemporaryDirectory(prefix="weightlift_graph_")
+    overrides = Path(tmp.name)
+    graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), config {config}, "
+              f"schedule {schedule}, output {folder.path}")
+    interrupted = threading.Event()
+
+    def on_sigint(_signum: int, _frame: object) -> None:
+        interrupted.set()
+
+    old = signal.signal(signal.SIGINT, on_sigint)
+    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    t0 = time.monotonic()
+    codes: dict[str, int] = {}
+    try:
+        graph.start("simulator", node_argv("simulator", [
+            config, overrides_file(overrides, "simulator", sim_params)]))
+        graph.start("controller", node_argv("controller", [config]))
+        graph.start("learner", node_argv("learner", [
+            config, schedule, overrides_file(overrides, "learner", learner_params)]))
+        next_progress = time.monotonic() + args.progress
+        while graph.alive("learner") and not interrupted.is_set():
+            for name in ("simulator", "controller"):
+                if not graph.alive(name):
+                    graph.say(f"graph: {name} exited with code {graph.procs[name].popen.poll()}")
+                    interrupted.set()
+            if args.timeout and time.monotonic() - t0 > args.timeout:
+                graph.say(f"graph: --timeout {args.timeout:g} s reached")
+                interrupted.set()
+            if time.monotonic() >= next_progress:
+                line = progress_line(folder, t0)
+                if line:
+                    graph.say(line)
+                next_progress = time.monotonic() + args.progress
+            time.sleep(0.1)
+        if interrupted.is_set():
+            graph.say("graph: stopping the nodes")
+        # The learner first (it ends its trial and stops the controller), then the rest.
+        codes = graph.stop(["learner"])
+        codes.update(graph.stop(["controller", "simulator"]))
+    finally:
+        graph.stop()
+        tmp.cleanup()
+        signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGTERM, old_term)
+    wall = time.monotonic() - t0
+    info = learned(folder)
+    info.update(wall_time=wall, exit_codes=codes, interrupted=interrupted.is_set(),
+                ros_domain_id=int(env["ROS_DOMAIN_ID"]))
+    mp = info["max_payload"]
+    graph.say(f"graph: {'interrupted' if interrupted.is_set() else 'done'} after {wall:.1f} s: "
+              f"{info['trials']} trials, max payload "
+              f"{'none' if mp is None else f'{mp:g} kg'}"
+              + (f", best cost there {info['best_cost_at_max_payload']:.3f} Nm*s"
+                 if info["best_cost_at_max_payload"] is not None else "")
+              + (f" ({info['end_reason']})" if info["end_reason"] else "")
+              + f"; bags in {info['bags']}")
+    checks = check_bags(folder, args.arm, args.check)
+    for c in checks:
+        graph.say(f"graph: evaluate {c['bag']}: {c['outcome']}, cost {c['cost']:.9f} - "
+                  + ("agrees with the live run" if c["agrees"] else
+                     "no record to compare" if c["agrees"] is None else "DISAGREES with the live run"))
+    info["checks"] = [{k: c.get(k) for k in ("bag", "outcome", "cost", "agrees")} for c in checks]
+    if args.json:
+        print(json.dumps(info))
+    if any(c["agrees"] is False for c in checks):
+        return 1
+    if interrupted.is_set():
+        return 130
+    return int(codes.get("learner", 0) != 0)
+
+
+def register(sub: Any) -> None:
+    from weightlift_ros.model.units import SEED_RANGE
+
+    p = sub.add_parser("graph", help="run the simulator, controller and learner nodes as a graph")
+    p.add_argument("--config", default=None,
+                   help="graph parameter file (default: graph_<mode>.yaml, i.e. graph_lockstep.yaml)")
+    p.add_argument("--schedule", default=DEFAULT_SCHEDULE,
+                   help=f"learner schedule parameter file (default: {DEFAULT_SCHEDULE}; the paper's: "
+                        f"learning.yaml)")
+    p.add_argument("--mode", choices=MODES, default=None,
+                   help="simulator mode (overrides the config's; picks graph_<mode>.yaml without --config)")
+    p.add_argument("--out", default="bags", help="output folder (default: bags)")
+    p.add_argument("--run", type=int_arg("--run", 0, 999), default=0)
+    p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None)
+    p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]")
+    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=None)
+    p.add_argument("--no-record", action="store_true", help="write no bags")
+    p.add_argument("--arm", default="arm.yaml", help="arm/task file for the bag checks")
+    p.add_argument("--check", type=int_arg("--check", 0, 1000), default=3,
+                   help="bags to check with `weightlift evaluate` afterwards (default 3)")
+    p.add_argument("--progress", type=float_arg("--progress", 0.1, 3600.0), default=10.0,
+                   help="s between progress lines")
+    p.add_argument("--timeout", type=float_arg("--timeout", 0.0, 1e6), default=0.0,
+                   help="stop after this many s (0: never)")
+    p.add_argument("--quiet", action="store_true", help="do not show the nodes' output")
+    p.add_argument("--json", action="store_true", help="print the result as JSON at the end")
+    p.set_defaults(func=cmd_graph)

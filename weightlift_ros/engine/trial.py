@@ -1,0 +1,61 @@
+"""One trial in-process, step by step, through the same objects the ROS graph uses: the driver's
+:class:`~weightlift_ros.sim.plant.Plant`, a policy's ``command`` and the :class:`TrialJudge`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from weightlift_ros.model.units import FloatArray, seconds
+from weightlift_ros.model.world import World
+from weightlift_ros.sim.judge import TrialJudge, TrialResult
+from weightlift_ros.sim.noise import SensorNoise
+from weightlift_ros.sim.plant import Plant
+
+
+class Policy(Protocol):
+    def command(self, t: float, q: FloatArray, qd: FloatArray, out: FloatArray) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Per sample k: time (s), measured q and qd, and the torque applied since sample k-1."""
+
+    t: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    tau: FloatArray
+
+
+@dataclass(frozen=True)
+class Trial:
+    result: TrialResult
+    trajectory: Trajectory | None = None
+
+
+def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise | None = None,
+              record: bool = False) -> Trial:
+    plant = Plant(world, payload, noise)
+    judge = TrialJudge(world.task, 0)
+    dt_ns = world.arm.dt_ns
+    tau = np.zeros(3)
+    q, qd = plant.measured()
+    rows: list[tuple[float, FloatArray, FloatArray, FloatArray]] = []
+    if record:
+        rows.append((0.0, q, qd, plant.applied.copy()))
+    judge.update(0, q, qd, plant.applied)
+    while judge.result is None:
+        policy.command(seconds(plant.k * dt_ns), q, qd, tau)
+        event = plant.apply(tau)
+        q, qd = plant.measured()
+        stamp = plant.k * dt_ns
+        if record:
+            rows.append((seconds(stamp), q, qd, plant.applied.copy()))
+        judge.update(stamp, q, qd, plant.applied, event)
+    traj = None
+    if record:
+        traj = Trajectory(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
+                          np.array([r[2] for r in rows]), np.array([r[3] for r in rows]))
+    return Trial(judge.result, traj)

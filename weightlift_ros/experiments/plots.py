@@ -1,0 +1,161 @@
+"""The experiments' figures (matplotlib, Agg backend: files only, no display)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Rectangle
+
+from weightlift_ros.model.units import FloatArray
+from weightlift_ros.model.world import World
+from weightlift_ros.sim.geometry import link_polyline
+
+matplotlib.use("Agg")
+
+_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
+def _save(fig: Any, path: str | Path) -> Path:
+    p = Path(path)
+    fig.savefig(p, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return p
+
+
+def config_space(panels: Sequence[tuple[str, FloatArray]], marks: Mapping[str, Sequence[float]],
+                 path: str | Path, extra_marks: Sequence[Mapping[str, Sequence[float]]] | None = None
+                 ) -> Path:
+    """Configuration-space trajectories (degrees), one 3-D panel each, start/via/goal marked.
+    ``marks``: label -> (q1, q2, q3) deg shared by all panels; ``extra_marks[i]`` per panel."""
+    n = len(panels)
+    cols = min(n, 2)
+    rows = math.ceil(n / cols)
+    fig = plt.figure(figsize=(5.2 * cols, 4.6 * rows))
+    for i, (title, q) in enumerate(panels):
+        ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
+        ax.plot(q[:, 0], q[:, 1], q[:, 2], lw=1.4, color=_COLORS[0])
+        allmarks = dict(marks)
+        if extra_marks is not None and i < len(extra_marks):
+            allmarks.update(extra_marks[i])
+        for label, m in allmarks.items():
+            ax.scatter([m[0]], [m[1]], [m[2]], color="k", s=18)
+            ax.text(m[0], m[1], m[2], f" {label}", fontsize=10, weight="bold")
+        ax.set_xlabel("q1 (deg)")
+        ax.set_ylabel("q2 (deg)")
+        ax.set_zlabel("q3 (deg)")
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def curves(x: FloatArray, series: Mapping[str, tuple[FloatArray, FloatArray]],
+           significant: Mapping[str, FloatArray] | None, path: str | Path, ylabel: str,
+           title: str, xlabel: str = "trial") -> Path:
+    """Mean curves with a +-1 s.e.m. band; where ``significant[label]`` is true the marker is
+    solid, elsewhere open."""
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    for i, (label, (mean, sem)) in enumerate(series.items()):
+        c = _COLORS[i % len(_COLORS)]
+        ax.plot(x, mean, color=c, lw=1.2, label=label)
+        ax.fill_between(x, mean - sem, mean + sem, color=c, alpha=0.15, lw=0)
+        if significant is not None and label in significant:
+            sig = np.asarray(significant[label], dtype=bool)
+            step = max(1, len(x) // 40)
+            idx = np.arange(0, len(x), step)
+            ax.scatter(x[idx][sig[idx]], mean[idx][sig[idx]], color=c, s=16, zorder=3)
+            ax.scatter(x[idx][~sig[idx]], mean[idx][~sig[idx]], facecolors="none", edgecolors=c,
+                       s=16, zorder=3)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def arena_axes(ax: Any, world: World) -> None:
+    for name, (x0, x1, y0, y1) in zip(world.arena.names, world.arena.rects, strict=True):
+        hatch = "////" if "striped" in name else None
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="0.85", edgecolor="0.3",
+                               hatch=hatch, lw=1.0))
+    ax.plot([0], [0], "ko", ms=4)
+    ax.set_aspect("equal")
+    ax.set_xlim(-3.4, 3.4)
+    ax.set_ylim(-3.5, 3.4)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def strobe(world: World, frames: Sequence[tuple[float, FloatArray]], path: str | Path,
+           title: str, highlight: Mapping[str, FloatArray] | None = None) -> Path:
+    """The arm drawn at each (t, q) of ``frames`` over the arena, darker with time; the
+    configurations in ``highlight`` (label -> q) drawn bold and labelled."""
+    model = world.arm.packed()
+    fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    arena_axes(ax, world)
+    n = len(frames)
+    last = np.array([np.inf, np.inf])
+    for i, (t, q) in enumerate(frames):
+        pts = link_polyline(model, q)
+        shade = 0.85 - 0.75 * (i / max(1, n - 1))
+        ax.plot(pts[:, 0], pts[:, 1], "-o", color=str(shade), lw=2.0, ms=2.5)
+        if np.hypot(*(pts[-1] - last)) > 0.25:      # label the time where the tip has moved on
+            ax.text(pts[-1, 0], pts[-1, 1], f" {t:.1f}", fontsize=6, color="0.2")
+            last = pts[-1]
+    for label, q in (highlight or {}).items():
+        pts = link_polyline(model, q)
+        ax.plot(pts[:, 0], pts[:, 1], "-", color="tab:red", lw=2.6)
+        ax.text(pts[-1, 0], pts[-1, 1], f"  {label}", color="tab:red", fontsize=11, weight="bold")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def bars(labels: Sequence[str], samples: Sequence[Sequence[float]], path: str | Path,
+         ylabel: str, title: str, pvalues: Sequence[tuple[int, int, float]] = ()) -> Path:
+    """Mean +- sd bars with the individual runs as dots; brackets with p-values between bars."""
+    fig, ax = plt.subplots(figsize=(1.9 * len(labels) + 2.5, 4.8))
+    rng = np.random.default_rng(0)
+    top = 0.0
+    for i, s in enumerate(samples):
+        a = np.asarray(s, dtype=float)
+        m, sd = (float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else 0.0) if len(a) else (0, 0)
+        ax.bar(i, m, yerr=sd, color=_COLORS[i % len(_COLORS)], alpha=0.6, capsize=6, width=0.6)
+        ax.scatter(i + rng.uniform(-0.18, 0.18, len(a)), a, s=9, color="k", alpha=0.6, zorder=3)
+        top = max(top, float(a.max()) if len(a) else 0.0, m + sd)
+    h = top * 0.06 + 0.1
+    for k, (i, j, p) in enumerate(pvalues):
+        y = top + h * (k + 1)
+        ax.plot([i, i, j, j], [y - h * 0.3, y, y, y - h * 0.3], color="k", lw=0.8)
+        ax.text(0.5 * (i + j), y, f"p = {p:.1e}", ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(range(len(labels)), labels, fontsize=9)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.set_ylim(0, top + h * (len(pvalues) + 1.5))
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def joint_angles(t: FloatArray, q_deg: FloatArray, path: str | Path, title: str,
+                 vlines: Sequence[float] = ()) -> Path:
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for j, name in enumerate(("q1", "q2", "q3")):
+        ax.plot(t, q_deg[:, j], label=name)
+    for v in vlines:
+        ax.axvline(v, color="0.5", ls="--", lw=0.8)
+    ax.axhline(0, color="0.7", lw=0.6)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("deg")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -1,0 +1,27 @@
+"""Units and the allowed ranges of the inputs every layer takes (one place each): the float array
+type, the one nanoseconds-to-seconds conversion, and the ranges of payloads, seeds and noise."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from weightlift_ros.jit import njit
+
+FloatArray = NDArray[np.float64]
+
+# The payloads anything accepts, kg: a point mass at the tip of link 3.
+PAYLOAD_RANGE = (0.0, 100.0)
+# The seeds a user may give; runs and trials add their index to them, which stays below 2**63.
+SEED_RANGE = (0, 2**62)
+
+
+@njit
+def seconds(ns: int) -> float:
+    """Nanoseconds to seconds. Every clock in the package converts through here, so that the
+    in-process trial, the compiled kernel and the ROS graph compute bit-identical times."""
+    return ns * 1e-9
+
+
+# The standard deviations anything accepts (rad for q, rad/s for qd).
+NOISE_STD_RANGE = (0.0, 1.0)

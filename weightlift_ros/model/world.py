@@ -1,0 +1,237 @@
+"""The arm, the task and the arena as plain data (SPEC §1-2), read from ``config/``.
+
+Each fact lives once, in ``config/arm.yaml`` or ``config/arena.yaml``; the dataclasses here only
+validate it and pack it into the flat float arrays that the compiled formulas take.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from weightlift_ros.model.config import load_parameters
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import FloatArray, seconds
+from weightlift_ros.sim.events import event_name
+
+INTEGRATORS = ("explicit", "semi_implicit")
+
+# Layout of ArmModel.packed() - the compiled formulas index it by these positions.
+P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_G, P_TAU_MAX, P_QLIM, P_LIM2, P_LIM3, P_LIM1 = range(12)
+
+
+def _floats(d: dict[str, Any], key: str, n: int, where: str) -> list[float]:
+    v = d.get(key)
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        raise ConfigError(f"{where}.{key}: expected a list of {n} numbers, got {v!r}")
+    out = [float(x) for x in v]
+    if not all(math.isfinite(x) for x in out):
+        raise ConfigError(f"{where}.{key}: every value must be finite, got {v!r}")
+    return out
+
+
+def _float(d: dict[str, Any], key: str, where: str, lo: float, hi: float) -> float:
+    v = d.get(key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{where}.{key}: expected a number in [{lo}, {hi}], got {v!r}")
+    x = float(v)
+    if not (lo <= x <= hi):
+        raise ConfigError(f"{where}.{key}: {x} is outside the allowed range [{lo}, {hi}]")
+    return x
+
+
+@dataclass(frozen=True)
+class ArmModel:
+    """Three uniform rods with parallel joint axes; payload is a point mass at the tip."""
+
+    joint_names: tuple[str, str, str] = ("shoulder", "elbow", "wrist")
+    link_lengths: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    link_masses: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    gravity: float = 9.81
+    torque_limit: float = 50.0
+    limited_joints: tuple[bool, bool, bool] = (False, True, True)
+    joint_limit: float = math.radians(150.0)
+    dt_ns: int = 1_000_000
+    integrator: str = "explicit"
+
+    @property
+    def dt(self) -> float:
+        return seconds(self.dt_ns)
+
+    @classmethod
+    def from_params(cls, p: dict[str, Any]) -> ArmModel:
+        a = p.get("arm")
+        if not isinstance(a, dict):
+            raise ConfigError("arm: section missing")
+        names = a.get("joint_names")
+        if not isinstance(names, list) or len(names) != 3 or not all(isinstance(n, str) for n in names):
+            raise ConfigError(f"arm.joint_names: expected 3 names, got {names!r}")
+        lim = a.get("limited_joints")
+        if not isinstance(lim, list) or len(lim) != 3 or not all(isinstance(b, bool) for b in lim):
+            raise ConfigError(f"arm.limited_joints: expected 3 booleans, got {lim!r}")
+        integrator = a.get("integrator")
+        if integrator not in INTEGRATORS:
+            raise ConfigError(f"arm.integrator: expected one of {INTEGRATORS}, got {integrator!r}")
+        dt = _float(a, "dt", "arm", 1e-6, 0.1)
+        lengths = _floats(a, "link_lengths", 3, "arm")
+        masses = _floats(a, "link_masses", 3, "arm")
+        if min(lengths) <= 0 or min(masses) <= 0:
+            raise ConfigError("arm.link_lengths / arm.link_masses: every value must be > 0")
+        return cls(
+            joint_names=(names[0], names[1], names[2]),
+            link_lengths=(lengths[0], lengths[1], lengths[2]),
+            link_masses=(masses[0], masses[1], masses[2]),
+            gravity=_float(a, "gravity", "arm", 0.0, 100.0),
+            torque_limit=_float(a, "torque_limit", "arm", 0.0, 1e4),
+            limited_joints=(lim[0], lim[1], lim[2]),
+            joint_limit=math.radians(_float(a, "joint_limit_deg", "arm", 0.0, 360.0)),
+            dt_ns=round(dt * 1e9),
+            integrator=integrator,
+        )
+
+    def packed(self) -> FloatArray:
+        lim = self.limited_joints
+        return np.array(
+            [*self.link_lengths, *self.link_masses, self.gravity, self.torque_limit,
+             self.joint_limit, float(lim[1]), float(lim[2]), float(lim[0])],
+            dtype=np.float64,
+        )
+
+    @property
+    def integrator_code(self) -> int:
+        return INTEGRATORS.index(self.integrator)
+
+
+@dataclass(frozen=True)
+class Task:
+    """Start, goal region, time limit and failure cost (SPEC §2)."""
+
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    goal: tuple[float, float, float] = (-math.pi, 0.0, 0.0)
+    goal_position_tolerance: float = math.radians(5.0)
+    goal_velocity_tolerance: float = 0.5
+    max_duration_ns: int = 5_000_000_000
+    failure_cost: float = 500.0
+
+    @classmethod
+    def from_params(cls, p: dict[str, Any]) -> Task:
+        t = p.get("task")
+        if not isinstance(t, dict):
+            raise ConfigError("task: section missing")
+        start = [math.radians(x) for x in _floats(t, "start_deg", 3, "task")]
+        goal = [math.radians(x) for x in _floats(t, "goal_deg", 3, "task")]
+        return cls(
+            start=(start[0], start[1], start[2]),
+            goal=(goal[0], goal[1], goal[2]),
+            goal_position_tolerance=math.radians(
+                _float(t, "goal_position_tolerance_deg", "task", 0.0, 180.0)),
+            goal_velocity_tolerance=_float(t, "goal_velocity_tolerance", "task", 0.0, 100.0),
+            max_duration_ns=round(_float(t, "max_duration", "task", 0.0, 3600.0) * 1e9),
+            failure_cost=_float(t, "failure_cost", "task", 0.0, 1e9),
+        )
+
+    def packed(self) -> FloatArray:
+        return np.array(
+            [*self.goal, self.goal_position_tolerance, self.goal_velocity_tolerance],
+            dtype=np.float64,
+        )
+
+
+@dataclass(frozen=True)
+class Arena:
+    """Named axis-aligned rectangles the arm must not touch, and the links' capsule radius."""
+
+    names: tuple[str, ...] = ()
+    rects: tuple[tuple[float, float, float, float], ...] = ()
+    link_radius: float = 0.05
+    self_contact: bool = True
+
+    @classmethod
+    def from_params(cls, p: dict[str, Any]) -> Arena:
+        a = p.get("arena")
+        if not isinstance(a, dict):
+            raise ConfigError("arena: section missing")
+        names = a.get("obstacles", [])
+        if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
+            raise ConfigError(f"arena.obstacles: expected a list of names, got {names!r}")
+        rects = []
+        for n in names:
+            r = _floats(a, n, 4, "arena")
+            if not (r[0] < r[1] and r[2] < r[3]):
+                raise ConfigError(f"arena.{n}: need x_min < x_max and y_min < y_max, got {r}")
+            rects.append((r[0], r[1], r[2], r[3]))
+        sc = a.get("self_contact", True)
+        if not isinstance(sc, bool):
+            raise ConfigError(f"arena.self_contact: expected true or false, got {sc!r}")
+        return cls(
+            names=tuple(names),
+            rects=tuple(rects),
+            link_radius=_float(a, "link_radius", "arena", 0.0, 0.25),
+            self_contact=sc,
+        )
+
+    def without_obstacles(self) -> Arena:
+        return replace(self, names=(), rects=())
+
+    def packed(self) -> FloatArray:
+        """Row 0: (link_radius, self_contact, n, 0); rows 1..n: the rectangles."""
+        out = np.zeros((1 + len(self.rects), 4), dtype=np.float64)
+        out[0, 0] = self.link_radius
+        out[0, 1] = 1.0 if self.self_contact else 0.0
+        out[0, 2] = len(self.rects)
+        for i, r in enumerate(self.rects):
+            out[1 + i] = r
+        return out
+
+    def event_name(self, code: int) -> str:
+        return event_name(code, self.names)
+
+
+@dataclass(frozen=True)
+class ProgramDefaults:
+    """The fixed constants of the motor program (SPEC §3)."""
+
+    via_point: tuple[float, float, float] = (
+        math.radians(-150.0), math.radians(-120.0), math.radians(-90.0))
+    kp: float = 1000.0
+    kv: float = 250.0
+    convergence_threshold: float = math.radians(5.0)
+
+    @classmethod
+    def from_params(cls, p: dict[str, Any]) -> ProgramDefaults:
+        m = p.get("motor_program")
+        if not isinstance(m, dict):
+            raise ConfigError("motor_program: section missing")
+        v = [math.radians(x) for x in _floats(m, "via_point_deg", 3, "motor_program")]
+        return cls(
+            via_point=(v[0], v[1], v[2]),
+            kp=_float(m, "kp", "motor_program", 0.0, 1e5),
+            kv=_float(m, "kv", "motor_program", 0.0, 1e5),
+            convergence_threshold=math.radians(
+                _float(m, "convergence_threshold_deg", "motor_program", 0.0, 180.0)),
+        )
+
+
+@dataclass(frozen=True)
+class World:
+    """Everything a trial needs besides the policy and the payload."""
+
+    arm: ArmModel = field(default_factory=ArmModel)
+    task: Task = field(default_factory=Task)
+    arena: Arena = field(default_factory=Arena)
+    program: ProgramDefaults = field(default_factory=ProgramDefaults)
+
+    @classmethod
+    def load(cls, arm_file: str = "arm.yaml", arena_file: str = "arena.yaml",
+             obstacles: bool = True) -> World:
+        p = load_parameters(arm_file)
+        arena = Arena.from_params(load_parameters(arena_file))
+        return cls(
+            arm=ArmModel.from_params(p),
+            task=Task.from_params(p),
+            arena=arena if obstacles else arena.without_obstacles(),
+            program=ProgramDefaults.from_params(p),
+        )

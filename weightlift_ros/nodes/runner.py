@@ -1,0 +1,73 @@
+"""A node's ``main``: init rclpy, spin the node until SIGINT/SIGTERM, stop its own threads,
+destroy it and shut down, with exit codes that mean one thing each."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+# --- main helper ----------------------------------------------------------------------------
+N = TypeVar("N", bound=Node)
+
+
+class StartupError(Exception):
+    """A node cannot start (bad parameter from a file or the command line): one line, exit 2."""
+
+
+def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
+             executor_factory: Callable[[], Any] | None = None, **kwargs: Any) -> int:
+    """Init rclpy, build the node, spin it until SIGINT/SIGTERM, then stop the node's own threads
+    (its ``close()``, if it has one), destroy it and shut down. Returns the exit code: 0 after a
+    signal, 2 for a :class:`StartupError` (its message printed on one line)."""
+    argv = sys.argv if args is None else args
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    executor = (executor_factory or SingleThreadedExecutor)()
+    node: N | None = None
+    code = 0
+    try:
+        node = node_cls(**kwargs)
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.25)
+    except StartupError as e:
+        print(f"error: {e}", file=sys.stderr, flush=True)
+        code = 2
+    except ParameterException as e:       # a value from a params file or -p out of its range
+        print(f"error: {e}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            try:
+                executor.remove_node(node)
+            except Exception:  # noqa: BLE001 - the context may already be gone
+                pass
+            node.destroy_node()
+            # A node whose own thread failed sets exit_code (and signals the process).
+            code = code or int(getattr(node, "exit_code", 0))
+        try:
+            executor.shutdown(timeout_sec=1.0)
+        except Exception:  # noqa: BLE001
+            pass
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,80 @@
+"""The arm as its driver sees it: true state, applied torque, events and the protective stop.
+
+This is the simulator node's whole physics, and the in-process trial's: one object, so that the
+ROS graph in lockstep and the in-process evaluation step through the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from weightlift_ros.jit import leaf
+from weightlift_ros.model.units import PAYLOAD_RANGE, FloatArray
+from weightlift_ros.model.world import World
+from weightlift_ros.sim.dynamics import step_inplace
+from weightlift_ros.sim.events import EVENT_NONE, event_name
+from weightlift_ros.sim.geometry import step_event
+from weightlift_ros.sim.noise import NoiseStream, SensorNoise
+
+
+@leaf
+def saturate(tau: FloatArray, limit: float, out: FloatArray) -> None:
+    out[0] = min(limit, max(-limit, tau[0]))
+    out[1] = min(limit, max(-limit, tau[1]))
+    out[2] = min(limit, max(-limit, tau[2]))
+
+
+class Plant:
+    def __init__(self, world: World, payload: float, noise: SensorNoise | None = None) -> None:
+        lo, hi = PAYLOAD_RANGE
+        if not (np.isfinite(payload) and lo <= payload <= hi):
+            raise ValueError(f"payload_mass: {payload} is outside the allowed range [{lo:g}, {hi:g}] kg")
+        self.world = world
+        self.payload = float(payload)
+        self.noise = noise if noise is not None and noise.enabled else None
+        self._model = world.arm.packed()
+        self._arena = world.arena.packed()
+        self._integrator = world.arm.integrator_code
+        self._dt = world.arm.dt
+        self._scratch = np.zeros(3)
+        self._q_prev = np.zeros(3)
+        self.reset()
+
+    def reset(self) -> None:
+        self.q = np.array(self.world.task.start, dtype=np.float64)
+        self.qd = np.zeros(3)
+        self.applied = np.zeros(3)       # torque applied over the last step
+        self.k = 0                       # steps since the reset
+        self.stop_event: str | None = None
+        self._noise = NoiseStream(self.noise) if self.noise is not None else None
+
+    def set_world(self, world: World) -> None:
+        self.world = world
+        self._model = world.arm.packed()
+        self._arena = world.arena.packed()
+
+    def measured(self) -> tuple[FloatArray, FloatArray]:
+        """What the joint encoders report for the current step (a copy)."""
+        if self._noise is None:
+            return self.q.copy(), self.qd.copy()
+        z = self._noise.sample(self.k)
+        return self.q + z[:3], self.qd + z[3:]
+
+    def apply(self, tau: FloatArray) -> str | None:
+        """Hold ``tau`` (saturated at the arm's limit; zero under a protective stop) for one step.
+        Returns the event of this step - a contact or a joint limit - which latches the stop."""
+        if self.stop_event is None:
+            saturate(tau, self.world.arm.torque_limit, self.applied)
+        else:
+            self.applied[:] = 0.0
+        self._q_prev[:] = self.q
+        step_inplace(self._model, self._integrator, self._dt, self.q, self.qd, self.applied,
+                     self.payload)
+        self.k += 1
+        if self.stop_event is not None:
+            return None
+        code = step_event(self._model, self._arena, self._q_prev, self.q, self._scratch)
+        if code == EVENT_NONE:
+            return None
+        self.stop_event = event_name(code, self.world.arena.names)
+        return self.stop_event
