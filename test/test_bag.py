@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 import zlib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ from weightlift_ros.nodes import qos
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import bag_reader, bag_writer, cdr, contract, errors, stream, typestore
 from weightlift_ros.run.records import RunFolder
+from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
 
 WORLD = World.load()
@@ -73,11 +75,17 @@ def event_array(ns: int, event: str) -> bytes:
                       T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(ns), status=[st]))
 
 
-def trial_record(values: dict[str, str]) -> bytes:
+def record_of(program: MotorProgram, payload: float, r: TrialResult, cost: float) -> TrialRecord:
+    """The learner's record of trial 0 (a timing phase's initial point) with ``cost``."""
+    return TrialRecord.of(0, 0, payload, "timing", 0, 0.1, replace(r, cost=cost), cost,
+                          program.timing_vector(), program)
+
+
+def trial_record(record: TrialRecord) -> bytes:
     T = typestore.typestore().types
     return typestore.encode("diagnostic_msgs/msg/DiagnosticStatus", T["diagnostic_msgs/msg/DiagnosticStatus"](
-        level=0, name="learner: run 0 trial 0", message="", hardware_id="",
-        values=key_values(values)))
+        level=0, name=record.status_name(), message=record.status_message(), hardware_id="",
+        values=key_values(record.key_values())))
 
 
 Messages = list[tuple[str, int, bytes]]
@@ -107,8 +115,7 @@ def synthetic_messages(program: MotorProgram, payload: float, resend_first: int 
         s = T0 + r.steps * DT
         msgs.append((contract.DIAGNOSTICS, s, event_array(s, r.outcome)))
     cost = r.cost if record_cost is None else record_cost
-    msgs.append((contract.TRIALS, T0 + (n - 1) * DT, trial_record(
-        {"outcome": r.outcome, "cost": repr(cost), "trial": "0", "run": "0"})))
+    msgs.append((contract.TRIALS, T0 + (n - 1) * DT, trial_record(record_of(program, payload, r, cost))))
     return msgs, r, tr
 
 
@@ -230,7 +237,7 @@ def test_read_back_with_rosbags(goal_bag: Fixture,
                         stamps.append(s)
                         pos.append(m.position)
                 elif c.topic == contract.DIAGNOSTICS:
-                    events += stream.events_of(m)
+                    events += contract.events_in(m.status)
         np.testing.assert_array_equal(np.array(pos), tr.q)
         assert stamps == [T0 + k * DT for k in range(len(tr.t))]
         assert [e for _, e in events] == ([] if r.success else [r.outcome])
@@ -423,8 +430,7 @@ def test_evaluate_reports_a_disagreeing_record(tmp_path: Path, imitation: MotorP
     msgs, r, _ = synthetic_messages(imitation, 0.5, record_cost=123.0)
     folder = RunFolder(tmp_path, 0)
     folder.create({"x": 1})
-    folder.append({"trial": 0, "payload": 0.5, "phase": "timing", "outcome": r.outcome,
-                   "cost": r.cost})
+    folder.append(record_of(imitation, 0.5, r, r.cost))
     p = bag_writer.write_bag(folder.bag_path(0), msgs, custom_data=CUSTOM)
     assert cli_main(["evaluate", str(p), "--json"]) == 1
     out = json.loads(capsys.readouterr().out)

@@ -17,7 +17,7 @@ from test.ros_graph_client import GraphClient
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.units import seconds
 from weightlift_ros.model.world import World
-from weightlift_ros.nodes.controller import POLICY_PARAMS, policy_values
+from weightlift_ros.nodes.controller import POLICY_PARAMS
 from weightlift_ros.policy.imitation import ImitationPolicy
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import cdr, contract
@@ -54,7 +54,7 @@ def quiet(c: GraphClient, n: int, wait: float = 0.3) -> None:
 
 def test_defaults_are_the_imitation_program(controller: GraphClient) -> None:
     got = controller.get_params(NODE, POLICY_PARAMS)
-    want = policy_values(PROGRAM)
+    want = PROGRAM.to_fields()
     assert got.keys() == want.keys()
     for k in want:
         np.testing.assert_array_equal(np.array(got[k], dtype=float), np.array(want[k]), err_msg=k)
@@ -111,7 +111,7 @@ def test_start_imitation_switches_on_convergence_and_stop_names_the_switch_times
     policy = MotorProgram.initial(WORLD, [0.3, 0.6], [[-2.0, -1.5, -1.0]]).replace_arrays(
         targets=np.array([[-2.0, -1.5, -1.0], PROGRAM.goal + 0.1]), gains=PROGRAM.gains * 1.5,
         kp=600.0, kv=150.0, torque_limit=40.0)
-    ok, reason = c.set_params_atomically(NODE, policy_values(policy))
+    ok, reason = c.set_params_atomically(NODE, policy.to_fields())
     assert ok, reason
     via, goal = policy.via_points[0], policy.goal
     pd = ImitationPolicy.of(WORLD, policy)      # the core's policy, fed the same samples
@@ -176,7 +176,7 @@ def test_policy_parameters_are_validated_and_a_rejected_set_keeps_the_old_policy
     # A consistent set for N = 2 via points, atomically: the next sample uses it.
     new = MotorProgram.initial(WORLD, [0.4, 0.9, 1.6], [[-1.0, -0.5, 0.2], [-2.0, -1.0, -0.5]])
     new = new.replace_arrays(gains=new.gains * 1.5, kp=800.0)
-    ok, reason = c.set_params_atomically(NODE, policy_values(new))
+    ok, reason = c.set_params_atomically(NODE, new.to_fields())
     assert ok, reason
     got = c.get_params(NODE, ["via_points", "switch_times", "kp"])
     assert len(got["via_points"]) == 6 and list(got["switch_times"]) == [0.4, 0.9, 1.6]

@@ -232,14 +232,17 @@ def test_contact_early_outs_change_no_decision() -> None:
             assert geometry.contact_at(model, arena, q) == _contact_brute(model, arena, q)
 
 
-def test_noise_rows_are_the_noise_stream() -> None:
-    """The kernel draws noise in chunks on demand; the rows are NoiseStream's, bit for bit."""
-    from weightlift_ros.engine.kernel import NoiseRows
+def test_the_noise_stream_is_one_generator_however_it_is_read() -> None:
+    """The kernel reads noise rows in chunks on demand, the plant sample by sample: both are the
+    rows of one seeded draw, bit for bit (the oracle: the whole table drawn at once)."""
     from weightlift_ros.sim.noise import NoiseStream
 
     noise = SensorNoise(0.02, 0.3, 12345)
-    ref = NoiseStream(noise).table(5001)
-    rows = NoiseRows(noise, 5001)
+    scale = np.array([0.02] * 3 + [0.3] * 3)
+    ref = np.random.default_rng(12345).standard_normal((6144, 6)) * scale
+    rows = NoiseStream(noise, 5001)
     for n in (1, 511, 512, 1023, 1024, 1025, 3000, 5001, 6000):
-        got = rows.extend(n)
+        got = rows.table(n)
         assert np.array_equal(got, ref[: min(n, 5001)])
+    one_by_one = NoiseStream(noise)
+    assert all(np.array_equal(one_by_one.sample(k), ref[k]) for k in range(6144))

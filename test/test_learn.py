@@ -36,9 +36,9 @@ def test_kernel_and_step_by_step_runs_agree(tmp_path: Path, noise: SensorNoise |
     ra, rb = load_records(tmp_path / "k"), load_records(tmp_path / "p")
     assert len(ra) == len(rb) == a["trials"] > 0
     for x, y in zip(ra, rb, strict=True):
-        assert x["outcome"] == y["outcome"] and x["steps"] == y["steps"]
-        assert x["cost"] == pytest.approx(y["cost"], rel=1e-9, abs=1e-9)
-        assert x["x"] == y["x"]
+        assert x.outcome == y.outcome and x.steps == y.steps
+        assert x.cost == pytest.approx(y.cost, rel=1e-9, abs=1e-9)
+        assert x.x == y.x
     assert a["max_payload"] == b["max_payload"]
 
 
@@ -72,7 +72,7 @@ def test_progress_line_per_payload_and_summary(tmp_path: Path) -> None:
     schedule = replace(SHORT, max_payload=0.5)
     s = learn_run(WORLD, schedule, 2, out=tmp_path, program=PROGRAM, progress=Progress(stream))
     lines = stream.getvalue().splitlines()
-    payloads = sorted({r["payload"] for r in load_records(tmp_path)})
+    payloads = sorted({r.payload for r in load_records(tmp_path)})
     assert len(lines) == len(payloads)
     for line, p in zip(lines, payloads, strict=True):
         assert f"payload {p:5.2f} kg" in line and "trials/s" in line and "best cost" in line

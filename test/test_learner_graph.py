@@ -28,6 +28,7 @@ from weightlift_ros.rosio import bag_reader, contract, typestore
 from weightlift_ros.run.learn import learn_run
 from weightlift_ros.run.records import RunFolder
 from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.search.trial_record import TrialRecord
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -68,20 +69,20 @@ def n_records(folder: RunFolder) -> int:
     return len(folder.records())
 
 
-def check_run(folder: RunFolder, schedule_file: Path) -> list[dict[str, Any]]:
+def check_run(folder: RunFolder, schedule_file: Path) -> list[TrialRecord]:
     """Every trial exactly once and in order, each with a bag that both readers read and that
     `weightlift evaluate` judges as the live run did; the run equals the in-process run."""
     recs = folder.records()
-    assert [r["trial"] for r in recs] == list(range(TRIALS))
+    assert [r.trial for r in recs] == list(range(TRIALS))
     assert (folder.path / "summary.json").exists()
     assert not list((folder.path / "bags").glob(".*"))         # no partial or stale bag left
     for r in recs:
-        p = folder.bag_path(r["trial"])
+        p = folder.bag_path(r.trial)
         out = evaluate(p, WORLD.task)
-        assert out["agrees"] is True, (r["trial"], out)
-        assert out["outcome"] == r["outcome"] and abs(out["cost"] - r["cost"]) <= 1e-9
-        assert out["trials_jsonl"]["cost"] == r["cost"]
-        assert r["lost_messages"] == 0, r
+        assert out["agrees"] is True, (r.trial, out)
+        assert out["outcome"] == r.outcome and abs(out["cost"] - r.cost) <= 1e-9
+        assert out["trials_jsonl"]["cost"] == r.cost
+        assert r.lost_messages == 0, r
     # The in-process run with the same schedule and seed: the lockstep graph evaluates each trial
     # exactly as the core does, so the search takes the same path.
     schedule = ShapingSchedule.load(str(schedule_file))
@@ -89,10 +90,10 @@ def check_run(folder: RunFolder, schedule_file: Path) -> list[dict[str, Any]]:
     ref_recs = RunFolder(folder.path.parent / "in_process", 0).records()
     assert ref["trials"] == TRIALS
     for a, b in zip(recs, ref_recs, strict=True):
-        assert a["outcome"] == b["outcome"], (a["trial"], a["outcome"], b["outcome"])
-        assert abs(a["cost"] - b["cost"]) <= 1e-9, (a["trial"], a["cost"], b["cost"])
-        assert a["steps"] == b["steps"]
-        np.testing.assert_allclose(a["x"], b["x"], rtol=0, atol=1e-12)
+        assert a.outcome == b.outcome, (a.trial, a.outcome, b.outcome)
+        assert abs(a.cost - b.cost) <= 1e-9, (a.trial, a.cost, b.cost)
+        assert a.steps == b.steps
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
     return recs
 
 
@@ -217,7 +218,7 @@ def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Pat
     assert info["max_payload"] == 0.25 and info["bags"] == str(folder.path / "bags")
     assert len(info["checks"]) == 3 and all(c["agrees"] for c in info["checks"])
     assert "graph: done after" in r.stdout and "max payload 0.25 kg" in r.stdout
-    assert [rec["trial"] for rec in folder.records()] == list(range(TRIALS))
+    assert [rec.trial for rec in folder.records()] == list(range(TRIALS))
 
 
 @pytest.mark.parametrize(("params", "field"), [

@@ -17,7 +17,6 @@ from test.ros_graph_client import GraphClient, run_graph_trial
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.model.world import World
-from weightlift_ros.nodes.controller import policy_values
 from weightlift_ros.sim.noise import SensorNoise
 
 pytestmark = [pytest.mark.ros]
@@ -50,7 +49,7 @@ def test_lockstep_trials_equal_the_in_process_trials(graph: GraphClient, process
     dt = WORLD.arm.dt_ns
     for payload, noise, expected in CASES:
         case = f"{payload} kg, noise {noise}"
-        result, stream = run_graph_trial(graph, WORLD.task, payload, policy_values(PROGRAM), noise)
+        result, stream = run_graph_trial(graph, WORLD.task, payload, PROGRAM.to_fields(), noise)
         sensor = SensorNoise(*noise) if noise[0] or noise[1] else None
         ref = run_trial(WORLD, PROGRAM, payload, sensor, record=True)
         assert ref.trajectory is not None

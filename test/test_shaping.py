@@ -6,7 +6,6 @@ import json
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -21,6 +20,7 @@ from weightlift_ros.run.records import RunFolder
 from weightlift_ros.search.schedule import PD, TIMING, ShapingSchedule
 from weightlift_ros.search.shaping import ShapingRun, TrialRequest
 from weightlift_ros.search.srs import SRSSettings
+from weightlift_ros.search.trial_record import RecordError, TrialRecord
 from weightlift_ros.sim.judge import TrialResult
 
 WORLD = World.load()
@@ -36,9 +36,9 @@ def result(success: bool, cost: float = 100.0) -> TrialResult:
 
 
 def drive(run: ShapingRun, outcome: Callable[[TrialRequest], TrialResult],
-          limit: int = 10_000) -> list[dict[str, Any]]:
+          limit: int = 10_000) -> list[TrialRecord]:
     """Tell the run the outcomes ``outcome(request) -> TrialResult`` until it ends."""
-    records: list[dict[str, Any]] = []
+    records: list[TrialRecord] = []
     for _ in range(limit):
         req = run.ask()
         if req is None:
@@ -78,16 +78,16 @@ def test_phases_budgets_and_payload_steps() -> None:
     recs = drive(run, lambda req: result(True, 100.0 - req.trial * 0.1))
     # 3 payloads x (3 timing + 5 PD), the initial evaluation counted in each phase's budget
     assert len(recs) == 24
-    assert [r["trial"] for r in recs] == list(range(24))
-    per = [(r["payload"], r["phase"], r["phase_trial"]) for r in recs[:8]]
+    assert [r.trial for r in recs] == list(range(24))
+    per = [(r.payload, r.phase, r.phase_trial) for r in recs[:8]]
     assert per == [(0.0, TIMING, 0), (0.0, TIMING, 1), (0.0, TIMING, 2),
                    (0.0, PD, 0), (0.0, PD, 1), (0.0, PD, 2), (0.0, PD, 3), (0.0, PD, 4)]
-    assert [r["payload"] for r in recs[::8]] == [0.0, 0.25, 0.5]
-    assert all(len(r["x"]) == (2 if r["phase"] == TIMING else 24) for r in recs)
+    assert [r.payload for r in recs[::8]] == [0.0, 0.25, 0.5]
+    assert all(len(r.x) == (2 if r.phase == TIMING else 24) for r in recs)
     # each phase starts at sigma0 and decays from there
-    assert recs[0]["sigma"] == 0.10 and recs[1]["sigma"] == 0.10
-    assert recs[2]["sigma"] == pytest.approx(0.095)
-    assert recs[3]["sigma"] == 0.05 and recs[5]["sigma"] == pytest.approx(0.0495)
+    assert recs[0].sigma == 0.10 and recs[1].sigma == 0.10
+    assert recs[2].sigma == pytest.approx(0.095)
+    assert recs[3].sigma == 0.05 and recs[5].sigma == pytest.approx(0.0495)
     assert run.finished and run.max_payload == 0.5 and "cap" in run.end_reason
 
 
@@ -154,12 +154,32 @@ def test_record_fields() -> None:
     req = run.ask()
     assert req is not None
     rec = run.tell(req, result(True, 42.0))
-    assert set(rec) == {"run", "trial", "payload", "phase", "phase_trial", "sigma", "outcome", "cost",
-                        "duration", "effort", "steps", "best_cost", "coupling", "x", "program"}
-    assert (rec["run"], rec["trial"], rec["cost"]) == (4, 0, 42.0)
-    assert (rec["best_cost"], rec["coupling"]) == (42.0, 0.0)
-    json.dumps(rec)                                   # plain JSON
-    MotorProgram.from_json(rec["program"])
+    # the trials.jsonl line: these keys in this order (docs/output.md)
+    assert list(rec.to_json()) == ["run", "trial", "payload", "phase", "phase_trial", "sigma",
+                                   "outcome", "cost", "duration", "effort", "steps", "best_cost",
+                                   "coupling", "x", "program"]
+    assert (rec.run, rec.trial, rec.cost) == (4, 0, 42.0)
+    assert (rec.best_cost, rec.coupling) == (42.0, 0.0)
+    MotorProgram.from_json(rec.program)
+
+
+def test_a_record_reads_back_equal_from_each_encoding() -> None:
+    """trials.jsonl (JSON) and /learner/trials (string key/values): one record, decoded equal."""
+    recs = drive(ShapingRun(SMALL, PROGRAM, seed=3),
+                 lambda q: result(q.payload < 0.3, 100.0 + float(np.sum(q.x)) / 3))
+    graph = recs[5].with_graph(t0_ns=123_000_000, samples=2501, lost_messages=0, noise_seed=None,
+                               mode="lockstep", wall_time=0.25)
+    for rec in (recs[0], recs[-1], graph):
+        line = json.loads(json.dumps(rec.to_json()))
+        assert TrialRecord.from_json(line) == rec
+        kv = rec.key_values()
+        assert all(isinstance(v, str) for v in kv.values())
+        assert TrialRecord.from_key_values(kv) == rec
+    assert "noise_seed" in graph.to_json() and "mode" not in recs[0].to_json()
+    assert graph.key_values()["outcome"] == graph.outcome           # strings as they are
+    assert graph.key_values()["cost"] == repr(graph.cost)           # floats exact
+    with pytest.raises(RecordError, match="missing"):
+        TrialRecord.from_json({"run": 0})
 
 
 def test_ask_tell_misuse() -> None:
@@ -178,7 +198,7 @@ def test_ask_tell_misuse() -> None:
 
 def test_same_seed_same_run_different_seed_differs() -> None:
     def xs(seed: int) -> list[list[float]]:
-        return [r["x"] for r in drive(ShapingRun(SMALL, PROGRAM, seed), lambda q: result(q.payload < 0.3))]
+        return [r.x for r in drive(ShapingRun(SMALL, PROGRAM, seed), lambda q: result(q.payload < 0.3))]
     assert xs(5) == xs(5)
     assert xs(5) != xs(6)
 
@@ -208,14 +228,15 @@ def test_run_folder_drops_a_torn_last_line(tmp_path: Path) -> None:
     f = RunFolder(tmp_path, 2)
     f.create({"a": 1})
     assert f.path == tmp_path / "run_002"
-    for i in range(3):
-        f.append({"trial": i})
+    recs = drive(ShapingRun(SMALL, PROGRAM, seed=1), lambda q: result(True))[:4]
+    for r in recs[:3]:
+        f.append(r)
     with open(f.trials_file, "a", encoding="utf-8") as h:
         h.write('{"trial": 3, "cost": 12')              # a crash mid-write
-    assert f.records() == [{"trial": 0}, {"trial": 1}, {"trial": 2}]
+    assert f.records() == recs[:3]
     f.truncate_to(f.records())
-    f.append({"trial": 3})
-    assert [r["trial"] for r in f.records()] == [0, 1, 2, 3]
+    f.append(recs[3])
+    assert [r.trial for r in f.records()] == [0, 1, 2, 3]
     assert f.bag_path(7) == tmp_path / "run_002" / "bags" / "trial_00007"
 
 
@@ -259,8 +280,9 @@ def test_learn_run_resumes_after_a_crash_identically(tmp_path: Path) -> None:
     a = (tmp_path / "whole" / "run_000" / "trials.jsonl").read_text()
     b = folder.trials_file.read_text()
     assert a == b
-    whole.pop("wall_time")
-    resumed.pop("wall_time")
+    for summary in (whole, resumed):    # what differs by design: this invocation's share
+        summary.pop("wall_time")
+        summary.pop("trials_this_session")
     assert whole == resumed
     assert json.loads((folder.path / "summary.json").read_text())["max_payload"] == whole["max_payload"]
 

@@ -22,6 +22,7 @@ from weightlift_ros.rosio.bag_reader import Bag
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.rosio.stream import agrees, evaluate_bag
 from weightlift_ros.run.records import IMITATION_FILE, RunFolder
+from weightlift_ros.search.trial_record import TrialRecord
 
 TOLERANCE = 1e-9
 
@@ -39,14 +40,11 @@ def run_folder_of(bag_path: Path) -> RunFolder | None:
     return folder if folder.trials_file.exists() else None
 
 
-def jsonl_record(bag_path: Path, trial: int | None) -> dict[str, Any] | None:
+def jsonl_record(bag_path: Path, trial: int | None) -> TrialRecord | None:
     folder = run_folder_of(bag_path)
     if folder is None or trial is None:
         return None
-    for rec in folder.records():
-        if rec.get("trial") == trial:
-            return rec
-    return None
+    return next((rec for rec in folder.records() if rec.trial == trial), None)
 
 
 def imitation_record(bag_path: Path) -> dict[str, Any] | None:
@@ -67,9 +65,9 @@ def evaluate(path: str | Path, task: Task, tol: float = TOLERANCE) -> dict[str, 
         if rec is not None:
             out["imitation_json"] = {"outcome": rec["outcome"], "cost": rec["cost"]}
     else:
-        rec = jsonl_record(Path(path), out.get("trial"))
-        if rec is not None:
-            out["trials_jsonl"] = {"outcome": rec["outcome"], "cost": rec["cost"]}
+        line = jsonl_record(Path(path), out.get("trial"))
+        if line is not None:
+            out["trials_jsonl"] = {"outcome": line.outcome, "cost": line.cost}
     checks = [out[k] for k in ("recorded", "trials_jsonl", "imitation_json") if k in out]
     out["agrees"] = all(agrees(out, c, tol) for c in checks) if checks else None
     return out
@@ -119,10 +117,10 @@ def bag_rows(run_dir: Path) -> list[dict[str, Any]]:
         raise BagError(f"{run_dir}: no trials.jsonl")
     rows = []
     for rec in folder.records():
-        p = folder.bag_path(rec["trial"])
+        p = folder.bag_path(rec.trial)
         size = Bag.open(p).size_bytes() if (p / "metadata.yaml").exists() else None
-        rows.append({"trial": rec["trial"], "payload": rec["payload"], "phase": rec["phase"],
-                     "outcome": rec["outcome"], "cost": rec["cost"],
+        rows.append({"trial": rec.trial, "payload": rec.payload, "phase": rec.phase,
+                     "outcome": rec.outcome, "cost": rec.cost,
                      "bag": str(p) if size is not None else None, "bytes": size})
     return rows
 

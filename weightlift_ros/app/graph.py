@@ -151,12 +151,12 @@ def progress_line(folder: RunFolder, t0: float) -> str | None:
     if not recs:
         return None
     last = recs[-1]
-    lifted = [r["payload"] for r in recs if r["outcome"] == "goal"]
+    lifted = [r.payload for r in recs if r.outcome == "goal"]
     dt = time.monotonic() - t0
-    return (f"graph: {len(recs)} trials, payload {last['payload']:.2f} kg ({last['phase']}), "
-            f"best cost {last['best_cost']:.2f} Nm*s, heaviest lift {max(lifted):.2f} kg, "
+    return (f"graph: {len(recs)} trials, payload {last.payload:.2f} kg ({last.phase}), "
+            f"best cost {last.best_cost:.2f} Nm*s, heaviest lift {max(lifted):.2f} kg, "
             if lifted else
-            f"graph: {len(recs)} trials, payload {last['payload']:.2f} kg ({last['phase']}), "
+            f"graph: {len(recs)} trials, payload {last.payload:.2f} kg ({last.phase}), "
             f"no lift yet, ") + f"{dt:.0f} s"
 
 
@@ -165,9 +165,9 @@ def learned(folder: RunFolder) -> dict[str, Any]:
     recs = folder.records()
     summary_file = folder.path / "summary.json"
     summary = json.loads(summary_file.read_text()) if summary_file.exists() else None
-    lifted = [r for r in recs if r["outcome"] == "goal"]
-    max_payload = max((r["payload"] for r in lifted), default=None)
-    best = min((r["cost"] for r in lifted if r["payload"] == max_payload), default=None)
+    lifted = [r for r in recs if r.outcome == "goal"]
+    max_payload = max((r.payload for r in lifted), default=None)
+    best = min((r.cost for r in lifted if r.payload == max_payload), default=None)
     return {"trials": len(recs), "max_payload": max_payload, "best_cost_at_max_payload": best,
             "finished": summary is not None,
             "end_reason": summary.get("end_reason") if summary else None,
@@ -180,7 +180,7 @@ def check_bags(folder: RunFolder, arm: str, count: int) -> list[dict[str, Any]]:
     from weightlift_ros.model.world import World
 
     recs = folder.records()
-    have = [r["trial"] for r in recs if (folder.bag_path(r["trial"]) / "metadata.yaml").exists()]
+    have = [r.trial for r in recs if (folder.bag_path(r.trial) / "metadata.yaml").exists()]
     if not have or count <= 0:
         return []
     picks = sorted({have[round(i * (len(have) - 1) / max(1, count - 1))] for i in range(count)})

@@ -24,7 +24,7 @@ from weightlift_ros.sim.dynamics import step_sc
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import link_sincos, step_event_sc, sweep_resolution
 from weightlift_ros.sim.judge import GOAL, TIMEOUT, TrialResult, effort_increment, in_goal
-from weightlift_ros.sim.noise import SensorNoise
+from weightlift_ros.sim.noise import NoiseStream, SensorNoise
 from weightlift_ros.sim.plant import saturate
 
 OUTCOME_GOAL = -1
@@ -123,31 +123,6 @@ def trial_kernel(model: FloatArray, integrator: int, dt_ns: int, task: FloatArra
             return OUTCOME_TIMEOUT, effort, k
 
 
-class NoiseRows:
-    """The rows of :class:`weightlift_ros.sim.noise.NoiseStream` for one trial, drawn on demand.
-
-    NoiseStream defines row k as part of 1024-row blocks ``default_rng(seed).standard_normal((1024,
-    6)) * scale``. A block is 6144 successive draws, so drawing the same generator in smaller
-    chunks straight into one table yields the very same numbers (test_kernel pins it) - and a
-    trial that ends after 2 s draws 2 s of noise, not 5."""
-
-    def __init__(self, noise: SensorNoise, rows_max: int) -> None:
-        self._rng = np.random.default_rng(noise.seed)
-        self._scale = np.array([noise.q_std] * 3 + [noise.qd_std] * 3)
-        self._table = np.empty((rows_max, 6))
-        self.rows = 0
-
-    def extend(self, rows: int) -> FloatArray:
-        """The first ``rows`` rows (at most rows_max)."""
-        rows = min(rows, self._table.shape[0])
-        if rows > self.rows:
-            block = self._table[self.rows:rows]
-            self._rng.standard_normal(out=block)
-            block *= self._scale
-            self.rows = rows
-        return self._table[:rows]
-
-
 class Kernel:
     """Compiled trials for one world: ``evaluate(program, payload)`` -> TrialResult."""
 
@@ -164,13 +139,13 @@ class Kernel:
         w = self.world
         stream = None
         if noise is not None and noise.enabled:
-            stream = NoiseRows(noise, self.max_steps + 1)
+            stream = NoiseStream(noise, self.max_steps + 1)
         table = _EMPTY_NOISE
         rec = np.zeros((self.max_steps + 1, 10)) if record else _EMPTY_REC
         state = np.full(8, -1.0)
         while True:
             if stream is not None:
-                table = stream.extend(stream.rows + NOISE_ROWS)
+                table = stream.table(stream.rows + NOISE_ROWS)
             code, effort, steps = trial_kernel(
                 self._model, w.arm.integrator_code, w.arm.dt_ns, self._task,
                 w.task.max_duration_ns, self._arena, self._start, program.targets, program.gains,

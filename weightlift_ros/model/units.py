@@ -14,6 +14,8 @@ FloatArray = NDArray[np.float64]
 PAYLOAD_RANGE = (0.0, 100.0)
 # The seeds a user may give; runs and trials add their index to them, which stays below 2**63.
 SEED_RANGE = (0, 2**62)
+# A seed after a run's or trial's index was added to it (what a driver's noise_seed accepts).
+DERIVED_SEED_RANGE = (0, 2**63 - 1)
 
 
 @njit

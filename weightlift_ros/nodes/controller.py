@@ -20,7 +20,6 @@ the services and parameters by the executor; arming and disarming are handed to 
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import sys
@@ -43,84 +42,17 @@ from weightlift_ros.model.units import seconds
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
 from weightlift_ros.policy.imitation import ImitationPolicy
-from weightlift_ros.policy.motor_program import (
-    GAIN_RANGE,
-    KP_RANGE,
-    KV_RANGE,
-    MAX_CONTROLLERS,
-    SWITCH_TIME_RANGE,
-    TARGET_RANGE,
-    TORQUE_LIMIT_RANGE,
-    MotorProgram,
-)
+from weightlift_ros.policy.motor_program import PROGRAM_FIELDS, MotorProgram
 from weightlift_ros.rosio import cdr, contract, errors
 
-# name: (allowed range, unit) - the same ranges the core's MotorProgram enforces.
-ARRAY_PARAMS: dict[str, tuple[tuple[float, float], str, str]] = {
-    "via_points": (TARGET_RANGE, "rad", "3N values: the via points theta*_1..theta*_N, joint order"),
-    "goal": (TARGET_RANGE, "rad", "3 values: the goal controller's target theta*_(N+1)"),
-    "gains": (GAIN_RANGE, "", "9(N+1) values: W_1..W_(N+1), each 3x3 row-major"),
-    "switch_times": (SWITCH_TIME_RANGE, "s", "N+1 values: t*_1..t*_(N+1), s since the trial start"),
-    "final_target": (TARGET_RANGE, "rad", "3 values: the fixed final controller's target"),
-}
-SCALAR_PARAMS: dict[str, tuple[tuple[float, float], str, str]] = {
-    "kp": (KP_RANGE, "Nm/rad", "proportional gain of every PD controller"),
-    "kv": (KV_RANGE, "Nm*s/rad", "derivative gain of every PD controller"),
-    "torque_limit": (TORQUE_LIMIT_RANGE, "Nm", "the program's own saturation of each torque"),
-}
-POLICY_PARAMS = (*ARRAY_PARAMS, *SCALAR_PARAMS)
-
-
-def policy_values(program: MotorProgram) -> dict[str, Any]:
-    """The controller's parameter values for ``program``."""
-    return {
-        "via_points": [float(x) for x in program.via_points.ravel()],
-        "goal": [float(x) for x in program.goal],
-        "gains": [float(x) for x in program.gains.ravel()],
-        "switch_times": [float(x) for x in program.switch_times],
-        "final_target": [float(x) for x in program.final_target],
-        "kp": float(program.kp), "kv": float(program.kv),
-        "torque_limit": float(program.torque_limit),
-    }
+# The controller's policy parameters are the motor program's named fields (one codec).
+POLICY_PARAMS = tuple(PROGRAM_FIELDS)
+ARRAY_PARAMS = ("via_points", "goal", "gains", "switch_times", "final_target")
+SIZE_HINT = " (set via_points, gains and switch_times together, atomically, when N changes)"
 
 
 def program_from(values: dict[str, Any]) -> MotorProgram:
-    """The motor program of a full set of parameter values; ValueError naming the field and its
-    allowed range or length otherwise."""
-    arrays: dict[str, np.ndarray] = {}
-    for name, ((lo, hi), unit, _) in ARRAY_PARAMS.items():
-        v = values[name]
-        try:
-            a = np.array(list(v), dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: expected a list of numbers, got {v!r}") from None
-        bad = ~np.isfinite(a) | (a < lo) | (a > hi)
-        if np.any(bad):
-            u = f" {unit}" if unit else ""
-            raise ValueError(f"{name}: {float(a[bad][0])!r} is outside the allowed range "
-                             f"[{lo:g}, {hi:g}]{u}")
-        arrays[name] = a
-    for name, ((lo, hi), unit, _) in SCALAR_PARAMS.items():
-        err = descriptors.range_error(name, values[name], lo, hi, unit)
-        if err:
-            raise ValueError(err)
-    vias = arrays["via_points"]
-    if vias.size % 3:
-        raise ValueError(f"via_points: expected 3N values (N via points), got {vias.size}")
-    n = vias.size // 3 + 1
-    if n > MAX_CONTROLLERS:
-        raise ValueError(f"via_points: at most {3 * (MAX_CONTROLLERS - 1)} values "
-                         f"({MAX_CONTROLLERS - 1} via points), got {vias.size}")
-    hint = " (set via_points, gains and switch_times together, atomically, when N changes)"
-    for name, want in (("goal", 3), ("final_target", 3), ("gains", 9 * n), ("switch_times", n)):
-        if arrays[name].size != want:
-            raise ValueError(f"{name}: expected {want} values for N = {n - 1} via points, got "
-                             f"{arrays[name].size}" + (hint if name in ("gains", "switch_times")
-                                                       else ""))
-    return MotorProgram(targets=np.vstack([vias.reshape(-1, 3), arrays["goal"][None, :]]),
-                        gains=arrays["gains"].reshape(n, 3, 3), switch_times=arrays["switch_times"],
-                        final_target=arrays["final_target"], kp=float(values["kp"]),
-                        kv=float(values["kv"]), torque_limit=float(values["torque_limit"]))
+    return MotorProgram.from_fields(values, size_hint=SIZE_HINT)
 
 
 class MotorProgramController(Node):
@@ -141,8 +73,8 @@ class MotorProgramController(Node):
         self.declare_parameter("rt_priority", 0, descriptors.int_descriptor(
             "SCHED_FIFO priority of the command thread for a realtime graph (0: normal "
             "scheduling); the node's other threads run one below", 0, 98, read_only=True))
-        for name, value in policy_values(default).items():
-            (lo, hi), unit, text = {**ARRAY_PARAMS, **SCALAR_PARAMS}[name]
+        for name, value in default.to_fields().items():
+            (lo, hi), unit, text = PROGRAM_FIELDS[name]
             u = f" {unit}" if unit else ""
             if name in ARRAY_PARAMS:
                 d = descriptors.float_array_descriptor(f"{text}; each in [{lo:g}, {hi:g}]{u}")
@@ -164,9 +96,10 @@ class MotorProgramController(Node):
                                                raw=True)
         self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group)
         self.requests = hot.HotRequests(self.hot)
-        self.create_service(Trigger, "~/start_trial", self._on_start)
-        self.create_service(Trigger, "~/start_imitation", self._on_start_imitation)
-        self.create_service(Trigger, "~/stop", self._on_stop)
+        self.create_service(Trigger, contract.private(contract.START_TRIAL_SERVICE), self._on_start)
+        self.create_service(Trigger, contract.private(contract.START_IMITATION_SERVICE),
+                            self._on_start_imitation)
+        self.create_service(Trigger, contract.private(contract.STOP_SERVICE), self._on_stop)
 
         # Hot-thread state.
         self.armed = False
@@ -234,8 +167,7 @@ class MotorProgramController(Node):
             res.success, res.message = False, str(e)
             return res
         res.success = True
-        res.message = ("armed: the next /joint_states sample is t = 0"
-                       + (" (imitation trial)" if imitation else ""))
+        res.message = contract.start_answer(imitation is not None)
         return res
 
     def _on_start(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
@@ -251,11 +183,8 @@ class MotorProgramController(Node):
             res.success, res.message = False, str(e)
             return res
         res.success = True
-        res.message = f"stopped: answered {answered} samples" + (
-            f" since t0_ns={t0}" if t0 is not None else " (no sample since start_trial)")
-        if imitation is not None:
-            # repr-exact floats (json writes repr), so the learner gets the very times.
-            res.message += f"; switch_times={json.dumps(imitation.switch_times)}"
+        res.message = contract.stop_answer(contract.StopAnswer(
+            answered, t0, None if imitation is None else list(imitation.switch_times)))
         return res
 
     # --- the hot loop -------------------------------------------------------------------

@@ -37,7 +37,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from weightlift_ros.model.errors import ConfigError
-from weightlift_ros.model.units import NOISE_STD_RANGE, PAYLOAD_RANGE
+from weightlift_ros.model.units import DERIVED_SEED_RANGE, NOISE_STD_RANGE, PAYLOAD_RANGE
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
 from weightlift_ros.nodes.markers import ArmMarkers, time_msg
@@ -45,7 +45,6 @@ from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
-MODES = ("realtime", "lockstep")
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
 # realtime: a late loop catches up (the arm moved on under the held command meanwhile, as a real
 # arm would), unless it fell this far behind (a suspended process): then it re-anchors.
@@ -56,14 +55,15 @@ PRIORITY_RANGE = (0, 98)          # the other threads of the process run one bel
 
 # name: (default, lo, hi, description); doubles and ints get rclpy range descriptors.
 FLOAT_PARAMS: dict[str, tuple[float, float, float, str]] = {
-    "payload_mass": (0.0, *PAYLOAD_RANGE, "kg, point mass at the tip; takes effect at the next ~/reset"),
-    "noise_q_std": (0.0, *NOISE_STD_RANGE, "rad, sensor noise on the measured angles; next ~/reset"),
-    "noise_qd_std": (0.0, *NOISE_STD_RANGE, "rad/s, sensor noise on the measured velocities; next ~/reset"),
+    contract.PAYLOAD_MASS: (0.0, *PAYLOAD_RANGE,
+                            "kg, point mass at the tip; takes effect at the next ~/reset"),
+    contract.NOISE_Q_STD: (0.0, *NOISE_STD_RANGE, "rad, sensor noise on the measured angles; next ~/reset"),
+    contract.NOISE_QD_STD: (0.0, *NOISE_STD_RANGE,
+                            "rad/s, sensor noise on the measured velocities; next ~/reset"),
     "watchdog_timeout": (0.1, 0.001, 10.0,
                          "s, realtime: a command older than this is replaced by zero torque"),
     "marker_period": (0.1, 0.01, 10.0, "s between /arm/markers messages (wall clock)"),
 }
-SEED_RANGE = (0, 2**63 - 1)
 
 
 def _kv(values: dict[str, Any]) -> list[KeyValue]:
@@ -84,21 +84,22 @@ class ArmSimulator(Node):
         super().__init__(contract.DRIVER_NODE)
         for name, (default, lo, hi, text) in FLOAT_PARAMS.items():
             self.declare_parameter(name, default, descriptors.float_descriptor(text, lo, hi))
-        self.declare_parameter("noise_seed", 0, descriptors.int_descriptor(
-            "seed of the sensor noise stream; next ~/reset", *SEED_RANGE))
+        self.declare_parameter(contract.NOISE_SEED, 0, descriptors.int_descriptor(
+            "seed of the sensor noise stream; next ~/reset", *DERIVED_SEED_RANGE))
         self.declare_parameter("rt_priority", 50, descriptors.int_descriptor(
             "realtime mode: SCHED_FIFO priority of the step thread, as ros2_control's controller "
             "manager uses (0: normal scheduling; lockstep never raises it)", *PRIORITY_RANGE,
             read_only=True))
-        self.declare_parameter("mode", "realtime", descriptors.string_descriptor(
-            "realtime: wall-clock 1 kHz; lockstep: one step per command", True, MODES))
+        self.declare_parameter(contract.MODE, "realtime", descriptors.string_descriptor(
+            "realtime: wall-clock 1 kHz; lockstep: one step per command", True, contract.MODES))
         self.declare_parameter("arm_file", "arm.yaml", descriptors.string_descriptor(
             "arm and task parameter file (path, or name in the package's config folder)", True))
         self.declare_parameter("arena_file", "arena.yaml", descriptors.string_descriptor(
             "arena parameter file (path, or name in the package's config folder)", True))
-        self.mode = str(self.get_parameter("mode").value)
-        if self.mode not in MODES:
-            raise runner.StartupError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
+        self.mode = str(self.get_parameter(contract.MODE).value)
+        if self.mode not in contract.MODES:
+            raise runner.StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
+                                      f"{self.mode!r}")
         try:
             self.world = World.load(str(self.get_parameter("arm_file").value),
                                     str(self.get_parameter("arena_file").value))
@@ -120,7 +121,7 @@ class ArmSimulator(Node):
                                                 qos.COMMANDS_QOS, callback_group=self.hot_group,
                                                 raw=True)
         self.hot = hot.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_status, clock=steady)
         self.marker_timer = self.create_timer(float(self.get_parameter("marker_period").value),
@@ -168,10 +169,11 @@ class ArmSimulator(Node):
 
     # --- parameters ---------------------------------------------------------------------
     def _new_plant(self) -> Plant:
-        noise = SensorNoise(float(self.get_parameter("noise_q_std").value),
-                            float(self.get_parameter("noise_qd_std").value),
-                            int(self.get_parameter("noise_seed").value))
-        return Plant(self.world, float(self.get_parameter("payload_mass").value), noise.validate())
+        noise = SensorNoise(float(self.get_parameter(contract.NOISE_Q_STD).value),
+                            float(self.get_parameter(contract.NOISE_QD_STD).value),
+                            int(self.get_parameter(contract.NOISE_SEED).value))
+        return Plant(self.world, float(self.get_parameter(contract.PAYLOAD_MASS).value),
+                     noise.validate())
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -180,9 +182,10 @@ class ArmSimulator(Node):
                 err = descriptors.range_error(p.name, p.value, lo, hi)
                 if err:
                     return descriptors.rejected(err)
-            elif p.name == "noise_seed":
+            elif p.name == contract.NOISE_SEED:
                 v = p.value
-                if isinstance(v, bool) or not isinstance(v, int) or not SEED_RANGE[0] <= v <= SEED_RANGE[1]:
+                lo_s, hi_s = DERIVED_SEED_RANGE
+                if isinstance(v, bool) or not isinstance(v, int) or not lo_s <= v <= hi_s:
                     return descriptors.rejected(f"noise_seed: {v!r} is outside the allowed range "
                                            f"[0, 2^63 - 1]")
         return descriptors.accepted()
@@ -203,7 +206,7 @@ class ArmSimulator(Node):
             res.message = f"reset failed: {e}"
             return res
         res.success = True
-        res.message = f"t0_ns={t0}"
+        res.message = contract.reset_answer(t0)
         return res
 
     # --- the hot loop -------------------------------------------------------------------
@@ -246,7 +249,7 @@ class ArmSimulator(Node):
         if event is not None:
             # Before the sample it refers to, so that a live judge has it in time.
             self._event(DiagnosticStatus.ERROR, f"protective stop: {event}",
-                        {"event": event, "stamp_ns": self.stamp_ns})
+                        contract.event_values(event, self.stamp_ns))
             self.get_logger().warn(f"protective stop: {event} at stamp {self.stamp_ns} "
                                    f"(latched until ~/reset)")
         self._publish_sample()

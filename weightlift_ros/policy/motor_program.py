@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,18 @@ KP_RANGE = (0.0, 1e5)
 KV_RANGE = (0.0, 1e5)
 TORQUE_LIMIT_RANGE = (0.0, 1e4)
 MAX_CONTROLLERS = 8
+# A program's named fields - its policy-file keys and the controller node's parameters: the
+# allowed range of each value, its unit, and what it is (N via points, N + 1 learned controllers).
+PROGRAM_FIELDS: dict[str, tuple[tuple[float, float], str, str]] = {
+    "via_points": (TARGET_RANGE, "rad", "3N values: the via points theta*_1..theta*_N, joint order"),
+    "goal": (TARGET_RANGE, "rad", "3 values: the goal controller's target theta*_(N+1)"),
+    "gains": (GAIN_RANGE, "", "9(N+1) values: W_1..W_(N+1), each 3x3 row-major"),
+    "switch_times": (SWITCH_TIME_RANGE, "s", "N+1 values: t*_1..t*_(N+1), s since the trial start"),
+    "final_target": (TARGET_RANGE, "rad", "3 values: the fixed final controller's target"),
+    "kp": (KP_RANGE, "Nm/rad", "proportional gain of every PD controller"),
+    "kv": (KV_RANGE, "Nm*s/rad", "derivative gain of every PD controller"),
+    "torque_limit": (TORQUE_LIMIT_RANGE, "Nm", "the program's own saturation of each torque"),
+}
 
 
 @leaf
@@ -57,7 +70,7 @@ def pd_torque(t: float, q: FloatArray, qd: FloatArray, targets: FloatArray, gain
     return i
 
 
-def _check(name: str, a: FloatArray, lo: float, hi: float) -> None:
+def _check(name: str, a: FloatArray, lo: float, hi: float, unit: str = "") -> None:
     # fast path (a program is built per trial): min/max propagate NaN, so this passes exactly
     # when every value is finite and in [lo, hi]
     if a.size == 0 or (lo <= a.min() and a.max() <= hi):
@@ -67,7 +80,8 @@ def _check(name: str, a: FloatArray, lo: float, hi: float) -> None:
     bad = (a < lo) | (a > hi)
     if np.any(bad):
         v = float(a[bad][0])
-        raise ValueError(f"{name}: {v} is outside the allowed range [{lo:g}, {hi:g}]")
+        u = f" {unit}" if unit else ""
+        raise ValueError(f"{name}: {v!r} is outside the allowed range [{lo:g}, {hi:g}]{u}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,26 +208,35 @@ class MotorProgram:
                   self.kp, self.kv, self.torque_limit, out)
         return out
 
-    # --- files --------------------------------------------------------------------------
-    def to_json(self) -> dict[str, Any]:
-        return {"via_points": self.via_points.tolist(), "goal": self.goal.tolist(),
-                "gains": self.gains.tolist(), "switch_times": self.switch_times.tolist(),
+    # --- the program's fields: policy files, trial records and the controller's parameters --
+    def to_fields(self, nested: bool = False) -> dict[str, Any]:
+        """The program as named fields (:data:`PROGRAM_FIELDS`): flat lists, as the controller's
+        parameters take them, or ``nested`` (via points as [x, y, z] rows, each W as 3 rows), as
+        policy files and trial records keep them."""
+        def arr(a: FloatArray) -> list[Any]:
+            return a.tolist() if nested else a.ravel().tolist()
+
+        return {"via_points": arr(self.via_points), "goal": self.goal.tolist(),
+                "gains": arr(self.gains), "switch_times": self.switch_times.tolist(),
                 "final_target": self.final_target.tolist(), "kp": self.kp, "kv": self.kv,
                 "torque_limit": self.torque_limit}
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> MotorProgram:
-        """Parse a policy file; any wrong-length, non-numeric or non-finite field is a ValueError
-        that names the field."""
+    def from_fields(cls, d: Mapping[str, Any], size_hint: str = "") -> MotorProgram:
+        """The program of named fields, flat or nested (``final_target`` defaults to the goal);
+        a missing, non-numeric, out-of-range or wrong-length field is a ValueError that names it
+        and its allowed range or length (``size_hint`` is added to a length error)."""
         def arr(key: str) -> FloatArray:
             if key not in d:
                 raise ValueError(f"{key}: missing")
             try:
-                a = np.array(d[key], dtype=np.float64)
+                a = np.array(d[key], dtype=np.float64).ravel()
             except (TypeError, ValueError):
                 raise ValueError(f"{key}: expected numbers, got {d[key]!r}") from None
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"{key}: every value must be finite")
+            (lo, hi), unit, _ = PROGRAM_FIELDS[key]
+            _check(key, a, lo, hi, unit)
             return a
 
         def num(key: str) -> float:
@@ -222,26 +245,41 @@ class MotorProgram:
             v = d[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"{key}: expected a finite number, got {v!r}")
+            (lo, hi), unit, _ = PROGRAM_FIELDS[key]
+            _check(key, np.array([v], dtype=np.float64), lo, hi, unit)
             return float(v)
 
         vias = arr("via_points")
         if vias.size % 3 != 0:
             raise ValueError(f"via_points: expected a multiple of 3 values, got {vias.size}")
-        vias = vias.reshape(-1, 3)
+        n = vias.size // 3 + 1
+        if n > MAX_CONTROLLERS:
+            raise ValueError(f"via_points: at most {3 * (MAX_CONTROLLERS - 1)} values "
+                             f"({MAX_CONTROLLERS - 1} via points), got {vias.size}")
         goal = arr("goal")
-        if goal.shape != (3,):
+        if goal.size != 3:
             raise ValueError(f"goal: expected 3 values, got {goal.size}")
-        n = vias.shape[0] + 1
         gains = arr("gains")
         if gains.size != 9 * n:
-            raise ValueError(f"gains: expected {9 * n} values ({n} 3x3 matrices), got {gains.size}")
+            raise ValueError(f"gains: expected {9 * n} values ({n} 3x3 matrices), got "
+                             f"{gains.size}{size_hint}")
         st = arr("switch_times")
-        if st.shape != (n,):
-            raise ValueError(f"switch_times: expected {n} values, got {st.size}")
+        if st.size != n:
+            raise ValueError(f"switch_times: expected {n} values, got {st.size}{size_hint}")
         final = arr("final_target") if "final_target" in d else goal.copy()
-        return cls(targets=np.vstack([vias, goal[None, :]]), gains=gains.reshape(n, 3, 3),
-                   switch_times=st, final_target=final, kp=num("kp"),
-                   kv=num("kv"), torque_limit=num("torque_limit"))
+        if final.size != 3:
+            raise ValueError(f"final_target: expected 3 values, got {final.size}")
+        return cls(targets=np.vstack([vias.reshape(-1, 3), goal[None, :]]),
+                   gains=gains.reshape(n, 3, 3), switch_times=st, final_target=final,
+                   kp=num("kp"), kv=num("kv"), torque_limit=num("torque_limit"))
+
+    def to_json(self) -> dict[str, Any]:
+        """The policy file / trial record form (nested lists)."""
+        return self.to_fields(nested=True)
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> MotorProgram:
+        return cls.from_fields(d)
 
     @classmethod
     def load(cls, path: str | Path) -> MotorProgram:

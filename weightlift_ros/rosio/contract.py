@@ -1,47 +1,232 @@
-"""The ROS contract (docs/interfaces.md) as plain data: topic names and types, and the QoS each
-publisher offers with the reason for it."""
+"""The ROS contract (docs/interfaces.md) as plain data, one place for each name: the nodes, their
+topics with types and the QoS each publisher offers (with the reason), services, the parameters
+the learner sets on the driver, the driver's diagnostics names, and the text of every Trigger
+answer with its parser.
+
+No rclpy here: the bag writer, the graph runner, the launch file and the tests read it too; the
+nodes turn the QoS into rclpy profiles in :mod:`weightlift_ros.nodes.qos`.
+"""
 
 from __future__ import annotations
 
+import json
+import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-# --- topics (docs/interfaces.md) ------------------------------------------------------------
-JOINT_STATES = "/joint_states"
-COMMANDS = "/effort_controller/commands"
-DIAGNOSTICS = "/diagnostics"
-TRIAL_START = "/motor_program/trial_start"
-TRIALS = "/learner/trials"
-CLOCK = "/clock"
+from weightlift_ros.rosio.errors import ContractError
+
+# --- nodes --------------------------------------------------------------------------------------
+DRIVER_NODE = "arm_simulator"
+CONTROLLER_NODE = "motor_program"
+LEARNER_NODE = "learner"
+REPLAY_NODE = "replay"
+# executable (setup.py console script) -> the node it starts
+EXECUTABLES = {"simulator": DRIVER_NODE, "controller": CONTROLLER_NODE, "learner": LEARNER_NODE,
+               "replay": REPLAY_NODE}
+
+# MERGE-PENDING: the hot-path CDR defaults still read this; to go (config/arm.yaml names the joints)
+JOINT_NAMES = ("shoulder", "elbow", "wrist")
+
+# --- names ----------------------------------------------------------------------------------------
+# Every topic and service name below is built on ROOT: written from the root today; making the
+# whole graph relative to its namespace is this one line.
+ROOT = "/"
+
+
+def node_name(node: str, name: str) -> str:
+    """The full name of ``node``'s private topic or service ``name`` (``~/name`` in that node)."""
+    return f"{ROOT}{node}/{name}"
+
+
+JOINT_STATES = f"{ROOT}joint_states"
+COMMANDS = f"{ROOT}effort_controller/commands"
+CLOCK = f"{ROOT}clock"
+DIAGNOSTICS = f"{ROOT}diagnostics"
+MARKERS = f"{ROOT}arm/markers"
+TRIAL_START = node_name(CONTROLLER_NODE, "trial_start")
+TRIALS = node_name(LEARNER_NODE, "trials")
+
+# --- topics: types and the QoS their publishers offer --------------------------------------------
 
 
 @dataclass(frozen=True)
 class TopicSpec:
-    """A topic's type and the QoS its publisher offers (docs/interfaces.md)."""
+    """A topic's type and the QoS its publisher offers (KEEP_LAST ``depth``), and why."""
 
     name: str
     msgtype: str
     depth: int
-    reliable: bool = True
-    transient_local: bool = False
+    reliable: bool
+    transient_local: bool
+    why: str
 
 
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
-    TopicSpec(JOINT_STATES, "sensor_msgs/msg/JointState", 1000),
-    TopicSpec(COMMANDS, "std_msgs/msg/Float64MultiArray", 1000),
-    TopicSpec(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", 100),
-    TopicSpec(TRIAL_START, "std_msgs/msg/Header", 1, transient_local=True),
-    TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, transient_local=True),
-    TopicSpec(CLOCK, "rosgraph_msgs/msg/Clock", 1, reliable=False),
+    TopicSpec(JOINT_STATES, "sensor_msgs/msg/JointState", 1000, True, False,
+              "every sample is judged and recorded, and lockstep needs each one delivered; "
+              "keep-last (not keep-all) so that a stalled reader can never block the driver, 1000 "
+              "deep (1 s) so that a recorder falling behind lockstep for a moment loses nothing"),
+    TopicSpec(COMMANDS, "std_msgs/msg/Float64MultiArray", 1000, True, False,
+              "ros2_control's forward command controller convention; lockstep counts commands; "
+              "the writer keeps 1000 so that a second reader (the learner's recorder) that stalls "
+              "is repaired from the history - a reliable writer repairs only from what it holds"),
+    TopicSpec(CLOCK, "rosgraph_msgs/msg/Clock", 1, False, False,
+              "like ros2 bag play and Gazebo: only the newest time matters"),
+    TopicSpec(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", 100, True, False,
+              "an event (contact, joint limit) must not be dropped"),
+    TopicSpec(MARKERS, "visualization_msgs/msg/MarkerArray", 1, True, True,
+              "a late viewer still gets the arena"),
+    TopicSpec(TRIAL_START, "std_msgs/msg/Header", 1, True, True,
+              "tells the judge which sample is t = 0, also to a subscriber that joins late"),
+    TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, True, True,
+              "one record per finished trial; a late subscriber gets the last ten"),
 )}
 # What a trial bag holds by default, and what judging a trial needs of it.
 RECORDED = (JOINT_STATES, COMMANDS, DIAGNOSTICS, TRIAL_START, TRIALS)
 JUDGED = (JOINT_STATES, DIAGNOSTICS, TRIAL_START)
 
+# --- services (std_srvs/Trigger) and parameters ---------------------------------------------------
+# Each as the node offers it (``~/<name>``) and as its clients call it.
+RESET_SERVICE = "reset"
+START_TRIAL_SERVICE = "start_trial"
+START_IMITATION_SERVICE = "start_imitation"
+STOP_SERVICE = "stop"
+RESET = node_name(DRIVER_NODE, RESET_SERVICE)
+START_TRIAL = node_name(CONTROLLER_NODE, START_TRIAL_SERVICE)
+START_IMITATION = node_name(CONTROLLER_NODE, START_IMITATION_SERVICE)
+STOP = node_name(CONTROLLER_NODE, STOP_SERVICE)
 
-MARKERS = "/arm/markers"
-JOINT_NAMES = ("shoulder", "elbow", "wrist")
-DRIVER_NODE = "arm_simulator"
-CONTROLLER_NODE = "motor_program"
-# The /diagnostics status names of the driver (docs/interfaces.md, "/diagnostics").
-DRIVER_STATUS = "arm_simulator: driver"
-DRIVER_EVENT = "arm_simulator: event"
+
+def private(name: str) -> str:
+    """``name`` as a node's own service or topic (``~/name``)."""
+    return f"~/{name}"
+
+
+def parameter_service(node: str, service: str) -> str:
+    """A node's standard parameter service (``set_parameters``, ``get_parameters``, ...)."""
+    return node_name(node, service)
+
+
+# What the learner sets on the driver before each reset (a real arm may accept and ignore them).
+PAYLOAD_MASS = "payload_mass"
+NOISE_Q_STD = "noise_q_std"
+NOISE_QD_STD = "noise_qd_std"
+NOISE_SEED = "noise_seed"
+# The simulator's mode; a driver without one is "unknown".
+MODE = "mode"
+MODES = ("realtime", "lockstep")
+UNKNOWN_MODE = "unknown"
+
+# --- /diagnostics ---------------------------------------------------------------------------------
+DRIVER_STATUS = f"{DRIVER_NODE}: driver"
+DRIVER_EVENT = f"{DRIVER_NODE}: event"
+EVENT = "event"
+EVENT_STAMP = "stamp_ns"
+
+
+def event_values(event: str, stamp_ns: int) -> dict[str, str]:
+    """The key/values of a protective-stop event status: what a judge reads."""
+    return {EVENT: event, EVENT_STAMP: str(stamp_ns)}
+
+
+def events_in(statuses: Iterable[object]) -> list[tuple[int, str]]:
+    """(stamp_ns, event) of every status with a non-empty ``event`` key (and a ``stamp_ns``), from
+    DiagnosticStatus objects of rclpy or rosbags alike."""
+    out = []
+    for status in statuses:
+        kv = {v.key: v.value for v in status.values}  # type: ignore[attr-defined]
+        if kv.get(EVENT) and EVENT_STAMP in kv:
+            out.append((int(kv[EVENT_STAMP]), str(kv[EVENT])))
+    return out
+
+
+# --- Trigger answers ------------------------------------------------------------------------------
+def reset_answer(t0_ns: int) -> str:
+    """The driver's ``~/reset`` answer: the stamp of sample 0 after the reset."""
+    return f"t0_ns={t0_ns}"
+
+
+def parse_reset_answer(message: str) -> int:
+    m = re.search(r"\bt0_ns=(\d+)", message)
+    if m is None:
+        raise ContractError(f"reset: expected 't0_ns=<stamp>' in the answer, got {message!r}")
+    return int(m.group(1))
+
+
+def start_answer(imitation: bool) -> str:
+    return "armed: the next /joint_states sample is t = 0" + (" (imitation trial)" if imitation else "")
+
+
+@dataclass(frozen=True)
+class StopAnswer:
+    """The controller's ``~/stop`` answer: samples answered since t0, and after an imitation trial
+    the times since t = 0 at which its controllers converged."""
+
+    answered: int
+    t0_ns: int | None
+    switch_times: list[float] | None = None
+
+
+def stop_answer(a: StopAnswer) -> str:
+    text = f"stopped: answered {a.answered} samples" + (
+        f" since t0_ns={a.t0_ns}" if a.t0_ns is not None else " (no sample since start_trial)")
+    if a.switch_times is not None:
+        # JSON writes floats as repr: the learner gets the very times
+        text += f"; switch_times={json.dumps(a.switch_times)}"
+    return text
+
+
+def parse_stop_answer(message: str) -> StopAnswer:
+    m = re.search(r"answered (\d+) samples", message)
+    if m is None:
+        raise ContractError(f"stop: expected 'answered <n> samples' in the answer, got {message!r}")
+    t0 = re.search(r"since t0_ns=(\d+)", message)
+    st = re.search(r"switch_times=(\[[^\]]*\])", message)
+    times = None
+    if st is not None:
+        try:
+            times = [float(t) for t in json.loads(st.group(1))]
+        except (ValueError, TypeError):
+            raise ContractError(f"stop: switch_times is not a JSON list of numbers in "
+                                f"{message!r}") from None
+    return StopAnswer(int(m.group(1)), int(t0.group(1)) if t0 else None, times)
+
+
+# --- a trial bag's custom data (docs/bags.md) -----------------------------------------------------
+CUSTOM_PREFIX = "weightlift_ros."
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    """What a trial bag says of itself in ``metadata.yaml``'s ``custom_data`` (each value a JSON
+    value in a string); read by ``weightlift evaluate`` and ``replay``. A field the bag does not
+    carry (a bag written by something else) is None."""
+
+    run: int | None = None
+    trial: int | str | None = None      # the trial number, or "imitation"
+    payload: float | None = None
+    phase: str | None = None
+    mode: str | None = None
+    noise_q_std: float | None = None
+    noise_qd_std: float | None = None
+    noise_seed: int | None = None
+    not_before_ns: int | None = None    # the stamp the driver's reset named
+    t0_ns: int | None = None
+
+    def custom_data(self) -> dict[str, str]:
+        return {f"{CUSTOM_PREFIX}{k}": json.dumps(v) for k, v in self.__dict__.items()}
+
+    @classmethod
+    def from_custom_data(cls, data: Mapping[str, str]) -> BagInfo:
+        values: dict[str, object] = {}
+        for key in cls.__dataclass_fields__:
+            text = data.get(CUSTOM_PREFIX + key)
+            if text is None:
+                continue
+            try:
+                values[key] = json.loads(text)
+            except ValueError:
+                raise ContractError(f"custom_data {CUSTOM_PREFIX}{key}: not a JSON value: "
+                                    f"{text!r}") from None
+        return cls(**values)  # type: ignore[arg-type]

@@ -9,3 +9,7 @@ class BagError(ValueError):
 
 class CdrError(ValueError):
     """A serialized message that is not what its type says (truncated, wrong encoding)."""
+
+
+class ContractError(RuntimeError):
+    """A node's answer or a bag's custom data does not follow the contract (docs/interfaces.md)."""

@@ -5,7 +5,6 @@ and afterwards from a bag by ``weightlift evaluate``; both then judge with
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -17,25 +16,20 @@ from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import Task
 from weightlift_ros.rosio.bag_reader import Bag, RawMessage
 from weightlift_ros.rosio.cdr import decode_joint_state
-from weightlift_ros.rosio.contract import DIAGNOSTICS, JOINT_STATES, JUDGED, TOPICS, TRIAL_START, TRIALS
+from weightlift_ros.rosio.contract import (
+    DIAGNOSTICS,
+    JOINT_STATES,
+    JUDGED,
+    TOPICS,
+    TRIAL_START,
+    TRIALS,
+    BagInfo,
+    events_in,
+)
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.rosio.typestore import decode, stamp_ns
-from weightlift_ros.sim.judge import TrialResult, judge_stream
-
-
-# --- the judged view of a trial ---------------------------------------------------------------
-def events_of(msg: Any) -> list[tuple[int, str]]:
-    """The driver's events in a DiagnosticArray: statuses with ``event`` and ``stamp_ns``."""
-    out = []
-    for status in msg.status:
-        kv = {v.key: v.value for v in status.values}
-        if "event" in kv and "stamp_ns" in kv and kv["event"]:
-            out.append((int(kv["stamp_ns"]), str(kv["event"])))
-    return out
-
-
-def status_values(msg: Any) -> dict[str, str]:
-    return {v.key: v.value for v in msg.values}
+from weightlift_ros.search.trial_record import TrialRecord
+from weightlift_ros.sim.judge import TrialJudge, TrialResult, judge_stream
 
 
 @dataclass
@@ -45,10 +39,14 @@ class TrialStream:
     A sample is a ``/joint_states`` message stamped at or after ``not_before_ns`` (the driver's
     first sample after its reset) and later than every earlier sample: the lockstep driver re-sends
     sample 0 until it is answered, and a re-sent sample is not a new one. t0 is the stamp of the
-    first ``/motor_program/trial_start`` at or after ``not_before_ns``.
+    first ``/motor_program/trial_start`` at or after ``not_before_ns``. With a ``task`` the stream
+    is also judged as it arrives (``live``, by :class:`~weightlift_ros.sim.judge.TrialJudge`); the
+    final judgement (:meth:`judge`) reads the whole stream, events that came late included.
     """
 
     not_before_ns: int = 0
+    dt_ns: int | None = None
+    task: Task | None = None
     t0_ns: int | None = None
     stamps: list[int] = field(default_factory=list)
     q: list[FloatArray] = field(default_factory=list)
@@ -58,8 +56,10 @@ class TrialStream:
     duplicates: int = 0
     stale: int = 0
     gaps: int = 0
-    dt_ns: int | None = None
-    record: dict[str, str] | None = None
+    record: TrialRecord | None = None
+    live: TrialResult | None = None
+    _judge: TrialJudge | None = None
+    _judged: int = 0            # samples fed to the live judge
 
     def add(self, topic: str, data: bytes | memoryview) -> int:
         """Take one message; returns 1 if it was a new sample, else 0."""
@@ -80,16 +80,39 @@ class TrialStream:
             self.q.append(q)
             self.qd.append(qd)
             self.effort.append(effort)
+            self._feed()
             return 1
         if topic == DIAGNOSTICS:
-            self.events.extend(events_of(decode(TOPICS[DIAGNOSTICS].msgtype, data)))
+            new = events_in(decode(TOPICS[DIAGNOSTICS].msgtype, data).status)
+            self.events.extend(new)
+            if self._judge is not None:
+                for stamp, name in new:
+                    self._judge.add_event(stamp, name)
         elif topic == TRIAL_START:
             s = stamp_ns(decode(TOPICS[TRIAL_START].msgtype, data).stamp)
             if self.t0_ns is None and s >= self.not_before_ns:
                 self.t0_ns = s
+                if self.task is not None:
+                    self._judge = TrialJudge(self.task, s)
+                    for stamp, name in self.events:
+                        self._judge.add_event(stamp, name)
+                    self._feed()
         elif topic == TRIALS:
-            self.record = status_values(decode(TOPICS[TRIALS].msgtype, data))
+            status = decode(TOPICS[TRIALS].msgtype, data)
+            self.record = TrialRecord.from_key_values({v.key: v.value for v in status.values})
         return 0
+
+    def _feed(self) -> None:
+        j = self._judge
+        if j is None or self.live is not None:
+            return
+        while self._judged < len(self.stamps):
+            i = self._judged
+            self._judged += 1
+            r = j.update(self.stamps[i], self.q[i], self.qd[i], self.effort[i])
+            if r is not None:
+                self.live = r
+                return
 
     def missing_samples(self, until_ns: int | None = None) -> int:
         """Samples missing between t0 and ``until_ns`` (default: the last sample) on the driver's
@@ -132,20 +155,18 @@ def evaluate_bag(path: str | os.PathLike[str], task: Task) -> dict[str, Any]:
     missing = [t for t in JUDGED if t not in bag.topics]
     if missing:
         raise BagError(f"{bag.path}: cannot judge without {', '.join(missing)} (not recorded)")
-    stream = TrialStream.from_messages(bag.messages((*JUDGED, TRIALS)),
-                                       int(bag.custom_data.get("weightlift_ros.not_before_ns", 0)))
+    info = BagInfo.from_custom_data(bag.custom_data)
+    stream = TrialStream.from_messages(bag.messages((*JUDGED, TRIALS)), info.not_before_ns or 0)
     result = stream.judge(task)
     if result is None:
         raise BagError(f"{bag.path}: the recorded stream ends before the trial was decided")
     out: dict[str, Any] = {"bag": str(bag.path), **result.as_dict(), "samples": len(stream.stamps),
                            "t0_ns": stream.t0_ns}
-    cd = bag.custom_data
     for key in ("run", "trial", "payload"):
-        if f"weightlift_ros.{key}" in cd:
-            out[key] = json.loads(cd[f"weightlift_ros.{key}"])
+        if getattr(info, key) is not None:
+            out[key] = getattr(info, key)
     if stream.record is not None:
-        rec = stream.record
-        out["recorded"] = {"outcome": rec.get("outcome"), "cost": float(rec.get("cost", "nan"))}
+        out["recorded"] = {"outcome": stream.record.outcome, "cost": stream.record.cost}
     return out
 
 

@@ -15,13 +15,16 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from weightlift_ros.search.trial_record import TrialRecord
+
 IMITATION_FILE = "imitation.json"
 
 
 class RunFolder:
     def __init__(self, root: str | os.PathLike[str], run: int) -> None:
         self.run = run
-        self.path = Path(root) / f"run_{run:03d}"
+        self.root = Path(root)
+        self.path = self.root / f"run_{run:03d}"
 
     @property
     def trials_file(self) -> Path:
@@ -68,29 +71,30 @@ class RunFolder:
         tmp.write_text(json.dumps(config, indent=2, sort_keys=True), encoding="utf-8")
         os.replace(tmp, cfg)
 
-    def records(self) -> list[dict[str, Any]]:
+    def records(self) -> list[TrialRecord]:
         if not self.trials_file.exists():
             return []
         out = []
         with open(self.trials_file, encoding="utf-8") as f:
             for line in f:
                 try:
-                    out.append(json.loads(line))
+                    d = json.loads(line)
                 except json.JSONDecodeError:
                     break           # a torn last line from a crash
+                out.append(TrialRecord.from_json(d))
         return out
 
-    def truncate_to(self, records: list[dict[str, Any]]) -> None:
+    def truncate_to(self, records: list[TrialRecord]) -> None:
         """Rewrite the file with exactly these records (drops a torn tail before appending)."""
         tmp = self.trials_file.with_suffix(".tmp")
         with open(tmp, "w", encoding="utf-8") as f:
             for r in records:
-                f.write(json.dumps(r) + "\n")
+                f.write(json.dumps(r.to_json()) + "\n")
         os.replace(tmp, self.trials_file)
 
-    def append(self, record: dict[str, Any]) -> None:
+    def append(self, record: TrialRecord) -> None:
         with open(self.trials_file, "a", encoding="utf-8") as f:
-            f.write(json.dumps(record) + "\n")
+            f.write(json.dumps(record.to_json()) + "\n")
             f.flush()
             os.fsync(f.fileno())
 

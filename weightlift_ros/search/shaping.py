@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from weightlift_ros.model.units import FloatArray
-from weightlift_ros.policy.coupling import coupling
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.search.optimizer import OPTIMIZERS, Optimizer
 from weightlift_ros.search.schedule import PD, TIMING, ShapingSchedule
+from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
 
 
@@ -32,16 +32,6 @@ class TrialRequest:
     sigma: float                # the search size this test point was drawn with
     x: FloatArray
     program: MotorProgram
-
-
-def trial_record(req: TrialRequest, result: TrialResult, y_best: float) -> dict[str, Any]:
-    """One line of a run's ``trials.jsonl`` (docs/output.md)."""
-    return {
-        "run": req.run, "trial": req.trial, "payload": req.payload, "phase": req.phase,
-        "phase_trial": req.phase_trial, "sigma": req.sigma, **result.as_dict(),
-        "best_cost": y_best, "coupling": coupling(req.program.gains),
-        "x": req.x.tolist(), "program": req.program.to_json(),
-    }
 
 
 class ShapingRun:
@@ -88,12 +78,13 @@ class ShapingRun:
                                      self.phase_trial, float(sigma), x, self._program(x))
         return self._pending
 
-    def tell(self, req: TrialRequest, result: TrialResult) -> dict[str, Any]:
+    def tell(self, req: TrialRequest, result: TrialResult) -> TrialRecord:
         if req is not self._pending:
             raise RuntimeError("shaping: tell() must answer the last ask()")
         self._pending = None
         self._opt.tell(req.x, result.cost)
-        record = trial_record(req, result, self._opt.y_best)
+        record = TrialRecord.of(req.run, req.trial, req.payload, req.phase, req.phase_trial,
+                                req.sigma, result, self._opt.y_best, req.x, req.program)
         self.lifted_here = self.lifted_here or result.success
         self.trial += 1
         self.phase_trial += 1
@@ -125,16 +116,15 @@ class ShapingRun:
         self.phase = TIMING
         self._opt = self._new_optimizer()
 
-    def replay(self, records: list[dict[str, Any]]) -> None:
+    def replay(self, records: list[TrialRecord]) -> None:
         """Re-tell recorded trials (resume). Each recorded point must be the one asked now."""
         for rec in records:
             req = self.ask()
-            if req is None or rec["trial"] != req.trial or not np.allclose(
-                    np.asarray(rec["x"]), req.x, rtol=0, atol=1e-12):
-                raise RuntimeError(f"resume: trial {rec.get('trial')} in the record does not match "
+            if req is None or rec.trial != req.trial or not np.allclose(
+                    np.asarray(rec.x), req.x, rtol=0, atol=1e-12):
+                raise RuntimeError(f"resume: trial {rec.trial} in the record does not match "
                                    f"the schedule replayed with this seed")
-            self.tell(req, TrialResult(rec["outcome"], rec["cost"], rec["duration"],
-                                       rec["effort"], rec["steps"]))
+            self.tell(req, rec.result)
 
     def summary(self) -> dict[str, Any]:
         return {"run": self.run, "trials": self.trial, "max_payload": self.max_payload,

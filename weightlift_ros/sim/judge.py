@@ -7,6 +7,7 @@ is used live by the in-process trial and by the ROS learner, and afterwards on r
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,7 +54,9 @@ class TrialResult:
 
 
 class TrialJudge:
-    """Incremental judgement of one trial that started at ``t0_ns``."""
+    """Incremental judgement of one trial that started at ``t0_ns``, from its samples and the
+    driver's events: an event counts at the first sample stamped at or after it (and at or after
+    t0), whenever it arrives before that sample is fed."""
 
     def __init__(self, task: Task, t0_ns: int) -> None:
         self._task = task
@@ -62,6 +65,7 @@ class TrialJudge:
         self._last_ns: int | None = None
         self._effort = 0.0
         self._steps = 0
+        self._events: list[tuple[int, str]] = []
         self.result: TrialResult | None = None
 
     @property
@@ -74,18 +78,33 @@ class TrialJudge:
                                   self._steps)
         return self.result
 
+    def add_event(self, stamp_ns: int, name: str) -> None:
+        """A driver event (``joint_limit``, ``contact:<what>``) stamped ``stamp_ns``."""
+        bisect.insort(self._events, (stamp_ns, name))
+
+    def _event_at(self, stamp_ns: int) -> str | None:
+        """The earliest pending event at or before this sample (and at or after t0); consumes
+        every pending event up to the sample."""
+        n = bisect.bisect_right(self._events, (stamp_ns, "\uffff"))
+        due, self._events = self._events[:n], self._events[n:]
+        return next((name for s, name in due if s >= self.t0_ns), None)
+
     def update(self, stamp_ns: int, q: FloatArray, qd: FloatArray, effort: FloatArray,
                event: str | None = None) -> TrialResult | None:
-        """Feed one sample; ``effort`` is the torque applied since the previous sample. Returns the
-        result once the trial is decided (and keeps returning it)."""
+        """Feed one sample; ``effort`` is the torque applied since the previous sample; ``event``
+        an event of this very sample (:meth:`add_event` at its stamp). Returns the result once
+        the trial is decided (and keeps returning it)."""
+        if event is not None:
+            self.add_event(stamp_ns, event)
         if self.result is not None or stamp_ns < self.t0_ns:
             return self.result
         if self._last_ns is not None:
             self._effort += effort_increment(effort, seconds(stamp_ns - self._last_ns))
             self._steps += 1
         self._last_ns = stamp_ns
-        if event is not None:
-            return self._finish(event, stamp_ns)
+        name = self._event_at(stamp_ns) if self._events else None
+        if name is not None:
+            return self._finish(name, stamp_ns)
         if in_goal(self._packed, q, qd):
             return self._finish(GOAL, stamp_ns)
         if stamp_ns - self.t0_ns >= self._task.max_duration_ns:
@@ -97,18 +116,12 @@ def judge_stream(task: Task, t0_ns: int, stamps_ns: list[int] | np.ndarray, q: F
                  qd: FloatArray, effort: FloatArray,
                  events: list[tuple[int, str]] | None = None) -> TrialResult | None:
     """Judge a recorded stream: arrays of shape (n,), (n,3), (n,3), (n,3) and the driver's events
-    as (stamp_ns, name). An event counts at the first sample stamped at or after it."""
+    as (stamp_ns, name), with :class:`TrialJudge`'s rule."""
     judge = TrialJudge(task, t0_ns)
-    pending = sorted(events or [])
-    e = 0
+    for stamp, name in events or []:
+        judge.add_event(stamp, name)
     for i in range(len(stamps_ns)):
-        s = int(stamps_ns[i])
-        name = None
-        while e < len(pending) and pending[e][0] <= s:
-            if pending[e][0] >= t0_ns and name is None:
-                name = pending[e][1]
-            e += 1
-        r = judge.update(s, q[i], qd[i], effort[i], name)
+        r = judge.update(int(stamps_ns[i]), q[i], qd[i], effort[i])
         if r is not None:
             return r
     return judge.result

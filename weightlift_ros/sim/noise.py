@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from weightlift_ros.model.units import NOISE_STD_RANGE, FloatArray
+from weightlift_ros.model.units import DERIVED_SEED_RANGE, NOISE_STD_RANGE, FloatArray
 
 _BLOCK = 1024
 
@@ -26,29 +26,44 @@ class SensorNoise:
             lo, hi = NOISE_STD_RANGE
             if not (np.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"{name}: {v} is outside the allowed range [{lo:g}, {hi:g}]")
-        if not (0 <= self.seed < 2**63):
-            raise ValueError(f"noise.seed: {self.seed} is outside the allowed range [0, 2^63)")
+        lo_s, hi_s = DERIVED_SEED_RANGE
+        if not (lo_s <= self.seed <= hi_s):
+            raise ValueError(f"noise.seed: {self.seed} is outside the allowed range [0, 2^63 - 1]")
         return self
 
 
 class NoiseStream:
-    """Sample k's noise, (q1..q3, qd1..qd3), drawn in order from one seeded Generator.
+    """Sample k's noise, (q1..q3, qd1..qd3): row k of ``default_rng(seed).standard_normal((n, 6))
+    * scale``, drawn in order on demand.
 
-    Drawing in fixed blocks keeps sample k's value independent of how far anyone looked ahead,
-    so the simulator node and the in-process trial see the same numbers.
-    """
+    Drawing the same generator in chunks into one table yields the very same numbers however far
+    anyone looked ahead, so the simulator node, the in-process trial and the compiled kernel (which
+    asks for rows in chunks of its own) see the same noise - and a trial that ends after 2 s draws
+    2 s of noise, not 5."""
 
-    def __init__(self, noise: SensorNoise) -> None:
-        self._scale = np.array([noise.q_std] * 3 + [noise.qd_std] * 3)
+    def __init__(self, noise: SensorNoise, rows_max: int | None = None) -> None:
         self._rng = np.random.default_rng(noise.seed)
-        self._table = np.zeros((0, 6))
+        self._scale = np.array([noise.q_std] * 3 + [noise.qd_std] * 3)
+        self._max = rows_max
+        self._table = np.empty((min(rows_max or _BLOCK, _BLOCK), 6))
+        self.rows = 0
 
     def table(self, n: int) -> FloatArray:
-        """The first n samples' noise, shape (n, 6)."""
-        while self._table.shape[0] < n:
-            block = self._rng.standard_normal((_BLOCK, 6)) * self._scale
-            self._table = np.vstack([self._table, block])
+        """The first n rows (at most ``rows_max``), shape (n, 6)."""
+        if self._max is not None:
+            n = min(n, self._max)
+        if n > self._table.shape[0]:
+            grown = np.empty((max(n, 2 * self._table.shape[0]), 6))
+            grown[:self.rows] = self._table[:self.rows]
+            self._table = grown
+        if n > self.rows:
+            block = self._table[self.rows:n]
+            self._rng.standard_normal(out=block)
+            block *= self._scale
+            self.rows = n
         return self._table[:n]
 
     def sample(self, k: int) -> FloatArray:
-        return self.table(k + 1)[k]
+        if k >= self.rows:
+            self.table(max(k + 1, self.rows + _BLOCK))
+        return self._table[k]

@@ -1,0 +1,139 @@
+"""The learner's recorder: the graph's streams taken by a thread of its own from an rcl wait set
+(outside the executor - an executor callback costs more than a lockstep step, docs/running.md), and
+one trial's recording - its raw messages for the bag, the :class:`TrialStream` they make and its
+live judgement."""
+
+from __future__ import annotations
+
+import bisect
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header
+
+from weightlift_ros.model.world import Task
+from weightlift_ros.nodes import hot, qos
+from weightlift_ros.rosio import contract, typestore
+from weightlift_ros.rosio.stream import TrialStream
+from weightlift_ros.sim.judge import TrialJudge, judge_stream
+
+# The recorder's own reader queues: deep, so that a burst (the lockstep driver runs as fast as it
+# can) never overwrites a sample or command before the recorder took it. A reader's depth does
+# not affect QoS compatibility with the writer's.
+READER_DEPTH = 20000
+_TYPES = {contract.JOINT_STATES: JointState, contract.COMMANDS: Float64MultiArray,
+          contract.DIAGNOSTICS: DiagnosticArray, contract.TRIAL_START: Header}
+_DEEP = (contract.JOINT_STATES, contract.COMMANDS, contract.DIAGNOSTICS)
+
+
+def warm_up(task: Task) -> None:
+    """Compile the judge's formulas for the array kinds the streams hand it - read-only views of
+    the received bytes live, copies afterwards - before the first trial: compiling in the middle
+    of trial 0 would stall the recorder thread for half a second."""
+    view = np.frombuffer(bytes(24), "<f8", 3)
+    TrialJudge(task, 0).update(0, view, view, view)
+    z = np.zeros((2, 3))
+    judge_stream(task, 0, np.array([0, 1], dtype=np.int64), z, z, z, [])
+    # rosbags builds its CDR readers on first use
+    types = typestore.typestore().types
+    header = types["std_msgs/msg/Header"](
+        stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="")
+    for msgtype, msg in (("std_msgs/msg/Header", header), (
+            "diagnostic_msgs/msg/DiagnosticArray",
+            types["diagnostic_msgs/msg/DiagnosticArray"](header=header, status=[]))):
+        typestore.decode(msgtype, typestore.encode(msgtype, msg))
+
+
+class TrialRecording:
+    """The messages of one trial as they arrive (recorder thread), the stream they make and the
+    live judgement. Everything is appended under one lock; the learning loop only reads."""
+
+    def __init__(self, task: Task, topics: tuple[str, ...], not_before_ns: int, dt_ns: int) -> None:
+        self.topics = topics
+        self.messages: list[tuple[str, int, bytes]] = []
+        self.stream = TrialStream(not_before_ns=not_before_ns, dt_ns=dt_ns, task=task)
+        self.clock_ns = not_before_ns       # the newest sample stamp seen: the sim clock
+        self.decided = threading.Event()
+        self.started = threading.Event()
+        self.missing = 0
+        self.commands = 0
+        self.last_add = time.monotonic()
+        self.lock = threading.Lock()
+
+    def add(self, topic: str, data: bytes) -> None:
+        self.last_add = time.monotonic()
+        with self.lock:
+            s = self.stream
+            if topic in contract.JUDGED:
+                if s.add(topic, data) and topic == contract.JOINT_STATES:
+                    self.clock_ns = s.stamps[-1]
+            log_time = s.stamps[-1] if topic == contract.JOINT_STATES and s.stamps else self.clock_ns
+            if topic in self.topics or topic in contract.JUDGED:
+                self.messages.append((topic, log_time, data))
+            if topic == contract.COMMANDS:
+                self.commands += 1
+            if s.t0_ns is not None:
+                self.started.set()
+            if s.live is not None:
+                self.decided.set()
+
+    def samples_since_start(self) -> int:
+        t0 = self.stream.t0_ns
+        if t0 is None:
+            return 0
+        with self.lock:
+            return len(self.stream.stamps) - bisect.bisect_left(self.stream.stamps, t0)
+
+    def recorded(self) -> list[tuple[str, int, bytes]]:
+        with self.lock:
+            return [m for m in self.messages if m[0] in self.topics]
+
+
+class Recorder:
+    """Raw subscriptions to the judged topics and to ``record``; hands each message to the
+    current :class:`TrialRecording` (none between trials: those messages are dropped)."""
+
+    def __init__(self, node: Node, record: tuple[str, ...]) -> None:
+        self.node = node
+        self.current: TrialRecording | None = None
+        self.topics = [t for t in sorted(set(contract.JUDGED) | set(record)) if t in _TYPES]
+        self._group = hot.HotCallbackGroup()
+        self.subs = [node.create_subscription(
+            _TYPES[t], t, _ignore, qos.profile(t, READER_DEPTH if t in _DEEP else None),
+            raw=True, callback_group=self._group) for t in self.topics]
+        self._hot = hot.HotSubscriptions(node, self.subs, self._group)
+        self._closing = threading.Event()
+        self._thread = threading.Thread(target=self._take_loop, name="learner-streams", daemon=True)
+        self._thread.start()
+
+    def publishers_missing(self, topics: tuple[str, ...]) -> list[str]:
+        return [s.topic_name for s in self.subs
+                if s.topic_name in topics and s.get_publisher_count() == 0]
+
+    def _take_loop(self) -> None:
+        hot_subs, topics = self._hot, self.topics
+        while not self._closing.is_set():
+            hot_subs.wait(100_000_000)
+            for i, topic in enumerate(topics):
+                while (data := hot_subs.take(i)) is not None:
+                    rec = self.current
+                    if rec is None:
+                        continue
+                    try:
+                        rec.add(topic, data)
+                    except Exception as e:  # noqa: BLE001 - a malformed message: say so, go on
+                        self.node.get_logger().error(f"{topic}: {e}", throttle_duration_sec=5.0)
+
+    def close(self) -> None:
+        self._closing.set()
+        self._hot.wake()
+        self._thread.join(timeout=2.0)
+
+
+def _ignore(_msg: Any) -> None:
+    """The subscriptions' callback: never called (the recorder thread takes the messages)."""
