@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from weightlift_ros.model.errors import ConfigError
-from weightlift_ros.model.units import NOISE_STD_RANGE, PAYLOAD_RANGE, SEED_RANGE
+from weightlift_ros.model.units import NOISE_STD_RANGE, PAYLOAD_RANGE, SEED_RANGE, outside
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.search.schedule import ShapingSchedule
@@ -34,9 +34,7 @@ def payload_type(name: str) -> Callable[[str], float]:
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name}: expected a number in kg, got {s!r}") from None
         if not (math.isfinite(v) and PAYLOAD_RANGE[0] <= v <= PAYLOAD_RANGE[1]):
-            raise argparse.ArgumentTypeError(
-                f"{name}: {s} is outside the allowed range "
-                f"[{PAYLOAD_RANGE[0]:g}, {PAYLOAD_RANGE[1]:g}] kg")
+            raise argparse.ArgumentTypeError(outside(name, s, *PAYLOAD_RANGE, "kg"))
         return v
     return parse
 
@@ -52,7 +50,7 @@ def int_arg(name: str, lo: int, hi: int) -> Callable[[str], int]:
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s!r}") from None
         if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"{name}: {v} is outside the allowed range [{lo}, {hi}]")
+            raise argparse.ArgumentTypeError(outside(name, v, lo, hi))
         return v
     return parse
 
@@ -65,7 +63,7 @@ def float_arg(name: str, lo: float, hi: float) -> Callable[[str], float]:
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name}: expected a number, got {s!r}") from None
         if not (math.isfinite(v) and lo <= v <= hi):
-            raise argparse.ArgumentTypeError(f"{name}: {s} is outside the allowed range [{lo:g}, {hi:g}]")
+            raise argparse.ArgumentTypeError(outside(name, s, lo, hi))
         return v
     return parse
 

@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 from weightlift_ros.app.args import add_world_args, float_arg, int_arg, schedule_from, world_from
-from weightlift_ros.model.units import PAYLOAD_RANGE, SEED_RANGE
+from weightlift_ros.model.units import PAYLOAD_RANGE, SEED_RANGE, outside
 
 NAMES = {
     "fig2": "configuration-space trajectories: single PD, imitation, learned 4.5 kg, reversal",
@@ -34,7 +34,7 @@ def _floats(name: str, n: int | None, lo: float, hi: float) -> Any:
             raise argparse.ArgumentTypeError(
                 f"{name}: expected {want} comma-separated numbers, got {s!r}")
         if not all(math.isfinite(x) and lo <= x <= hi for x in v):
-            raise argparse.ArgumentTypeError(f"{name}: {s} is outside the allowed range [{lo:g}, {hi:g}]")
+            raise argparse.ArgumentTypeError(outside(name, s, lo, hi))
         return v
     return parse
 

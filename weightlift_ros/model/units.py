@@ -3,6 +3,8 @@ type, the one nanoseconds-to-seconds conversion, and the ranges of payloads, see
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -16,6 +18,20 @@ PAYLOAD_RANGE = (0.0, 100.0)
 SEED_RANGE = (0, 2**62)
 # A seed after a run's or trial's index was added to it (what a driver's noise_seed accepts).
 DERIVED_SEED_RANGE = (0, 2**63 - 1)
+
+
+def outside(name: str, value: object, lo: float, hi: float, unit: str = "") -> str:
+    """The one message for a value outside its allowed range: it names the field and the range."""
+    u = f" {unit}" if unit else ""
+    return f"{name}: {value} is outside the allowed range [{lo:g}, {hi:g}]{u}"
+
+
+def range_error(name: str, value: object, lo: float, hi: float, unit: str = "") -> str | None:
+    """None if ``value`` is a finite number in [lo, hi], else :func:`outside`'s message."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not lo <= value <= hi:
+        return outside(name, repr(value), lo, hi, unit)
+    return None
 
 
 @njit

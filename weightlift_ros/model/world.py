@@ -14,7 +14,7 @@ import numpy as np
 
 from weightlift_ros.model.config import load_parameters
 from weightlift_ros.model.errors import ConfigError
-from weightlift_ros.model.units import FloatArray, seconds
+from weightlift_ros.model.units import FloatArray, outside, seconds
 from weightlift_ros.sim.events import event_name
 
 INTEGRATORS = ("explicit", "semi_implicit")
@@ -39,7 +39,7 @@ def _float(d: dict[str, Any], key: str, where: str, lo: float, hi: float) -> flo
         raise ConfigError(f"{where}.{key}: expected a number in [{lo}, {hi}], got {v!r}")
     x = float(v)
     if not (lo <= x <= hi):
-        raise ConfigError(f"{where}.{key}: {x} is outside the allowed range [{lo}, {hi}]")
+        raise ConfigError(outside(f"{where}.{key}", x, lo, hi))
     return x
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 from rcl_interfaces.msg import (
@@ -56,12 +55,3 @@ def rejected(reason: str) -> SetParametersResult:
 
 def accepted() -> SetParametersResult:
     return SetParametersResult(successful=True, reason="")
-
-
-def range_error(name: str, value: float, lo: float, hi: float, unit: str = "") -> str | None:
-    """None if ``value`` is finite and in [lo, hi], else a reason naming the field and range."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not lo <= value <= hi:
-        u = f" {unit}" if unit else ""
-        return f"{name}: {value!r} is outside the allowed range [{lo:g}, {hi:g}]{u}"
-    return None

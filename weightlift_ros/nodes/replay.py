@@ -31,26 +31,23 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rcl_interfaces.srv import SetParameters
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from weightlift_ros.app.args import float_arg
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import qos
+from weightlift_ros.nodes.clients import Caller, CallError, DriverClient
 from weightlift_ros.nodes.markers import ArmMarkers
 from weightlift_ros.rosio import bag_reader, cdr, contract, errors, stream, typestore
-
-DRIVER = "/arm_simulator"
+from weightlift_ros.sim.noise import SensorNoise
 
 
 class ReplayError(RuntimeError):
@@ -176,22 +173,14 @@ class Verifier:
         self.timeout = timeout
         self.samples: queue.Queue[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = queue.Queue()
         node.create_subscription(JointState, contract.JOINT_STATES, self._on_state,
-                                 QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+                                 qos.profile(contract.JOINT_STATES, 10000))
         self.commands = node.create_publisher(Float64MultiArray, contract.COMMANDS, qos.COMMANDS_QOS)
-        self.set_cli = node.create_client(SetParameters, f"{DRIVER}/set_parameters")
-        self.reset_cli = node.create_client(Trigger, f"{DRIVER}/reset")
+        self.caller = Caller(node, timeout)
+        self.driver = DriverClient(node, self.caller)
 
     def _on_state(self, m: JointState) -> None:
         self.samples.put((typestore.stamp_ns(m.header.stamp), np.array(m.position),
                           np.array(m.velocity), np.array(m.effort)))
-
-    def _call(self, client: Any, req: Any, what: str) -> Any:
-        done = threading.Event()
-        fut = client.call_async(req)
-        fut.add_done_callback(lambda _f: done.set())
-        if not done.wait(self.timeout):
-            raise ReplayError(f"{what}: no answer within {self.timeout:g} s")
-        return fut.result()
 
     def next_sample(self, after_ns: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
         deadline = time.monotonic() + self.timeout
@@ -205,16 +194,15 @@ class Verifier:
                 return s
 
     def run(self, bag: bag_reader.Bag) -> dict[str, Any]:
-        cd = {k.removeprefix("weightlift_ros."): json.loads(v) for k, v in bag.custom_data.items()
-              if k.startswith("weightlift_ros.")}
-        if cd.get("mode") not in (None, "lockstep", "unknown"):
-            raise ReplayError(f"{bag.path}: recorded in {cd['mode']} mode; --verify needs a lockstep "
+        info = contract.BagInfo.from_custom_data(bag.custom_data)
+        if info.mode not in (None, "lockstep", contract.UNKNOWN_MODE):
+            raise ReplayError(f"{bag.path}: recorded in {info.mode} mode; --verify needs a lockstep "
                               f"bag (one command per sample)")
         missing = [t for t in (contract.JOINT_STATES, contract.COMMANDS, contract.TRIAL_START)
                    if t not in bag.topics]
         if missing:
             raise ReplayError(f"{bag.path}: --verify needs {', '.join(missing)} in the bag")
-        ts = stream.TrialStream(not_before_ns=int(cd.get("not_before_ns", 0)))
+        ts = stream.TrialStream(not_before_ns=info.not_before_ns or 0)
         cmds: list[bytes] = []
         for m in bag.messages((contract.JOINT_STATES, contract.COMMANDS, contract.TRIAL_START)):
             if m.topic == contract.COMMANDS:
@@ -227,22 +215,16 @@ class Verifier:
         j0 = int(np.searchsorted(stamps, ts.t0_ns))
         if j0 >= len(stamps) or stamps[j0] != ts.t0_ns:
             raise ReplayError(f"{bag.path}: the start sample {ts.t0_ns} ns is not in the bag")
-        for c in (self.set_cli, self.reset_cli):
-            if not c.wait_for_service(timeout_sec=self.timeout):
-                raise ReplayError(f"service {c.srv_name} not available (is a simulator running?)")
-        params = [Parameter("payload_mass", Parameter.Type.DOUBLE, bag_payload(bag)),
-                  Parameter("noise_q_std", Parameter.Type.DOUBLE, float(cd.get("noise_q_std", 0.0))),
-                  Parameter("noise_qd_std", Parameter.Type.DOUBLE, float(cd.get("noise_qd_std", 0.0))),
-                  Parameter("noise_seed", Parameter.Type.INTEGER, int(cd.get("noise_seed", 0)))]
-        res = self._call(self.set_cli, SetParameters.Request(
-            parameters=[p.to_parameter_msg() for p in params]), "set_parameters")
-        for p, r in zip(params, res.results, strict=True):
-            if not r.successful:
-                raise ReplayError(f"driver rejected {p.name}: {r.reason}")
-        while not self.samples.empty():
-            self.samples.get_nowait()
-        r = self._call(self.reset_cli, Trigger.Request(), "reset")
-        t0 = int(str(r.message).split("t0_ns=", 1)[1].split()[0])
+        try:
+            self.caller.wait_for_services(self.driver.services, self.timeout,
+                                          lambda _c: " (is a simulator running?)")
+            self.driver.configure(info.payload or 0.0, SensorNoise(
+                info.noise_q_std or 0.0, info.noise_qd_std or 0.0, info.noise_seed or 0))
+            while not self.samples.empty():
+                self.samples.get_nowait()
+            t0 = self.driver.reset()
+        except CallError as e:
+            raise ReplayError(str(e)) from None
         s = self.next_sample(t0 - 1)
         dev = {"q": 0.0, "qd": 0.0, "effort": 0.0}
 
@@ -260,11 +242,6 @@ class Verifier:
         return {"bag": str(bag.path), "steps": steps, "max_deviation": max(dev.values()),
                 "max_deviation_q": dev["q"], "max_deviation_qd": dev["qd"],
                 "max_deviation_effort": dev["effort"]}
-
-
-def bag_payload(bag: bag_reader.Bag) -> float:
-    """The trial's payload in kg as the learner recorded it (0 if the bag does not say)."""
-    return float(json.loads(bag.custom_data.get("weightlift_ros.payload", "0")))
 
 
 def spawn_simulator(env: dict[str, str]) -> subprocess.Popen[bytes]:
@@ -341,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    node = Node("replay")
+    node = Node(contract.REPLAY_NODE)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -359,13 +336,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{out['max_deviation_qd']:.3g} rad/s, effort {out['max_deviation_effort']:.3g} Nm)"
                   f" - {'reproduced' if ok else 'NOT reproduced'}", flush=True)
         else:
+            payload = contract.BagInfo.from_custom_data(bag.custom_data).payload or 0.0
             markers = None if world is None else MarkerTrack(
-                node, world, float(bag_payload(bag)), round(args.marker_period * 1e9))
+                node, world, payload, round(args.marker_period * 1e9))
             counts = play(node, bag, args.rate, not args.no_clock, args.topics, stop,
                           args.wait_for_subscribers, markers)
             print(json.dumps(counts) if args.json else
                   "replayed " + ", ".join(f"{n} on {t}" for t, n in counts.items()), flush=True)
-    except (ReplayError, errors.BagError) as e:
+    except (ReplayError, errors.BagError, errors.ContractError) as e:
         print(f"replay: error: {e}", file=sys.stderr)
         code = 2
     finally:

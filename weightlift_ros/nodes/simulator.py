@@ -37,7 +37,13 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from weightlift_ros.model.errors import ConfigError
-from weightlift_ros.model.units import DERIVED_SEED_RANGE, NOISE_STD_RANGE, PAYLOAD_RANGE
+from weightlift_ros.model.units import (
+    DERIVED_SEED_RANGE,
+    NOISE_STD_RANGE,
+    PAYLOAD_RANGE,
+    outside,
+    range_error,
+)
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
 from weightlift_ros.nodes.markers import ArmMarkers, time_msg
@@ -179,15 +185,14 @@ class ArmSimulator(Node):
         for p in params:
             if p.name in FLOAT_PARAMS:
                 _, lo, hi, _ = FLOAT_PARAMS[p.name]
-                err = descriptors.range_error(p.name, p.value, lo, hi)
+                err = range_error(p.name, p.value, lo, hi)
                 if err:
                     return descriptors.rejected(err)
             elif p.name == contract.NOISE_SEED:
                 v = p.value
                 lo_s, hi_s = DERIVED_SEED_RANGE
                 if isinstance(v, bool) or not isinstance(v, int) or not lo_s <= v <= hi_s:
-                    return descriptors.rejected(f"noise_seed: {v!r} is outside the allowed range "
-                                           f"[0, 2^63 - 1]")
+                    return descriptors.rejected(outside(contract.NOISE_SEED, repr(v), lo_s, hi_s))
         return descriptors.accepted()
 
     def _after_set(self, params: list[Parameter]) -> None:

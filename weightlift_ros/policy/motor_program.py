@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from weightlift_ros.jit import leaf
-from weightlift_ros.model.units import FloatArray
+from weightlift_ros.model.units import FloatArray, outside
 from weightlift_ros.model.world import World
 
 # Validation ranges: one place, used by the core, the CLI and the controller node's descriptors.
@@ -80,8 +80,7 @@ def _check(name: str, a: FloatArray, lo: float, hi: float, unit: str = "") -> No
     bad = (a < lo) | (a > hi)
     if np.any(bad):
         v = float(a[bad][0])
-        u = f" {unit}" if unit else ""
-        raise ValueError(f"{name}: {v!r} is outside the allowed range [{lo:g}, {hi:g}]{u}")
+        raise ValueError(outside(name, repr(v), lo, hi, unit))
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from weightlift_ros.model.units import FloatArray
+from weightlift_ros.model.units import FloatArray, outside
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ class SRSSettings:
                                 ("gamma", self.gamma, 0.0, 1.0), ("sigma", self.sigma, 0.0, 1e3),
                                 ("sigma_min", self.sigma_min, 0.0, 1e3)):
             if not (np.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"{where}.{name}: {v} is outside the allowed range [{lo:g}, {hi:g}]")
+                raise ValueError(outside(f"{where}.{name}", v, lo, hi))
         return self
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from weightlift_ros.model.units import DERIVED_SEED_RANGE, NOISE_STD_RANGE, FloatArray
+from weightlift_ros.model.units import DERIVED_SEED_RANGE, NOISE_STD_RANGE, FloatArray, outside
 
 _BLOCK = 1024
 
@@ -25,10 +25,10 @@ class SensorNoise:
         for name, v in (("noise.q_std", self.q_std), ("noise.qd_std", self.qd_std)):
             lo, hi = NOISE_STD_RANGE
             if not (np.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"{name}: {v} is outside the allowed range [{lo:g}, {hi:g}]")
+                raise ValueError(outside(name, v, lo, hi))
         lo_s, hi_s = DERIVED_SEED_RANGE
         if not (lo_s <= self.seed <= hi_s):
-            raise ValueError(f"noise.seed: {self.seed} is outside the allowed range [0, 2^63 - 1]")
+            raise ValueError(outside("noise.seed", self.seed, lo_s, hi_s))
         return self
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from weightlift_ros.jit import leaf
-from weightlift_ros.model.units import PAYLOAD_RANGE, FloatArray
+from weightlift_ros.model.units import PAYLOAD_RANGE, FloatArray, outside
 from weightlift_ros.model.world import World
 from weightlift_ros.sim.dynamics import step_inplace
 from weightlift_ros.sim.events import EVENT_NONE, event_name
@@ -28,7 +28,7 @@ class Plant:
     def __init__(self, world: World, payload: float, noise: SensorNoise | None = None) -> None:
         lo, hi = PAYLOAD_RANGE
         if not (np.isfinite(payload) and lo <= payload <= hi):
-            raise ValueError(f"payload_mass: {payload} is outside the allowed range [{lo:g}, {hi:g}] kg")
+            raise ValueError(outside("payload_mass", payload, lo, hi, "kg"))
         self.world = world
         self.payload = float(payload)
         self.noise = noise if noise is not None and noise.enabled else None
