@@ -14,6 +14,7 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, Text
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
+from weightlift_ros.rosio import contract
 
 PACKAGE = "weightlift_ros"
 
@@ -36,12 +37,12 @@ def generate_launch_description() -> LaunchDescription:
                                           "(learning.yaml: the paper's)"),
         DeclareLaunchArgument("output_dir", default_value="bags",
                               description="the learner's output folder (run_NNN/ below it)"),
-        Node(package=PACKAGE, executable="simulator", name="arm_simulator", output="screen",
+        Node(package=PACKAGE, executable="simulator", name=contract.DRIVER_NODE, output="screen",
              parameters=[graph_file, {"mode": mode}]),
-        Node(package=PACKAGE, executable="controller", name="motor_program", output="screen",
+        Node(package=PACKAGE, executable="controller", name=contract.CONTROLLER_NODE, output="screen",
              parameters=[graph_file]),
         # When the schedule ends the learner exits, and the whole launch with it.
-        Node(package=PACKAGE, executable="learner", name="learner", output="screen",
+        Node(package=PACKAGE, executable="learner", name=contract.LEARNER_NODE, output="screen",
              parameters=[graph_file, schedule_file, {"output_dir": output_dir}],
              on_exit=Shutdown(reason="the learner finished")),
     ])

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from weightlift_ros.rosio import contract
+
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "weightlift_ros"
 EXECUTABLES = ("simulator", "controller", "learner", "replay")
@@ -107,7 +109,8 @@ def test_installed_executables_run(install: Path) -> None:
 
 
 def _launch_calls(path: Path) -> list[dict[str, object]]:
-    """The keyword arguments of every ``Node(...)`` call in a launch file, literals only."""
+    """The keyword arguments of every ``Node(...)`` call in a launch file: literals, and names
+    from the package's contract module."""
     tree = ast.parse(path.read_text())
     constants = {}                       # module-level NAME = "literal"
     for st in tree.body:
@@ -125,6 +128,10 @@ def _launch_calls(path: Path) -> list[dict[str, object]]:
                     continue
                 if isinstance(k.value, ast.Name) and k.value.id in constants:
                     kw[k.arg] = constants[k.value.id]
+                    continue
+                if (isinstance(k.value, ast.Attribute) and isinstance(k.value.value, ast.Name)
+                        and k.value.value.id == "contract"):
+                    kw[k.arg] = getattr(contract, k.value.attr)     # the package's own names
                     continue
                 try:
                     kw[k.arg] = ast.literal_eval(k.value)

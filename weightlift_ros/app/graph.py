@@ -31,14 +31,14 @@ import yaml
 from weightlift_ros.app.args import fail, float_arg, int_arg, noise_arg
 from weightlift_ros.model.config import resolve
 from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.rosio import contract
 from weightlift_ros.run.records import RunFolder
 
 MODES = ("lockstep", "realtime")
 DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
-NODES = {"simulator": ("weightlift_ros.nodes.simulator", "arm_simulator"),
-         "controller": ("weightlift_ros.nodes.controller", "motor_program"),
-         "learner": ("weightlift_ros.nodes.learner", "learner")}
+NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
+         for exe in ("simulator", "controller", "learner")}
 GRACE = 10.0        # s between SIGINT and SIGKILL
 
 
