@@ -11,9 +11,4 @@ arm_simulator:
     mode: lockstep
 learner:
   ros__parameters:
-    imitation: graph              # the imitation trial over the graph, or in_process
-    record: true                  # true, false, or a list of topics
-    service_timeout: 10.0         # s per service answer
     startup_timeout: 120.0        # s for the simulator and controller to come up
-    trial_timeout: 60.0           # wall-clock s per trial before it is retried
-    settle_time: 0.02             # s of recording after stop

@@ -10,9 +10,6 @@ arm_simulator:
     mode: realtime
 learner:
   ros__parameters:
-    imitation: graph              # the demonstration on the arm (in_process: on the model)
-    record: true
-    service_timeout: 10.0
     startup_timeout: 120.0
     trial_timeout: 30.0           # a trial lasts at most 5 s of wall time here
     settle_time: 0.05

@@ -1,5 +1,6 @@
-# The paper's shaping schedule and SRS settings (SPEC §4). Read by `weightlift learn` and by the
-# learner node (section `learner`).
+# The paper's shaping schedule and SRS settings (SPEC §4): the one place these values live. Read
+# by `weightlift learn` and by the learner node (section `learner`), which declares its schedule
+# parameters with them; every other schedule file (learning_short.yaml) overrides what differs.
 learner:
   ros__parameters:
     seed: 1

@@ -107,8 +107,19 @@ def test_program_and_arena_validation() -> None:
         Arena.from_params(a)
     a = load_parameters("arena.yaml")
     a["arena"]["obstacles"] = ["support_structure", "wall"]
-    with pytest.raises(ConfigError, match=r"arena\.wall: expected a list of 4 numbers"):
+    with pytest.raises(ConfigError, match=r"arena\.wall: missing"):
         Arena.from_params(a)
+
+
+def test_every_value_comes_from_the_config_file_and_a_missing_one_is_named(tmp_path: Path) -> None:
+    """No value has a second home in code: a key left out of arm.yaml is an error naming the file
+    and the key, not a silent default."""
+    text = (config_dir() / "arm.yaml").read_text()
+    assert "      gravity: 9.81" in text
+    f = tmp_path / "arm.yaml"
+    f.write_text(text.replace("      gravity: 9.81", ""))
+    with pytest.raises(ConfigError, match=r"arm\.yaml: arm\.gravity: missing"):
+        World.load(str(f))
 
 
 def test_packed_layouts() -> None:

@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from weightlift_ros.model.world import ArmModel, World
+from weightlift_ros.model.world import World
 from weightlift_ros.sim.dynamics import energy, euler_step, forward_dynamics, inverse_dynamics, step_inplace
 
 ARM = World.load().arm
@@ -248,6 +248,6 @@ def test_euler_variants_differ_as_stated() -> None:
 
 def test_other_arm_parameters_are_used() -> None:
     # a heavier first link must change the answer (the packed model is really read)
-    heavy = ArmModel(link_masses=(2.0, 1.0, 1.0))
+    heavy = replace(ARM, link_masses=(2.0, 1.0, 1.0))
     q, qd, tau = np.array([0.5, 0.1, 0.2]), np.zeros(3), np.zeros(3)
     assert not np.allclose(forward_dynamics(q, qd, tau, 0.0, heavy), forward_dynamics(q, qd, tau, 0.0))

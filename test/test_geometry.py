@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from weightlift_ros.model.world import Arena, ArmModel, World
+from weightlift_ros.model.world import Arena, World
 from weightlift_ros.sim.events import EVENT_FIRST_OBSTACLE, EVENT_JOINT_LIMIT, EVENT_NONE, EVENT_SELF_CONTACT
 from weightlift_ros.sim.geometry import (
     contact_at,
@@ -200,7 +200,7 @@ def test_swept_check_catches_link_3_passing_through_link_1() -> None:
     enter that band but never leave it on the far side (at q3 = 180 deg its tip is on the elbow;
     a random search over limited pairs found no clear-to-clear crossing), so the arm here has its
     limits off - the sweep is the same code."""
-    free = ArmModel(limited_joints=(False, False, False)).packed()
+    free = replace(WORLD.arm, limited_joints=(False, False, False)).packed()
     arena = replace(ARENA, names=(), rects=()).packed()
 
     def touching(q3: float) -> bool:

@@ -15,10 +15,10 @@ from weightlift_ros.model.world import World
 from weightlift_ros.run.learn import learn_run
 from weightlift_ros.search import evolution
 from weightlift_ros.search.optimizer import OPTIMIZERS, Optimizer
-from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.search.schedule import ShapingSchedule, schedule_file_parameters
 from weightlift_ros.search.srs import SRSSettings
 
-SETTINGS = SRSSettings(sigma=0.3, sigma_min=0.01, gamma=0.99)
+SETTINGS = SRSSettings(sigma=0.3, sigma_min=0.01, gamma=0.99, alpha=0.3, beta=0.0)
 NAMES = list(evolution.NAMES)
 
 
@@ -43,7 +43,8 @@ def drive(opt: Optimizer, f: Callable[[np.ndarray], float], n: int) -> list[np.n
 
 def test_registered() -> None:
     assert {"srs", *NAMES} <= set(OPTIMIZERS)
-    assert ShapingSchedule.from_params({"optimizer": "cmaes"}).optimizer == "cmaes"
+    params = {**schedule_file_parameters(), "optimizer": "cmaes"}
+    assert ShapingSchedule.from_params(params).optimizer == "cmaes"
 
 
 @pytest.mark.parametrize("name", NAMES)

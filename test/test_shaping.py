@@ -25,8 +25,8 @@ from weightlift_ros.sim.judge import TrialResult
 
 WORLD = World.load()
 PROGRAM = imitation_program(WORLD)
-SMALL = replace(ShapingSchedule(), timing=replace(ShapingSchedule().timing, trials=3),
-                pd=replace(ShapingSchedule().pd, trials=5))
+PAPER = ShapingSchedule.load()
+SMALL = replace(PAPER, timing=replace(PAPER.timing, trials=3), pd=replace(PAPER.pd, trials=5))
 
 
 def result(success: bool, cost: float = 100.0) -> TrialResult:
@@ -53,7 +53,15 @@ def test_paper_schedule_file() -> None:
     assert (s.timing.trials, s.pd.trials, s.trials_per_payload) == (50, 200, 250)
     assert s.timing.srs == SRSSettings(sigma=0.10, sigma_min=0.01, gamma=0.95, alpha=0.3, beta=0.0)
     assert s.pd.srs == SRSSettings(sigma=0.05, sigma_min=0.01, gamma=0.99, alpha=0.3, beta=0.0)
-    assert s == ShapingSchedule()
+    assert s == ShapingSchedule.load()
+
+
+def test_a_schedule_file_overrides_the_paper_s_and_a_missing_value_is_named(tmp_path: Path) -> None:
+    short = ShapingSchedule.load("learning_short.yaml")
+    assert (short.max_payload, short.timing.trials, short.pd.trials) == (1.5, 8, 24)
+    assert short.timing.srs == PAPER.timing.srs and short.pd.srs == PAPER.pd.srs   # not repeated
+    with pytest.raises(ConfigError, match=r"schedule\.payload_step: missing"):
+        ShapingSchedule.from_params({"schedule": {"payload_start": 0.0}})
 
 
 @pytest.mark.parametrize(("path", "value", "field"), [

@@ -59,7 +59,7 @@ def test_sigma_schedule(seed: int, sigma: float, sigma_min: float, gamma: float,
     sigma_k = max(gamma^k sigma0, sigma_min) - except that, as in Table 1, the very first test
     point uses sigma0 even when sigma0 < sigma_min (the floor applies from the first decay on)."""
     rng = np.random.default_rng(seed)
-    opt = SimpleRandomSearch(np.zeros(3), SRSSettings(sigma, sigma_min, gamma), rng)
+    opt = SimpleRandomSearch(np.zeros(3), SRSSettings(sigma, sigma_min, gamma, 0.3, 0.0), rng)
     x = opt.ask()
     opt.tell(x, 1.0)
     assert opt.sigma == sigma                       # the initial evaluation does not decay it
@@ -74,7 +74,7 @@ def test_sigma_schedule(seed: int, sigma: float, sigma_min: float, gamma: float,
 def test_perturbations_have_the_search_size() -> None:
     """dx ~ N(0, sigma^2 I): with gamma = 1 and a fixed base the test points' spread is sigma."""
     rng = np.random.default_rng(5)
-    opt = SimpleRandomSearch(np.ones(24), SRSSettings(0.05, 0.01, 1.0, alpha=0.0), rng)
+    opt = SimpleRandomSearch(np.ones(24), SRSSettings(0.05, 0.01, 1.0, alpha=0.0, beta=0.0), rng)
     x = opt.ask()
     opt.tell(x, 0.0)                                 # the best: no later point beats it
     dx = []
@@ -156,7 +156,8 @@ def test_same_seed_same_sequence(seed: int, beta: float) -> None:
 def test_different_seeds_differ() -> None:
     xs = []
     for seed in (1, 2):
-        opt = SimpleRandomSearch(np.zeros(3), SRSSettings(0.1, 0.01, 0.95), np.random.default_rng(seed))
+        opt = SimpleRandomSearch(np.zeros(3), SRSSettings(0.1, 0.01, 0.95, 0.3, 0.0),
+                                 np.random.default_rng(seed))
         opt.tell(opt.ask(), 1.0)
         xs.append(opt.ask())
     assert not np.array_equal(xs[0], xs[1])
@@ -164,13 +165,13 @@ def test_different_seeds_differ() -> None:
 
 def test_first_ask_is_the_initial_point() -> None:
     x0 = np.array([0.3, -0.2])
-    opt = SimpleRandomSearch(x0, SRSSettings(0.1, 0.01, 0.95), np.random.default_rng(0))
+    opt = SimpleRandomSearch(x0, SRSSettings(0.1, 0.01, 0.95, 0.3, 0.0), np.random.default_rng(0))
     np.testing.assert_array_equal(opt.ask(), x0)
     assert opt.x_best is None and opt.y_best == np.inf
 
 
 def test_ask_tell_misuse_raises() -> None:
-    opt = SimpleRandomSearch(np.zeros(2), SRSSettings(0.1, 0.01, 0.95), np.random.default_rng(0))
+    opt = SimpleRandomSearch(np.zeros(2), SRSSettings(0.1, 0.01, 0.95, 0.3, 0.0), np.random.default_rng(0))
     with pytest.raises(RuntimeError, match="must answer the point of the last ask"):
         opt.tell(np.zeros(2), 1.0)                   # no ask yet
     x = opt.ask()
@@ -180,7 +181,7 @@ def test_ask_tell_misuse_raises() -> None:
         opt.tell(x + 1.0, 1.0)                       # a point it did not ask for
     with pytest.raises(ValueError, match="cost must be finite"):
         opt.tell(x, float("nan"))
-    opt2 = SimpleRandomSearch(np.zeros(2), SRSSettings(0.1, 0.01, 0.95), np.random.default_rng(0))
+    opt2 = SimpleRandomSearch(np.zeros(2), SRSSettings(0.1, 0.01, 0.95, 0.3, 0.0), np.random.default_rng(0))
     y = opt2.ask()
     opt2.tell(y, 1.0)
     with pytest.raises(RuntimeError):
@@ -191,7 +192,7 @@ def test_ask_tell_misuse_raises() -> None:
     ("alpha", {"alpha": 1.5}), ("beta", {"beta": -0.1}), ("gamma", {"gamma": 1.01}),
     ("sigma", {"sigma": float("nan")}), ("sigma_min", {"sigma_min": -1.0})])
 def test_settings_validation_names_the_field(field: str, kwargs: dict[str, float]) -> None:
-    base = {"sigma": 0.1, "sigma_min": 0.01, "gamma": 0.95}
+    base = {"sigma": 0.1, "sigma_min": 0.01, "gamma": 0.95, "alpha": 0.3, "beta": 0.0}
     base.update(kwargs)
     with pytest.raises(ValueError, match=rf"srs\.{field}: .* outside the allowed range"):
         SRSSettings(**base).validate()
@@ -201,7 +202,7 @@ def test_settings_validation_names_the_field(field: str, kwargs: dict[str, float
 @given(seed=seeds)
 def test_test_points_stay_in_the_box(seed: int) -> None:
     lo, hi = np.full(3, -0.1), np.full(3, 0.1)
-    opt = SimpleRandomSearch(np.array([0.09, -0.09, 0.0]), SRSSettings(1.0, 0.5, 1.0),
+    opt = SimpleRandomSearch(np.array([0.09, -0.09, 0.0]), SRSSettings(1.0, 0.5, 1.0, 0.3, 0.0),
                              np.random.default_rng(seed), lo, hi)
     for _ in range(20):
         x = opt.ask()

@@ -33,6 +33,7 @@ from weightlift_ros.model.units import PAYLOAD_RANGE, SEED_RANGE
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.coupling import coupling
 from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.search.schedule import schedule_file_parameters
 from weightlift_ros.sim.noise import SensorNoise
 
 CAPACITY_STEP = 0.05
@@ -103,6 +104,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
     from weightlift_ros.engine.imitation import imitation_program
     from weightlift_ros.run.parallel import run_many, run_noise, specs
 
+    seed = args.seed if args.seed is not None else int(schedule_file_parameters(args.schedule)["seed"])
     program = imitation_program(world)
     out = Path(args.out) if args.out else None
     t0 = time.monotonic()
@@ -110,10 +112,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
     if args.workers > 1:
         # run r: seed + r and its own noise seed, on a process pool (weightlift_ros/parallel.py)
         results = [r.summary for r in run_many(
-            specs(world, schedule, args.runs, args.seed, program, noise, out), args.workers)]
+            specs(world, schedule, args.runs, seed, program, noise, out), args.workers)]
     for run in range(args.runs if args.workers == 1 else 0):
         progress = Progress(sys.stderr, label="")
-        s = learn_run(world, schedule, args.seed + run, run, out, program=program,
+        s = learn_run(world, schedule, seed + run, run, out, program=program,
                       noise=run_noise(noise, run), progress=progress)
         results.append(s)
     wall = time.monotonic() - t0
@@ -156,7 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("learn", help="shaping runs in-process")
     add_world_args(p)
     p.add_argument("--runs", type=int_arg("--runs", 1, 10000), default=1)
-    p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=1)
+    p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None,
+                   help="seed of run 0 (run r: seed + r); default: the schedule file's seed")
     p.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
     p.add_argument("--max-payload", type=payload_type("--max-payload"), default=None,
                    help="cap the schedule (kg)")

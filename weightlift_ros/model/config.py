@@ -84,14 +84,15 @@ def load_parameters(path: str | os.PathLike[str], node: str | None = None) -> di
         params = section.get("ros__parameters") if isinstance(section, dict) else None
         if not isinstance(params, dict):
             raise ConfigError(f"{p}: section {key!r} has no ros__parameters map")
-        _deep_update(merged, _nest(params))
+        deep_update(merged, _nest(params))
     return merged
 
 
-def _deep_update(a: dict[str, Any], b: dict[str, Any]) -> None:
+def deep_update(a: dict[str, Any], b: dict[str, Any]) -> None:
+    """``b``'s values over ``a``'s, nested maps merged key by key."""
     for k, v in b.items():
         if isinstance(v, dict) and isinstance(a.get(k), dict):
-            _deep_update(a[k], v)
+            deep_update(a[k], v)
         else:
             a[k] = v
 

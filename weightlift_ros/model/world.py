@@ -7,7 +7,7 @@ validate it and pack it into the flat float arrays that the compiled formulas ta
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -23,7 +23,13 @@ INTEGRATORS = ("explicit", "semi_implicit")
 P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_G, P_TAU_MAX, P_QLIM, P_LIM2, P_LIM3, P_LIM1 = range(12)
 
 
+def _missing(d: dict[str, Any], key: str, where: str) -> None:
+    if key not in d:
+        raise ConfigError(f"{where}.{key}: missing (every value lives in the config file)")
+
+
 def _floats(d: dict[str, Any], key: str, n: int, where: str) -> list[float]:
+    _missing(d, key, where)
     v = d.get(key)
     if not isinstance(v, (list, tuple)) or len(v) != n:
         raise ConfigError(f"{where}.{key}: expected a list of {n} numbers, got {v!r}")
@@ -34,6 +40,7 @@ def _floats(d: dict[str, Any], key: str, n: int, where: str) -> list[float]:
 
 
 def _float(d: dict[str, Any], key: str, where: str, lo: float, hi: float) -> float:
+    _missing(d, key, where)
     v = d.get(key)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(f"{where}.{key}: expected a number in [{lo}, {hi}], got {v!r}")
@@ -47,15 +54,15 @@ def _float(d: dict[str, Any], key: str, where: str, lo: float, hi: float) -> flo
 class ArmModel:
     """Three uniform rods with parallel joint axes; payload is a point mass at the tip."""
 
-    joint_names: tuple[str, str, str] = ("shoulder", "elbow", "wrist")
-    link_lengths: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    link_masses: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    gravity: float = 9.81
-    torque_limit: float = 50.0
-    limited_joints: tuple[bool, bool, bool] = (False, True, True)
-    joint_limit: float = math.radians(150.0)
-    dt_ns: int = 1_000_000
-    integrator: str = "explicit"
+    joint_names: tuple[str, str, str]
+    link_lengths: tuple[float, float, float]
+    link_masses: tuple[float, float, float]
+    gravity: float
+    torque_limit: float
+    limited_joints: tuple[bool, bool, bool]
+    joint_limit: float
+    dt_ns: int
+    integrator: str
 
     @property
     def dt(self) -> float:
@@ -109,12 +116,12 @@ class ArmModel:
 class Task:
     """Start, goal region, time limit and failure cost (SPEC §2)."""
 
-    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    goal: tuple[float, float, float] = (-math.pi, 0.0, 0.0)
-    goal_position_tolerance: float = math.radians(5.0)
-    goal_velocity_tolerance: float = 0.5
-    max_duration_ns: int = 5_000_000_000
-    failure_cost: float = 500.0
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    goal_position_tolerance: float
+    goal_velocity_tolerance: float
+    max_duration_ns: int
+    failure_cost: float
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> Task:
@@ -144,17 +151,18 @@ class Task:
 class Arena:
     """Named axis-aligned rectangles the arm must not touch, and the links' capsule radius."""
 
-    names: tuple[str, ...] = ()
-    rects: tuple[tuple[float, float, float, float], ...] = ()
-    link_radius: float = 0.05
-    self_contact: bool = True
+    names: tuple[str, ...]
+    rects: tuple[tuple[float, float, float, float], ...]
+    link_radius: float
+    self_contact: bool
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> Arena:
         a = p.get("arena")
         if not isinstance(a, dict):
             raise ConfigError("arena: section missing")
-        names = a.get("obstacles", [])
+        _missing(a, "obstacles", "arena")
+        names = a["obstacles"]
         if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
             raise ConfigError(f"arena.obstacles: expected a list of names, got {names!r}")
         rects = []
@@ -163,7 +171,8 @@ class Arena:
             if not (r[0] < r[1] and r[2] < r[3]):
                 raise ConfigError(f"arena.{n}: need x_min < x_max and y_min < y_max, got {r}")
             rects.append((r[0], r[1], r[2], r[3]))
-        sc = a.get("self_contact", True)
+        _missing(a, "self_contact", "arena")
+        sc = a["self_contact"]
         if not isinstance(sc, bool):
             raise ConfigError(f"arena.self_contact: expected true or false, got {sc!r}")
         return cls(
@@ -194,11 +203,10 @@ class Arena:
 class ProgramDefaults:
     """The fixed constants of the motor program (SPEC §3)."""
 
-    via_point: tuple[float, float, float] = (
-        math.radians(-150.0), math.radians(-120.0), math.radians(-90.0))
-    kp: float = 1000.0
-    kv: float = 250.0
-    convergence_threshold: float = math.radians(5.0)
+    via_point: tuple[float, float, float]
+    kp: float
+    kv: float
+    convergence_threshold: float
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> ProgramDefaults:
@@ -219,19 +227,23 @@ class ProgramDefaults:
 class World:
     """Everything a trial needs besides the policy and the payload."""
 
-    arm: ArmModel = field(default_factory=ArmModel)
-    task: Task = field(default_factory=Task)
-    arena: Arena = field(default_factory=Arena)
-    program: ProgramDefaults = field(default_factory=ProgramDefaults)
+    arm: ArmModel
+    task: Task
+    arena: Arena
+    program: ProgramDefaults
 
     @classmethod
     def load(cls, arm_file: str = "arm.yaml", arena_file: str = "arena.yaml",
              obstacles: bool = True) -> World:
         p = load_parameters(arm_file)
-        arena = Arena.from_params(load_parameters(arena_file))
-        return cls(
-            arm=ArmModel.from_params(p),
-            task=Task.from_params(p),
-            arena=arena if obstacles else arena.without_obstacles(),
-            program=ProgramDefaults.from_params(p),
-        )
+        try:
+            arm, task, program = ArmModel.from_params(p), Task.from_params(p), \
+                ProgramDefaults.from_params(p)
+        except ConfigError as e:
+            raise ConfigError(f"{arm_file}: {e}") from None
+        try:
+            arena = Arena.from_params(load_parameters(arena_file))
+        except ConfigError as e:
+            raise ConfigError(f"{arena_file}: {e}") from None
+        return cls(arm=arm, task=task, program=program,
+                   arena=arena if obstacles else arena.without_obstacles())

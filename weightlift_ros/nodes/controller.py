@@ -41,6 +41,7 @@ from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import seconds
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
+from weightlift_ros.nodes.defaults import Defaults
 from weightlift_ros.policy.imitation import ImitationPolicy
 from weightlift_ros.policy.motor_program import PROGRAM_FIELDS, MotorProgram
 from weightlift_ros.rosio import cdr, contract, errors
@@ -58,11 +59,16 @@ def program_from(values: dict[str, Any]) -> MotorProgram:
 class MotorProgramController(Node):
     def __init__(self) -> None:
         super().__init__(contract.CONTROLLER_NODE)
-        self.declare_parameter("arm_file", "arm.yaml", descriptors.string_descriptor(
-            "arm and task parameter file for the default program (the imitation trial's)", True))
-        self.declare_parameter("arena_file", "arena.yaml", descriptors.string_descriptor(
-            "arena parameter file for the default program", True))
         try:
+            d = Defaults(contract.CONTROLLER_NODE)
+            self.declare_parameter("arm_file", str(d["arm_file"]), descriptors.string_descriptor(
+                "arm and task parameter file for the default program (the imitation trial's)",
+                True))
+            self.declare_parameter("arena_file", str(d["arena_file"]), descriptors.string_descriptor(
+                "arena parameter file for the default program", True))
+            self.declare_parameter("rt_priority", int(d["rt_priority"]), descriptors.int_descriptor(
+                "SCHED_FIFO priority of the command thread for a realtime graph (0: normal "
+                "scheduling); the node's other threads run one below", 0, 98, read_only=True))
             world = World.load(str(self.get_parameter("arm_file").value),
                                str(self.get_parameter("arena_file").value))
             default = imitation_program(world)
@@ -70,9 +76,6 @@ class MotorProgramController(Node):
             raise runner.StartupError(str(e)) from None
         self.world = world
         self.joint_names = world.arm.joint_names
-        self.declare_parameter("rt_priority", 0, descriptors.int_descriptor(
-            "SCHED_FIFO priority of the command thread for a realtime graph (0: normal "
-            "scheduling); the node's other threads run one below", 0, 98, read_only=True))
         for name, value in default.to_fields().items():
             (lo, hi), unit, text = PROGRAM_FIELDS[name]
             u = f" {unit}" if unit else ""

@@ -50,6 +50,7 @@ from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, qos
 from weightlift_ros.nodes.clients import Caller, CallError, ControllerClient, DriverClient, Interrupted
+from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults
 from weightlift_ros.nodes.recorder import Recorder, TrialRecording, warm_up
 from weightlift_ros.policy.imitation import imitation_switch_times, untimed_program
 from weightlift_ros.policy.motor_program import MotorProgram
@@ -57,7 +58,7 @@ from weightlift_ros.rosio import bag_writer, contract
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.run.learn import Progress, learn_run, run_config
 from weightlift_ros.run.records import RunFolder
-from weightlift_ros.search.schedule import SCHEDULE_PARAMETERS, ShapingSchedule
+from weightlift_ros.search.schedule import PAPER_SCHEDULE, SCHEDULE_PARAMETERS, ShapingSchedule
 from weightlift_ros.search.shaping import TrialRequest
 from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
@@ -83,30 +84,34 @@ class LostMessages(LearnerError):
 
 
 # --- parameters -------------------------------------------------------------------------------
-SCHEDULE_DOUBLES = {k: v for k, v in SCHEDULE_PARAMETERS.items() if isinstance(v[0], float)}
-SCHEDULE_INTS = {k: v for k, v in SCHEDULE_PARAMETERS.items() if isinstance(v[0], int)}
-OTHER_DOUBLES = {
-    "noise_q_std": (0.0, *NOISE_STD_RANGE, "sensor noise std on measured q, rad (sent to the driver)"),
-    "noise_qd_std": (0.0, *NOISE_STD_RANGE, "sensor noise std on measured qd, rad/s (sent to the driver)"),
-    "service_timeout": (10.0, 0.1, 600.0, "s to wait for one service answer"),
-    "startup_timeout": (60.0, 0.1, 3600.0, "s to wait for the driver and controller services"),
-    "trial_timeout": (60.0, 0.1, 3600.0, "wall-clock s a trial may take before it is retried"),
-    "settle_time": (0.02, 0.0, 5.0, "s of quiet (lockstep) or s (realtime) to record after stop"),
+# name: (type, lowest, highest, meaning) - or (type, meaning) for strings and flags. The values
+# are config/nodes.yaml's and, for the schedule and the seed, config/learning.yaml's.
+NUMBERS: dict[str, tuple[type, float, float, str]] = {
+    **SCHEDULE_PARAMETERS,
+    "noise_q_std": (float, *NOISE_STD_RANGE, "sensor noise std on measured q, rad (sent to the driver)"),
+    "noise_qd_std": (float, *NOISE_STD_RANGE,
+                     "sensor noise std on measured qd, rad/s (sent to the driver)"),
+    "service_timeout": (float, 0.1, 600.0, "s to wait for one service answer"),
+    "startup_timeout": (float, 0.1, 3600.0, "s to wait for the driver and controller services"),
+    "trial_timeout": (float, 0.1, 3600.0, "wall-clock s a trial may take before it is retried"),
+    "settle_time": (float, 0.0, 5.0, "s of quiet (lockstep) or s (realtime) to record after stop"),
+    "seed": (int, *SEED_RANGE, "seed of the search"),
+    "run": (int, 0, 999, "run index: output_dir/run_NNN"),
+    "noise_seed": (int, *SEED_RANGE, "trial k's driver noise seed is noise_seed + k"),
+    "trial_retries": (int, 0, 100, "retries of a trial that timed out or lost its services"),
+    "max_trials": (int, 0, 10**9, "stop after this many trials in this process (0: no limit)"),
 }
-OTHER_INTS = {
-    "seed": (1, *SEED_RANGE, "seed of the search"),
-    "run": (0, 0, 999, "run index: output_dir/run_NNN"),
-    "noise_seed": (0, *SEED_RANGE, "trial k's driver noise seed is noise_seed + k"),
-    "trial_retries": (2, 0, 100, "retries of a trial that timed out or lost its services"),
-    "max_trials": (0, 0, 10**9, "stop after this many trials in this process (0: no limit)"),
+TEXTS = {
+    "optimizer": "the optimizer of both phases",
+    "output_dir": "output folder (run_NNN/ below it); reused to resume",
+    "arm_file": "arm/task parameter file of the judge and the imitation trial",
+    "imitation": "where the imitation trial runs: graph (a trial over the driver) or in_process "
+                 "(on the core model)",
+    "arena_file": "arena parameter file of the imitation trial",
 }
-OTHER_STRINGS = {
-    "optimizer": ("srs", "the optimizer of both phases"),
-    "output_dir": ("bags", "output folder (run_NNN/ below it); reused to resume"),
-    "arm_file": ("arm.yaml", "arm/task parameter file of the judge and the imitation trial"),
-    "imitation": ("graph", "where the imitation trial runs: graph (a trial over the driver) or "
-                  "in_process (on the core model)"),
-    "arena_file": ("arena.yaml", "arena parameter file of the imitation trial"),
+FLAGS = {
+    "verbose": "log every trial",
+    "retry_lost_samples": "lockstep: run a trial again if the transport lost samples",
 }
 
 
@@ -179,26 +184,27 @@ class Learner(Node):
 
     # parameters
     def _declare(self) -> None:
-        for name, (default, lo, hi, text) in {**SCHEDULE_DOUBLES, **OTHER_DOUBLES}.items():
-            self.declare_parameter(name, float(default), descriptors.float_descriptor(text, lo, hi))
-        for name, (idefault, ilo, ihi, text) in {**SCHEDULE_INTS, **OTHER_INTS}.items():
-            self.declare_parameter(name, int(idefault),
-                                   descriptors.int_descriptor(text, int(ilo), int(ihi)))
-        for name, (sdefault, text) in OTHER_STRINGS.items():
-            self.declare_parameter(name, sdefault, descriptors.string_descriptor(text))
-        self.declare_parameter("record", True, ParameterDescriptor(
+        d = Defaults(contract.LEARNER_NODE, (NODE_DEFAULTS, PAPER_SCHEDULE))
+        for name, (kind, lo, hi, text) in NUMBERS.items():
+            if kind is int:
+                self.declare_parameter(name, int(d[name]),
+                                       descriptors.int_descriptor(text, int(lo), int(hi)))
+            else:
+                self.declare_parameter(name, float(d[name]),
+                                       descriptors.float_descriptor(text, lo, hi))
+        for name, text in TEXTS.items():
+            self.declare_parameter(name, str(d[name]), descriptors.string_descriptor(text))
+        for name, text in FLAGS.items():
+            self.declare_parameter(name, bool(d[name]), ParameterDescriptor(
+                type=ParameterType.PARAMETER_BOOL, description=text))
+        self.declare_parameter("record", d["record"], ParameterDescriptor(
             dynamic_typing=True, description="true, false or a list of topics to record"))
-        self.declare_parameter("verbose", False, ParameterDescriptor(
-            type=ParameterType.PARAMETER_BOOL, description="log every trial"))
-        self.declare_parameter("retry_lost_samples", True, ParameterDescriptor(
-            type=ParameterType.PARAMETER_BOOL,
-            description="lockstep: run a trial again if the transport lost samples"))
 
     def p(self, name: str) -> Any:
         return self.get_parameter(name).value
 
     def _schedule_params(self) -> dict[str, Any]:
-        flat = {k: self.p(k) for k in {**SCHEDULE_DOUBLES, **SCHEDULE_INTS}}
+        flat = {k: self.p(k) for k in SCHEDULE_PARAMETERS}
         flat["optimizer"] = self.p("optimizer")
         return _nest(flat)
 

@@ -46,6 +46,7 @@ from weightlift_ros.model.units import (
 )
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
+from weightlift_ros.nodes.defaults import Defaults
 from weightlift_ros.nodes.markers import ArmMarkers, time_msg
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.noise import SensorNoise
@@ -59,16 +60,16 @@ STATS_SIZE = 32768                # step times kept for the rate and jitter figu
 STATS_WINDOW = 16384              # at most this many are read, so the writer never laps the reader
 PRIORITY_RANGE = (0, 98)          # the other threads of the process run one below
 
-# name: (default, lo, hi, description); doubles and ints get rclpy range descriptors.
-FLOAT_PARAMS: dict[str, tuple[float, float, float, str]] = {
-    contract.PAYLOAD_MASS: (0.0, *PAYLOAD_RANGE,
+# name: (lo, hi, description); doubles get rclpy range descriptors. Values: config/nodes.yaml.
+FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
+    contract.PAYLOAD_MASS: (*PAYLOAD_RANGE,
                             "kg, point mass at the tip; takes effect at the next ~/reset"),
-    contract.NOISE_Q_STD: (0.0, *NOISE_STD_RANGE, "rad, sensor noise on the measured angles; next ~/reset"),
-    contract.NOISE_QD_STD: (0.0, *NOISE_STD_RANGE,
+    contract.NOISE_Q_STD: (*NOISE_STD_RANGE, "rad, sensor noise on the measured angles; next ~/reset"),
+    contract.NOISE_QD_STD: (*NOISE_STD_RANGE,
                             "rad/s, sensor noise on the measured velocities; next ~/reset"),
-    "watchdog_timeout": (0.1, 0.001, 10.0,
+    "watchdog_timeout": (0.001, 10.0,
                          "s, realtime: a command older than this is replaced by zero torque"),
-    "marker_period": (0.1, 0.01, 10.0, "s between /arm/markers messages (wall clock)"),
+    "marker_period": (0.01, 10.0, "s between /arm/markers messages (wall clock)"),
 }
 
 
@@ -88,20 +89,14 @@ def _kv(values: dict[str, Any]) -> list[KeyValue]:
 class ArmSimulator(Node):
     def __init__(self) -> None:
         super().__init__(contract.DRIVER_NODE)
-        for name, (default, lo, hi, text) in FLOAT_PARAMS.items():
-            self.declare_parameter(name, default, descriptors.float_descriptor(text, lo, hi))
-        self.declare_parameter(contract.NOISE_SEED, 0, descriptors.int_descriptor(
-            "seed of the sensor noise stream; next ~/reset", *DERIVED_SEED_RANGE))
-        self.declare_parameter("rt_priority", 50, descriptors.int_descriptor(
-            "realtime mode: SCHED_FIFO priority of the step thread, as ros2_control's controller "
-            "manager uses (0: normal scheduling; lockstep never raises it)", *PRIORITY_RANGE,
-            read_only=True))
-        self.declare_parameter(contract.MODE, "realtime", descriptors.string_descriptor(
-            "realtime: wall-clock 1 kHz; lockstep: one step per command", True, contract.MODES))
-        self.declare_parameter("arm_file", "arm.yaml", descriptors.string_descriptor(
-            "arm and task parameter file (path, or name in the package's config folder)", True))
-        self.declare_parameter("arena_file", "arena.yaml", descriptors.string_descriptor(
-            "arena parameter file (path, or name in the package's config folder)", True))
+        try:
+            d = Defaults(contract.DRIVER_NODE)
+            for name, (lo, hi, text) in FLOAT_PARAMS.items():
+                self.declare_parameter(name, float(d[name]),
+                                       descriptors.float_descriptor(text, lo, hi))
+            self._declare_others(d)
+        except ConfigError as e:
+            raise runner.StartupError(str(e)) from None
         self.mode = str(self.get_parameter(contract.MODE).value)
         if self.mode not in contract.MODES:
             raise runner.StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
@@ -174,6 +169,22 @@ class ArmSimulator(Node):
             f"arena {list(self.world.arena.names)}")
 
     # --- parameters ---------------------------------------------------------------------
+    def _declare_others(self, d: Defaults) -> None:
+        self.declare_parameter(contract.NOISE_SEED, int(d[contract.NOISE_SEED]),
+                               descriptors.int_descriptor(
+                                   "seed of the sensor noise stream; next ~/reset",
+                                   *DERIVED_SEED_RANGE))
+        self.declare_parameter("rt_priority", int(d["rt_priority"]), descriptors.int_descriptor(
+            "realtime mode: SCHED_FIFO priority of the step thread, as ros2_control's controller "
+            "manager uses (0: normal scheduling; lockstep never raises it)", *PRIORITY_RANGE,
+            read_only=True))
+        self.declare_parameter(contract.MODE, str(d[contract.MODE]), descriptors.string_descriptor(
+            "realtime: wall-clock 1 kHz; lockstep: one step per command", True, contract.MODES))
+        self.declare_parameter("arm_file", str(d["arm_file"]), descriptors.string_descriptor(
+            "arm and task parameter file (path, or name in the package's config folder)", True))
+        self.declare_parameter("arena_file", str(d["arena_file"]), descriptors.string_descriptor(
+            "arena parameter file (path, or name in the package's config folder)", True))
+
     def _new_plant(self) -> Plant:
         noise = SensorNoise(float(self.get_parameter(contract.NOISE_Q_STD).value),
                             float(self.get_parameter(contract.NOISE_QD_STD).value),
@@ -184,7 +195,7 @@ class ArmSimulator(Node):
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
             if p.name in FLOAT_PARAMS:
-                _, lo, hi, _ = FLOAT_PARAMS[p.name]
+                lo, hi, _ = FLOAT_PARAMS[p.name]
                 err = range_error(p.name, p.value, lo, hi)
                 if err:
                     return descriptors.rejected(err)

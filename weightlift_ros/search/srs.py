@@ -22,8 +22,8 @@ class SRSSettings:
     sigma: float
     sigma_min: float
     gamma: float
-    alpha: float = 0.3
-    beta: float = 0.0
+    alpha: float
+    beta: float
 
     def validate(self, where: str = "srs") -> SRSSettings:
         for name, v, lo, hi in (("alpha", self.alpha, 0.0, 1.0), ("beta", self.beta, 0.0, 1.0),
