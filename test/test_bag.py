@@ -506,9 +506,10 @@ def test_fast_joint_state_decoder_equals_rosbags(frame: str, names: list[str], n
                                         frame_id=frame),
         name=names, position=arrays[0], velocity=arrays[1], effort=arrays[2])
     raw = typestore.encode("sensor_msgs/msg/JointState", m)
-    s, q, qd, eff = cdr.decode_joint_state(raw)
-    assert s == sec * 10**9 + nsec
-    for got, want in zip((q, qd, eff), arrays, strict=True):
+    layout = cdr.JointStateLayout.of(raw)
+    assert cdr.read_header_stamp(raw) == sec * 10**9 + nsec
+    assert layout.names == tuple(names)
+    for got, want in zip(layout.arrays(raw), arrays, strict=True):
         np.testing.assert_array_equal(got, want)
-    with pytest.raises(errors.BagError):
-        cdr.decode_joint_state(raw[: len(raw) - 1 - 8 * len(arrays[2])] if len(arrays[2]) else raw[:10])
+    with pytest.raises(errors.CdrError, match="truncated"):
+        cdr.JointStateLayout.of(raw[: len(raw) - 1 - 8 * len(arrays[2])] if len(arrays[2]) else raw[:10])

@@ -33,6 +33,7 @@ from weightlift_ros.model.units import PAYLOAD_RANGE, SEED_RANGE
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.coupling import coupling
 from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.sim.noise import SensorNoise
 
 CAPACITY_STEP = 0.05
@@ -176,7 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (ValueError, ConfigError) as e:
+    except (ValueError, ConfigError, BagError) as e:
         fail(str(e))
 
 

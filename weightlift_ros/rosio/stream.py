@@ -16,9 +16,9 @@ import numpy as np
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import Task
 from weightlift_ros.rosio.bag_reader import Bag, RawMessage
-from weightlift_ros.rosio.cdr import decode_joint_state
+from weightlift_ros.rosio.cdr import JointStateReader, read_header_stamp
 from weightlift_ros.rosio.contract import DIAGNOSTICS, JOINT_STATES, JUDGED, TOPICS, TRIAL_START, TRIALS
-from weightlift_ros.rosio.errors import BagError
+from weightlift_ros.rosio.errors import BagError, CdrError
 from weightlift_ros.rosio.typestore import decode, stamp_ns
 from weightlift_ros.sim.judge import TrialResult, judge_stream
 
@@ -46,6 +46,10 @@ class TrialStream:
     first sample after its reset) and later than every earlier sample: the lockstep driver re-sends
     sample 0 until it is answered, and a re-sent sample is not a new one. t0 is the stamp of the
     first ``/motor_program/trial_start`` at or after ``not_before_ns``.
+
+    ``joint_names``: the joints in the order the judge wants them, from a sample that may list
+    them in any order; None (the default) takes each sample's own order. A sample must carry 3
+    positions, velocities and efforts (:class:`BagError` otherwise).
     """
 
     not_before_ns: int = 0
@@ -60,20 +64,27 @@ class TrialStream:
     gaps: int = 0
     dt_ns: int | None = None
     record: dict[str, str] | None = None
+    joint_names: tuple[str, ...] | None = None
+    _reader: JointStateReader = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._reader = JointStateReader(self.joint_names, require_effort=True)
 
     def add(self, topic: str, data: bytes | memoryview) -> int:
         """Take one message; returns 1 if it was a new sample, else 0."""
         if topic == JOINT_STATES:
-            s, q, qd, effort = decode_joint_state(data)
+            b = bytes(data)
+            try:
+                s, q, qd, effort = self._reader.sample(b)
+            except CdrError as e:
+                at = f" at {read_header_stamp(b)} ns" if len(b) >= 12 else ""
+                raise BagError(f"{JOINT_STATES}{at}: {e}") from None
             if s < self.not_before_ns:
                 self.stale += 1         # a straggler from before the driver's reset
                 return 0
             if self.stamps and s <= self.stamps[-1]:
                 self.duplicates += 1
                 return 0
-            if len(q) != 3 or len(qd) != 3 or len(effort) != 3:
-                raise BagError(f"/joint_states at {s} ns: expected 3 positions, velocities and "
-                               f"efforts, got {len(q)}, {len(qd)}, {len(effort)}")
             if self.stamps and self.dt_ns is not None and s - self.stamps[-1] > self.dt_ns:
                 self.gaps += 1
             self.stamps.append(s)
