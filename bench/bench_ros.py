@@ -7,6 +7,10 @@ process, which takes every sample through its own rcl wait set (so its own overh
 
     nice -n 10 .venv/bin/python bench/bench_ros.py --seconds 20
 
+``--paths private,public`` runs each mode twice: with the nodes' hot path on the private-rclpy
+wait set (the default) and on its public-rclpy fallback (``WEIGHTLIFT_RCLPY_PUBLIC=1`` in the node
+processes, :mod:`weightlift_ros.nodes.hot`), and reports the ratio of the two from the same run.
+
 Targets: realtime mean rate within 1 % of 1 kHz and p99 period < 2 ms; lockstep >= 3x real time.
 """
 
@@ -19,6 +23,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -60,13 +65,17 @@ class Listener:
 
     def __init__(self) -> None:
         import rclpy
+        from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
-
 
         rclpy.init()
         self.rclpy = rclpy
         self.node = rclpy.create_node("bench_ros_listener")
+        # Service answers (and, should this process's hot path be the public fallback, the
+        # samples) come through an executor spun in a thread of its own.
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
         self.group = hot.HotCallbackGroup()
         self.sub = self.node.create_subscription(JointState, contract.JOINT_STATES, lambda _m: None,
                                                  qos.JOINT_STATES_QOS, callback_group=self.group,
@@ -74,13 +83,17 @@ class Listener:
         self.hot = hot.HotSubscriptions(self.node, [self.sub], self.group)
         self.reader = cdr.JointStateReader()
         self.Trigger = Trigger
+        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
+        self.spinner.start()
 
     def call(self, service: str, timeout: float = 30.0) -> str:
         cli = self.node.create_client(self.Trigger, service)
         if not cli.wait_for_service(timeout_sec=timeout):
             raise RuntimeError(f"{service} did not come up")
+        done = threading.Event()
         fut = cli.call_async(self.Trigger.Request())
-        self.rclpy.spin_until_future_complete(self.node, fut, timeout_sec=timeout)
+        fut.add_done_callback(lambda _f: done.set())
+        done.wait(timeout)
         res = fut.result()
         self.node.destroy_client(cli)
         if res is None or not res.success:
@@ -107,6 +120,8 @@ class Listener:
         return np.array(t_recv, dtype=np.int64), np.array(stamps, dtype=np.int64)
 
     def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.spinner.join(timeout=2.0)
         self.node.destroy_node()
         self.rclpy.try_shutdown()
 
@@ -155,6 +170,17 @@ def _all_threads_fifo(priority: int) -> None:
             return
 
 
+def node_paths(logdir: Path, names: tuple[str, ...] = ("simulator", "controller")) -> str:
+    """The hot path each node process logged (weightlift_ros.nodes.hot says it once)."""
+    said = []
+    for name in names:
+        text = (logdir / f"{name}.log").read_text(errors="replace")
+        path = ("public" if hot.EXECUTOR in text else "private" if hot.WAIT_SET in text
+                else "unknown")
+        said.append(f"{name} {path}")
+    return ", ".join(said)
+
+
 def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logdir: Path,
              priority: int) -> dict[str, Any]:
     procs = [_start("simulator", [str(BIN / "simulator"), "--ros-args", "-p", f"mode:={mode}"], env, logdir),
@@ -191,7 +217,22 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
     finally:
         listener.close()
         _stop(procs)
+    out["nodes"] = node_paths(logdir)
     return out
+
+
+def report(mode: str, path: str, r: dict[str, Any], seconds: float, learner: bool) -> None:
+    where = f"{seconds:g} s, learner {'on' if learner else 'off'}, hot path {path} ({r['nodes']})"
+    if mode == "realtime":
+        ok = abs(r["rate_hz"] - 1000.0) <= 10.0 and r["period_p99_ms"] < 2.0
+        print(f"realtime (independent subscriber, {where}): rate {r['rate_hz']:.2f} Hz, period mean "
+              f"{r['period_mean_ms']:.4f} ms, p50 {r['period_p50_ms']:.4f} ms, p99 "
+              f"{r['period_p99_ms']:.3f} ms, max {r['period_max_ms']:.3f} ms, "
+              f"stamp gaps {r['stamp_gaps']} -> target {'met' if ok else 'NOT met'}")
+    else:
+        ok = r["real_time_factor"] >= 3.0
+        print(f"lockstep ({where}): {r['steps_per_s']:.0f} steps/s, {r['us_per_step']:.1f} us/step, "
+              f"{r['real_time_factor']:.2f}x real time -> target {'met' if ok else 'NOT met'}")
 
 
 def main() -> None:
@@ -202,10 +243,15 @@ def main() -> None:
                     help="also run the learner node (recording bags) instead of one armed trial")
     ap.add_argument("--listener-priority", type=int, default=40,
                     help="SCHED_FIFO priority of this listener's threads in realtime (0: none)")
+    ap.add_argument("--paths", default="private",
+                    help="comma list: private (rcl wait set), public (WEIGHTLIFT_RCLPY_PUBLIC=1)")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "40")))
     args = ap.parse_args()
     if not 0 < args.seconds <= 600:
         sys.exit("error: --seconds must be in (0, 600]")
+    paths = args.paths.split(",")
+    if not paths or any(p not in ("private", "public") for p in paths):
+        sys.exit(f"error: --paths: {args.paths!r}: expected a comma list of private, public")
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(args.domain),
                PYTHONUNBUFFERED="1")
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(args.domain))
@@ -217,20 +263,16 @@ def main() -> None:
             print(f"platform floor (bare SCHED_FIFO 1 kHz sleeper, no ROS): rate {f['rate_hz']:.2f} Hz, "
                   f"period p99 {f['period_p99_ms']:.3f} ms, max {f['period_max_ms']:.3f} ms")
         for mode in args.modes.split(","):
-            r = run_mode(mode, args.seconds, args.learner, env, logdir, args.listener_priority)
-            print(f"load average after {mode}: {_loadavg()}")
-            if mode == "realtime":
-                ok = abs(r["rate_hz"] - 1000.0) <= 10.0 and r["period_p99_ms"] < 2.0
-                print(f"realtime (independent subscriber, {args.seconds:g} s, learner "
-                      f"{'on' if args.learner else 'off'}): rate {r['rate_hz']:.2f} Hz, period mean "
-                      f"{r['period_mean_ms']:.4f} ms, p50 {r['period_p50_ms']:.4f} ms, p99 "
-                      f"{r['period_p99_ms']:.3f} ms, max {r['period_max_ms']:.3f} ms, "
-                      f"stamp gaps {r['stamp_gaps']} -> target {'met' if ok else 'NOT met'}")
-            else:
-                ok = r["real_time_factor"] >= 3.0
-                print(f"lockstep ({args.seconds:g} s, learner {'on' if args.learner else 'off'}): "
-                      f"{r['steps_per_s']:.0f} steps/s, {r['us_per_step']:.1f} us/step, "
-                      f"{r['real_time_factor']:.2f}x real time -> target {'met' if ok else 'NOT met'}")
+            results = {}
+            for path in paths:
+                penv = dict(env, **{hot.PUBLIC_ENV: "1" if path == "public" else "0"})
+                r = run_mode(mode, args.seconds, args.learner, penv, logdir, args.listener_priority)
+                results[path] = r
+                print(f"load average after {mode} ({path}): {_loadavg()}")
+                report(mode, path, r, args.seconds, args.learner)
+            if mode == "lockstep" and len(results) == 2:
+                ratio = results["public"]["us_per_step"] / results["private"]["us_per_step"]
+                print(f"lockstep: public / private us per step = {ratio:.2f}")
     finally:
         if not os.environ.get("BENCH_KEEP_LOGS"):
             shutil.rmtree(logdir, ignore_errors=True)

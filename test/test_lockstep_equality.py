@@ -1,7 +1,8 @@
 """A lockstep trial through the real simulator and controller processes gives the same outcome,
 cost and samples as the in-process core evaluation (trial.run_trial) of the same policy - to 1e-9
 (in fact bit for bit): for the imitation program at 0 kg, at 1 kg where it hits the support
-structure, and with sensor noise on. The trial is driven from this test's rclpy node the way the
+structure, and with sensor noise on - with the nodes' hot path on the private rcl wait set and on
+its public-rclpy fallback. The trial is driven from this test's rclpy node the way the
 learner drives it (reset, parameter services, start/stop) and judged from the recorded
 /joint_states, /diagnostics and /motor_program/trial_start with task.judge_stream."""
 
@@ -17,6 +18,7 @@ from test.ros_graph_client import GraphClient, run_graph_trial
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.model.world import World
+from weightlift_ros.nodes import hot
 from weightlift_ros.nodes.controller import policy_values
 from weightlift_ros.sim.noise import SensorNoise
 
@@ -26,13 +28,19 @@ WORLD = World.load()
 PROGRAM = imitation_program(WORLD)
 
 
-@pytest.fixture
-def graph(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+@pytest.fixture(params=[hot.WAIT_SET, hot.EXECUTOR], ids=["private-rclpy", "public-rclpy"])
+def graph(request: pytest.FixtureRequest, processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+    """The graph with the nodes' hot path on the rcl wait set, or forced onto the public-rclpy
+    fallback (nodes/hot.py): both must give the in-process trial bit for bit."""
+    processes.env[hot.PUBLIC_ENV] = "1" if request.param == hot.EXECUTOR else "0"
     processes.start_module("simulator", "weightlift_ros.nodes.simulator",
                            "--ros-args", "-p", "mode:=lockstep")
     processes.start_module("controller", "weightlift_ros.nodes.controller")
     client = GraphClient(ros_domain)
     try:
+        said = f"hot subscriptions: {request.param}"
+        client.wait_for(lambda: all(said in processes.log(n) for n in ("simulator", "controller")),
+                        30.0, f"the nodes to report their hot path {request.param}", 0.05)
         yield client
     finally:
         client.close()

@@ -2,9 +2,18 @@
 executors that costs 250-600 us per round trip on this machine (docs/ros_performance.md). So each
 node serves its one hot subscription from a dedicated thread that waits on its own rcl wait set
 (:class:`HotSubscriptions`, outside every executor), takes the serialized bytes and reads only the
-fields it needs (:func:`read_joint_state`, :func:`read_command`); hot messages are published as
-preallocated CDR buffers patched in place (:class:`JointStateWriter`, :class:`CommandWriter`,
-:class:`ClockWriter`). Services, parameters and slow timers stay on an ordinary executor.
+fields it needs (:class:`~weightlift_ros.rosio.cdr.JointStateReader`,
+:func:`~weightlift_ros.rosio.cdr.read_command`); hot messages are published as preallocated CDR
+buffers patched in place (:mod:`weightlift_ros.rosio.cdr`'s writers). Services, parameters and
+slow timers stay on an ordinary executor.
+
+The wait set and the raw take are rclpy's private API (``rclpy.impl.implementation_singleton``,
+``Subscription.handle.take_message``); this module is the only user of it. :class:`HotSubscriptions`
+probes it when it is built and, if it is not usable (an rclpy upgrade), or if
+``WEIGHTLIFT_RCLPY_PUBLIC=1``, serves the same interface from the public API instead: the node's
+executor runs the subscriptions' callbacks, which queue the bytes for the dedicated thread. That
+is slower (an executor callback per message), never different: the bytes and their order are
+the same.
 """
 
 from __future__ import annotations
@@ -12,18 +21,27 @@ from __future__ import annotations
 import ctypes
 import os
 import threading
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from rclpy.callback_groups import CallbackGroup
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy
 from rclpy.subscription import Subscription
+
+from weightlift_ros.nodes.runner import StartupError
+
+PUBLIC_ENV = "WEIGHTLIFT_RCLPY_PUBLIC"
+WAIT_SET = "rcl wait set (private rclpy API)"
+EXECUTOR = "executor callbacks (public rclpy API)"
+_announced = False          # which path is in use is logged once per process
 
 
 # --- the hot path ---------------------------------------------------------------------------
 class HotCallbackGroup(CallbackGroup):
-    """For entities that a node's own thread serves: no executor ever waits on or runs them."""
+    """For entities that a node's own thread serves: no executor ever waits on or runs them.
+    (On the public path :class:`HotSubscriptions` moves its subscriptions to an ordinary group.)"""
 
     def can_execute(self, entity: object) -> bool:
         return False
@@ -35,20 +53,39 @@ class HotCallbackGroup(CallbackGroup):
         pass
 
 
-class HotSubscriptions:
-    """An rcl wait set over raw subscriptions (created with ``callback_group=node.hot_group``,
-    ``raw=True``) plus a guard condition, for one dedicated thread. ``wait`` releases the GIL."""
+class _WaitSetPath:
+    """The fast path: an rcl wait set over the raw subscriptions plus a guard condition; ``wait``
+    releases the GIL. Building it is the probe: every private attribute it uses is looked up,
+    and one wait (on the triggered guard) and one take per subscription are done."""
 
-    def __init__(self, node: Node, subscriptions: Sequence[Subscription],
-                 group: HotCallbackGroup) -> None:
-        self._subs = list(subscriptions)
-        self._handles = [s.handle for s in self._subs]
-        self._types = [s.msg_type for s in self._subs]
+    def __init__(self, node: Node, subs: Sequence[Subscription], group: HotCallbackGroup) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        self._handles = [s.handle for s in subs]
+        self._types = [s.msg_type for s in subs]
+        for h in self._handles:
+            if not callable(getattr(h, "take_message", None)):
+                raise AttributeError(f"{type(h).__name__} has no take_message")
+        self._ws = rclpy_implementation.WaitSet(len(subs), 1, 0, 0, 0, 0, node.context.handle)
         self._guard = node.create_guard_condition(lambda: None, callback_group=group)
-        self._ws = _rclpy.WaitSet(len(self._subs), 1, 0, 0, 0, 0, node.context.handle)
+        try:
+            self._guard.trigger()
+            self.wait(0)
+            if not self._ws.is_ready("guard_condition", 0):
+                raise RuntimeError("a triggered guard condition does not end the wait")
+            # A take on a fresh subscription finds a message only from a transient-local
+            # publisher; such a message is kept and handed out first (:attr:`early`).
+            self.early: list[deque[bytes]] = [deque() for _ in subs]
+            for i, q in enumerate(self.early):
+                while (b := self.take(i)) is not None:
+                    if not isinstance(b, bytes):
+                        raise TypeError(f"take_message gave {type(b).__name__}, not bytes")
+                    q.append(b)
+        except BaseException:
+            node.destroy_guard_condition(self._guard)
+            raise
 
     def wait(self, timeout_ns: int) -> None:
-        """Until a message or :meth:`wake`, at most ``timeout_ns`` (-1: forever)."""
         ws = self._ws
         ws.clear_entities()
         for h in self._handles:
@@ -57,12 +94,135 @@ class HotSubscriptions:
         ws.wait(timeout_ns)
 
     def take(self, i: int) -> bytes | None:
-        """The next serialized message of subscription ``i``, or None (never blocks)."""
         got = self._handles[i].take_message(self._types[i], True)
         return None if got is None else got[0]
 
     def wake(self) -> None:
         self._guard.trigger()
+
+
+class _ExecutorPath:
+    """The public path: the node's executor runs the subscriptions' callbacks (in its own
+    thread), which append the bytes to one queue per subscription - as deep as the
+    subscription's history, so a slow taker loses the oldest, as from the DDS reader - and
+    notify the condition the dedicated thread waits on."""
+
+    def __init__(self, node: Node, subs: Sequence[Subscription]) -> None:
+        self._cond = threading.Condition()
+        self._woken = False
+        self._queues: list[deque[bytes]] = []
+        group = ReentrantCallbackGroup()        # the callbacks only append: safe in parallel
+        for s in subs:
+            keep_last = s.qos_profile.history != HistoryPolicy.KEEP_ALL
+            q: deque[bytes] = deque(maxlen=s.qos_profile.depth if keep_last else None)
+            self._queues.append(q)
+            s.callback = self._queue_into(q)
+            s.callback_group = group
+            group.add_entity(s)
+        if node.executor is not None:
+            node.executor.wake()                # a wait already under way did not see them
+
+    def _queue_into(self, q: deque[bytes]) -> Callable[[bytes], None]:
+        cond = self._cond
+
+        def on_message(b: bytes) -> None:
+            q.append(b)             # before the lock: a waiter that checks under it sees b
+            with cond:
+                cond.notify()
+
+        return on_message
+
+    def wait(self, timeout_ns: int) -> None:
+        with self._cond:
+            if not self._woken and not any(self._queues):
+                self._cond.wait(None if timeout_ns < 0 else timeout_ns * 1e-9)
+            self._woken = False
+
+    def take(self, i: int) -> bytes | None:
+        try:
+            return self._queues[i].popleft()
+        except IndexError:
+            return None
+
+    def wake(self) -> None:
+        with self._cond:
+            self._woken = True
+            self._cond.notify()
+
+
+def forced_public() -> bool:
+    """Whether ``WEIGHTLIFT_RCLPY_PUBLIC`` asks for the public path (``1``; unset or ``0``: no)."""
+    v = os.environ.get(PUBLIC_ENV, "")
+    if v not in ("", "0", "1"):
+        raise StartupError(f"{PUBLIC_ENV}: {v!r} is not one of 0, 1")
+    return v == "1"
+
+
+class HotSubscriptions:
+    """Raw subscriptions (created with ``callback_group=group``, a :class:`HotCallbackGroup`, and
+    ``raw=True``) served to one dedicated thread:
+
+    - ``wait(timeout_ns)``: until a message or :meth:`wake`, at most ``timeout_ns`` (-1: forever);
+    - ``take(i) -> bytes | None``: the next serialized message of subscription ``i``, or None
+      (never blocks);
+    - ``wake()``: end a ``wait`` now (from any thread).
+
+    ``path`` says which implementation serves them: the rcl wait set (:data:`WAIT_SET`) or, if
+    the probe of the private API fails or :data:`PUBLIC_ENV` is 1, the node's executor
+    (:data:`EXECUTOR`; the node must then be spun by an executor, as every node's ``main`` does).
+    """
+
+    wait: Callable[[int], None]
+    take: Callable[[int], bytes | None]
+    wake: Callable[[], None]
+
+    def __init__(self, node: Node, subscriptions: Sequence[Subscription],
+                 group: HotCallbackGroup) -> None:
+        subs = list(subscriptions)
+        for s in subs:
+            if s.callback_group is not group:
+                raise ValueError(f"{s.topic_name}: a hot subscription must be created with the "
+                                 f"HotCallbackGroup passed here")
+        why = f"{PUBLIC_ENV}=1" if forced_public() else None
+        impl: _WaitSetPath | _ExecutorPath | None = None
+        if why is None:
+            try:
+                impl = _WaitSetPath(node, subs, group)
+            except Exception as e:  # noqa: BLE001 - any failure of the probe: degrade, say why
+                why = f"the private rclpy API failed its probe ({type(e).__name__}: {e})"
+        if isinstance(impl, _WaitSetPath):
+            self.path = WAIT_SET
+            self.wait, self.wake = impl.wait, impl.wake
+            self.take = impl.take if not any(impl.early) else self._early_first(impl)
+        else:
+            pub = _ExecutorPath(node, subs)
+            self.path = EXECUTOR
+            self.wait, self.take, self.wake = pub.wait, pub.take, pub.wake
+        _announce(node, self.path, why)
+
+    def _early_first(self, impl: _WaitSetPath) -> Callable[[int], bytes | None]:
+        """``take`` that hands out the messages the probe took first, then steps aside."""
+        early = impl.early
+
+        def take(i: int) -> bytes | None:
+            if early[i]:
+                return early[i].popleft()
+            if not any(early):
+                self.take = impl.take
+            return impl.take(i)
+
+        return take
+
+
+def _announce(node: Node, path: str, why: str | None) -> None:
+    global _announced
+    if _announced:
+        return
+    _announced = True
+    if why is None:
+        node.get_logger().info(f"hot subscriptions: {path}")
+    else:
+        node.get_logger().warning(f"hot subscriptions: {path}, slower, because {why}")
 
 
 class HotRequests:
