@@ -25,11 +25,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
-from weightlift_ros.model.world import Task
+from weightlift_ros.model.world import Task, World
 from weightlift_ros.nodes import hot, qos
 from weightlift_ros.rosio import cdr, contract
 from weightlift_ros.sim.judge import TrialResult, judge_stream
 
+# the arm's joints, as config/arm.yaml names them
+JOINT_NAMES = World.load().arm.joint_names
 
 @dataclass
 class Stream:
@@ -173,7 +175,7 @@ class GraphClient:
             return list(self.messages[topic])
 
     def samples(self) -> Stream:
-        reader = cdr.JointStateReader()
+        reader = cdr.JointStateReader(JOINT_NAMES)
         rows = []
         for _, b in self.raw(contract.JOINT_STATES):
             stamp = reader.read(b)
@@ -219,7 +221,7 @@ class GraphClient:
         self.cmd_pub.publish(Float64MultiArray(data=[float(v) for v in values]))
 
     def send_sample(self, stamp_ns: int, q: Any, qd: Any, effort: Any = (0.0, 0.0, 0.0),
-                    names: tuple[str, ...] = contract.JOINT_NAMES) -> None:
+                    names: tuple[str, ...] = JOINT_NAMES) -> None:
         m = JointState(name=list(names), position=[float(x) for x in q],
                        velocity=[float(x) for x in qd], effort=[float(x) for x in effort])
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)

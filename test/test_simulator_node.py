@@ -21,6 +21,9 @@ from weightlift_ros.rosio import cdr, contract
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
+# the arm's joints, as config/arm.yaml names them
+JOINT_NAMES = World.load().arm.joint_names
+
 pytestmark = [pytest.mark.ros]
 
 WORLD = World.load()
@@ -52,7 +55,7 @@ def realtime(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
 
 def newest(client: GraphClient) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     msgs = client.wait_for(lambda: client.raw(contract.JOINT_STATES), 10, "a sample", 0.0002)
-    reader = cdr.JointStateReader()
+    reader = cdr.JointStateReader(JOINT_NAMES)
     stamp = reader.read(msgs[-1][1])
     return stamp, reader.q.copy(), reader.qd.copy(), reader.effort.copy()
 
@@ -185,7 +188,7 @@ def test_realtime_publishes_at_1khz_with_exact_sim_time_stamps(realtime: GraphCl
     c.clear()
     time.sleep(2.0)
     msgs = c.raw(contract.JOINT_STATES)
-    reader = cdr.JointStateReader()
+    reader = cdr.JointStateReader(JOINT_NAMES)
     stamps = np.array([reader.read(b) for _, b in msgs])
     wall = (msgs[-1][0] - msgs[0][0]) * 1e-9
     rate = (len(msgs) - 1) / wall

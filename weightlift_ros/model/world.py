@@ -18,6 +18,8 @@ from weightlift_ros.model.units import FloatArray, outside, seconds
 from weightlift_ros.sim.events import event_name
 
 INTEGRATORS = ("explicit", "semi_implicit")
+# The arm's joints: every formula of the core is written for three (SPEC §1).
+JOINTS = 3
 
 # Layout of ArmModel.packed() - the compiled formulas index it by these positions.
 P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_G, P_TAU_MAX, P_QLIM, P_LIM2, P_LIM3, P_LIM1 = range(12)

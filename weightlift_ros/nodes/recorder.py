@@ -32,11 +32,13 @@ _DEEP = (contract.JOINT_STATES, contract.COMMANDS, contract.DIAGNOSTICS)
 
 
 def warm_up(task: Task) -> None:
-    """Compile the judge's formulas for the array kinds the streams hand it - read-only views of
-    the received bytes live, copies afterwards - before the first trial: compiling in the middle
-    of trial 0 would stall the recorder thread for half a second."""
+    """Compile the judge's formulas for the array kinds the streams may hand it (read-only views of
+    received bytes, copies) before the first trial: compiling in the middle of trial 0 would stall
+    the recorder thread for half a second."""
     view = np.frombuffer(bytes(24), "<f8", 3)
     TrialJudge(task, 0).update(0, view, view, view)
+    z3 = np.zeros(3)
+    TrialJudge(task, 0).update(0, z3, z3, z3)
     z = np.zeros((2, 3))
     judge_stream(task, 0, np.array([0, 1], dtype=np.int64), z, z, z, [])
     # rosbags builds its CDR readers on first use

@@ -89,7 +89,7 @@ class MarkerTrack:
         self.markers = ArmMarkers(world)
         self.payload = payload
         self.period_ns = period_ns
-        self.reader = cdr.JointStateReader()
+        self.reader = cdr.JointStateReader(world.arm.joint_names)
         self.last_ns: int | None = None
         self.pending: bytes | None = None
         self.count = 0

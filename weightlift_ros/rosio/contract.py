@@ -25,9 +25,6 @@ REPLAY_NODE = "replay"
 EXECUTABLES = {"simulator": DRIVER_NODE, "controller": CONTROLLER_NODE, "learner": LEARNER_NODE,
                "replay": REPLAY_NODE}
 
-# MERGE-PENDING: the hot-path CDR defaults still read this; to go (config/arm.yaml names the joints)
-JOINT_NAMES = ("shoulder", "elbow", "wrist")
-
 # --- names ----------------------------------------------------------------------------------------
 # Every topic and service name below is built on ROOT: written from the root today; making the
 # whole graph relative to its namespace is this one line.
