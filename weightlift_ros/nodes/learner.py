@@ -33,7 +33,6 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -51,7 +50,14 @@ from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, qos
 from weightlift_ros.nodes.clients import Caller, CallError, ControllerClient, DriverClient, Interrupted
 from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults
-from weightlift_ros.nodes.recorder import Recorder, TrialRecording, warm_up
+from weightlift_ros.nodes.graph_trial import (
+    GraphTrial,
+    GraphTrials,
+    LearnerError,
+    LostMessages,
+    Unrepeatable,
+)
+from weightlift_ros.nodes.recorder import Recorder, warm_up
 from weightlift_ros.policy.imitation import imitation_switch_times, untimed_program
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import bag_writer, contract
@@ -67,24 +73,8 @@ from weightlift_ros.sim.noise import SensorNoise
 IMITATION_MODES = ("graph", "in_process")
 
 
-class LearnerError(RuntimeError):
-    pass
-
-
-class Unrepeatable(LearnerError):
-    """An error that trying again would only repeat."""
-
-
-class LostMessages(LearnerError):
-    """The transport lost messages of a lockstep trial; the trial as judged is kept for the last try."""
-
-    def __init__(self, msg: str, trial: GraphTrial) -> None:
-        super().__init__(msg)
-        self.trial = trial
-
-
 # --- parameters -------------------------------------------------------------------------------
-# name: (type, lowest, highest, meaning) - or (type, meaning) for strings and flags. The values
+# name: (type, lowest, highest, meaning); strings and flags: name: meaning. The values
 # are config/nodes.yaml's and, for the schedule and the seed, config/learning.yaml's.
 NUMBERS: dict[str, tuple[type, float, float, str]] = {
     **SCHEDULE_PARAMETERS,
@@ -148,17 +138,6 @@ def trial_status(record: TrialRecord) -> DiagnosticStatus:
         values=[KeyValue(key=k, value=v) for k, v in record.key_values().items()])
 
 
-@dataclass
-class GraphTrial:
-    """One trial over the graph: its judgement, what was recorded, the controller's stop answer."""
-
-    result: TrialResult
-    recording: TrialRecording
-    stop: contract.StopAnswer | None
-    noise: SensorNoise
-    wall_time: float
-
-
 # --- the node ---------------------------------------------------------------------------------
 class Learner(Node):
     def __init__(self, stop: threading.Event | None = None) -> None:
@@ -174,13 +153,18 @@ class Learner(Node):
         if self.p("imitation") not in IMITATION_MODES:
             raise ConfigError(f"imitation: {self.p('imitation')!r} is not one of "
                               f"{', '.join(IMITATION_MODES)}")
-        self.mode = contract.UNKNOWN_MODE
         self.recorder = Recorder(self, self.record)
         self.trials_pub = self.create_publisher(DiagnosticStatus, contract.TRIALS, qos.TRIALS_QOS)
         self.caller = Caller(self, self.p("service_timeout"), self.stop_event)
         self.driver = DriverClient(self, self.caller)
         self.controller = ControllerClient(self, self.caller)
+        self.trials = GraphTrials(self.world, self.record, self.driver, self.controller,
+                                  self.recorder, self.stop_event, self.p, self.get_logger())
         self.last: GraphTrial | None = None
+
+    @property
+    def mode(self) -> str:
+        return self.trials.mode
 
     # parameters
     def _declare(self) -> None:
@@ -239,106 +223,18 @@ class Learner(Node):
                 raise LearnerError(f"no publisher on {', '.join(missing)} within {within:g} s")
             time.sleep(0.05)
 
-    # one trial
-    def trial(self, label: str, payload: float, noise: SensorNoise, program: MotorProgram,
-              imitation: bool = False) -> GraphTrial:
-        """One trial over the graph, started by ``~/start_trial`` (or ``~/start_imitation``)."""
-        t_start = time.monotonic()
-        self.driver.configure(payload, noise)
-        t0_reset = self.driver.reset()
-        self.controller.set_policy(program)
-        rec = TrialRecording(self.world.task, self.record, t0_reset, self.world.arm.dt_ns)
-        self.recorder.current = rec
-        stop: contract.StopAnswer | None = None
-        try:
-            self.controller.start(imitation)
-            deadline = time.monotonic() + self.p("trial_timeout")
-            while not rec.decided.wait(0.02):
-                if self.stop_event.is_set():
-                    raise Interrupted
-                if time.monotonic() > deadline:
-                    state = "started" if rec.started.is_set() else "no trial_start seen"
-                    raise LearnerError(f"{label}: not decided within "
-                                       f"{self.p('trial_timeout'):g} s ({state}, "
-                                       f"{len(rec.stream.stamps)} samples)")
-        finally:
-            try:
-                # Also when interrupted: leave no controller driving the arm.
-                stop = self.controller.stop(interruptible=not self.stop_event.is_set())
-            except (CallError, Interrupted):
-                if not self.stop_event.is_set():
-                    raise
-            self._settle(rec, None if stop is None else stop.answered)
-            self.recorder.current = None
-        with rec.lock:
-            result = rec.stream.judge(self.world.task)
-        if result is None:
-            raise LearnerError(f"{label}: the recorded stream is undecided")
-        assert rec.stream.t0_ns is not None
-        lost_samples = rec.stream.missing_samples(rec.stream.t0_ns + round(result.duration * 1e9))
-        lost_commands = 0
-        samples = rec.samples_since_start()
-        if self.mode == "lockstep" and contract.COMMANDS in self.record:
-            # Lockstep: one command per sample from t = 0 on, none for the last one.
-            lost_commands = abs(samples - 1 - rec.commands)
-        rec.missing = lost_samples + lost_commands
-        done = GraphTrial(result, rec, stop, noise, time.monotonic() - t_start)
-        if rec.missing and self.mode == "lockstep" and self.p("retry_lost_samples"):
-            # The transport lost messages (a reliable writer repairs only from its history of
-            # 1000): a lockstep trial is deterministic, so run it again rather than judge a
-            # stream with a hole in it.
-            raise LostMessages(f"{label}: messages lost in transport ({lost_samples} samples, "
-                               f"{lost_commands} commands: {samples} samples and {rec.commands} "
-                               f"commands recorded)", done)
-        return done
-
-    def _settle(self, rec: TrialRecording, answered: int | None) -> None:
-        """Keep recording after stop until what was sent before it has arrived. In lockstep the
-        controller's stop answer says how many samples it answered: wait for that many commands
-        and the sample after the last one, then for ``settle_time`` of quiet (late events). With a
-        driver that streams on (realtime), record ``settle_time`` more."""
-        settle = self.p("settle_time")
-        t_stop = time.monotonic()
-        if self.mode != "lockstep":
-            time.sleep(settle)
-            return
-        limit = t_stop + max(5.0, 20 * settle)
-        while not self.stop_event.is_set():
-            now = time.monotonic()
-            if now > limit:
-                return
-            complete = answered is None or (
-                rec.commands >= answered and rec.samples_since_start() >= answered + 1)
-            if complete and now - rec.last_add >= settle:
-                return
-            time.sleep(min(settle, 0.005) or 0.001)
-
-    def _with_retries(self, label: str, run: Any, retry_lockstep_failures: bool = True) -> Any:
-        """``run()`` with up to ``trial_retries`` retries of a trial that timed out, lost its
-        services or lost messages (on the last try a trial with lost messages is kept as judged,
-        and its record counts the loss)."""
-        tries = self.p("trial_retries") + 1
-        for i in range(tries):
-            try:
-                return run(last=i + 1 >= tries)
-            except (LearnerError, CallError) as e:
-                if isinstance(e, Unrepeatable) or i + 1 >= tries:
-                    raise
-                self.get_logger().warning(f"{e}; retrying {label} ({i + 1}/{tries - 1})")
-        raise AssertionError("unreachable")
-
     # the learning loop's evaluator and on_trial hook
     def evaluate(self, req: TrialRequest) -> TrialResult:
         def run(last: bool) -> GraphTrial:
             try:
-                return self.trial(f"trial {req.trial}", req.payload, self.trial_noise(req.trial),
+                return self.trials.run(f"trial {req.trial}", req.payload, self.trial_noise(req.trial),
                                   req.program)
             except LostMessages as e:
                 if last:
                     return e.trial
                 raise
 
-        self.last = self._with_retries(f"trial {req.trial}", run)
+        self.last = self.trials.with_retries(f"trial {req.trial}", run)
         return self.last.result
 
     def on_trial(self, req: TrialRequest, record: TrialRecord) -> TrialRecord:
@@ -384,7 +280,7 @@ class Learner(Node):
 
         def run(last: bool) -> tuple[GraphTrial, list[float]]:
             try:
-                t = self.trial("the imitation trial", 0.0, SensorNoise(), untimed, imitation=True)
+                t = self.trials.run("the imitation trial", 0.0, SensorNoise(), untimed, imitation=True)
             except LostMessages as e:
                 if not last:
                     raise
@@ -399,7 +295,7 @@ class Learner(Node):
                             f"(outcome {t.result.outcome}, switch times {times})")
             return t, times
 
-        t, times = self._with_retries("the imitation trial", run)
+        t, times = self.trials.with_retries("the imitation trial", run)
         self.get_logger().info(f"imitation trial over the graph: {t.result.outcome}, switch times "
                                f"{[round(x, 4) for x in times]} s, cost {t.result.cost:.3f} Nm*s")
         return MotorProgram.initial(self.world, times)
@@ -440,7 +336,7 @@ class Learner(Node):
                                              noise), **config_extra})
         warm_up(self.world.task)
         self.wait_for_graph(imitation=program is None)
-        self.mode = self.driver.mode()
+        self.trials.mode = self.driver.mode()
         log.info(f"run {self.p('run')}: driver mode {self.mode}, recording "
                  f"{', '.join(self.record) if self.record else 'nothing'}, "
                  f"output {self.folder.path}")

@@ -1,0 +1,152 @@
+"""Trials over the graph, as the learner runs them (docs/running.md, "One trial"): configure and
+reset the driver, set the policy, record and judge live, stop the controller, let the streams
+settle, judge the recording; in lockstep, check that the transport lost nothing, and retry a trial
+that did (or timed out, or lost a service) up to ``trial_retries`` times."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from weightlift_ros.model.world import World
+from weightlift_ros.nodes.clients import CallError, ControllerClient, DriverClient, Interrupted
+from weightlift_ros.nodes.recorder import Recorder, TrialRecording
+from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.rosio import contract
+from weightlift_ros.sim.judge import TrialResult
+from weightlift_ros.sim.noise import SensorNoise
+
+
+class LearnerError(RuntimeError):
+    pass
+
+
+class Unrepeatable(LearnerError):
+    """An error that trying again would only repeat."""
+
+
+class LostMessages(LearnerError):
+    """The transport lost messages of a lockstep trial; the trial as judged is kept for the last try."""
+
+    def __init__(self, msg: str, trial: GraphTrial) -> None:
+        super().__init__(msg)
+        self.trial = trial
+
+
+@dataclass
+class GraphTrial:
+    """One trial over the graph: its judgement, what was recorded, the controller's stop answer."""
+
+    result: TrialResult
+    recording: TrialRecording
+    stop: contract.StopAnswer | None
+    noise: SensorNoise
+    wall_time: float
+
+
+class GraphTrials:
+    """Runs trials over the graph through the driver and controller clients and the recorder;
+    ``param`` reads the learner's parameters (``trial_timeout``, ``settle_time``,
+    ``trial_retries``, ``retry_lost_samples``) when they are needed."""
+
+    def __init__(self, world: World, record: tuple[str, ...], driver: DriverClient,
+                 controller: ControllerClient, recorder: Recorder, stop_event: Any,
+                 param: Callable[[str], Any], logger: Any) -> None:
+        self.world = world
+        self.record = record
+        self.driver = driver
+        self.controller = controller
+        self.recorder = recorder
+        self.stop_event = stop_event
+        self.p = param
+        self.logger = logger
+        self.mode = contract.UNKNOWN_MODE
+
+    def run(self, label: str, payload: float, noise: SensorNoise, program: MotorProgram,
+              imitation: bool = False) -> GraphTrial:
+        """One trial over the graph, started by ``~/start_trial`` (or ``~/start_imitation``)."""
+        t_start = time.monotonic()
+        self.driver.configure(payload, noise)
+        t0_reset = self.driver.reset()
+        self.controller.set_policy(program)
+        rec = TrialRecording(self.world.task, self.record, t0_reset, self.world.arm.dt_ns)
+        self.recorder.current = rec
+        stop: contract.StopAnswer | None = None
+        try:
+            self.controller.start(imitation)
+            deadline = time.monotonic() + self.p("trial_timeout")
+            while not rec.decided.wait(0.02):
+                if self.stop_event.is_set():
+                    raise Interrupted
+                if time.monotonic() > deadline:
+                    state = "started" if rec.started.is_set() else "no trial_start seen"
+                    raise LearnerError(f"{label}: not decided within "
+                                       f"{self.p('trial_timeout'):g} s ({state}, "
+                                       f"{len(rec.stream.stamps)} samples)")
+        finally:
+            try:
+                # Also when interrupted: leave no controller driving the arm.
+                stop = self.controller.stop(interruptible=not self.stop_event.is_set())
+            except (CallError, Interrupted):
+                if not self.stop_event.is_set():
+                    raise
+            self._settle(rec, None if stop is None else stop.answered)
+            self.recorder.current = None
+        with rec.lock:
+            result = rec.stream.judge(self.world.task)
+        if result is None:
+            raise LearnerError(f"{label}: the recorded stream is undecided")
+        assert rec.stream.t0_ns is not None
+        lost_samples = rec.stream.missing_samples(rec.stream.t0_ns + round(result.duration * 1e9))
+        lost_commands = 0
+        samples = rec.samples_since_start()
+        if self.mode == "lockstep" and contract.COMMANDS in self.record:
+            # Lockstep: one command per sample from t = 0 on, none for the last one.
+            lost_commands = abs(samples - 1 - rec.commands)
+        rec.missing = lost_samples + lost_commands
+        done = GraphTrial(result, rec, stop, noise, time.monotonic() - t_start)
+        if rec.missing and self.mode == "lockstep" and self.p("retry_lost_samples"):
+            # The transport lost messages (a reliable writer repairs only from its history of
+            # 1000): a lockstep trial is deterministic, so run it again rather than judge a
+            # stream with a hole in it.
+            raise LostMessages(f"{label}: messages lost in transport ({lost_samples} samples, "
+                               f"{lost_commands} commands: {samples} samples and {rec.commands} "
+                               f"commands recorded)", done)
+        return done
+
+    def _settle(self, rec: TrialRecording, answered: int | None) -> None:
+        """Keep recording after stop until what was sent before it has arrived. In lockstep the
+        controller's stop answer says how many samples it answered: wait for that many commands
+        and the sample after the last one, then for ``settle_time`` of quiet (late events). With a
+        driver that streams on (realtime), record ``settle_time`` more."""
+        settle = self.p("settle_time")
+        t_stop = time.monotonic()
+        if self.mode != "lockstep":
+            time.sleep(settle)
+            return
+        limit = t_stop + max(5.0, 20 * settle)
+        while not self.stop_event.is_set():
+            now = time.monotonic()
+            if now > limit:
+                return
+            complete = answered is None or (
+                rec.commands >= answered and rec.samples_since_start() >= answered + 1)
+            if complete and now - rec.last_add >= settle:
+                return
+            time.sleep(min(settle, 0.005) or 0.001)
+
+    def with_retries(self, label: str, run: Any) -> Any:
+        """``run()`` with up to ``trial_retries`` retries of a trial that timed out, lost its
+        services or lost messages (on the last try a trial with lost messages is kept as judged,
+        and its record counts the loss)."""
+        tries = self.p("trial_retries") + 1
+        for i in range(tries):
+            try:
+                return run(last=i + 1 >= tries)
+            except (LearnerError, CallError) as e:
+                if isinstance(e, Unrepeatable) or i + 1 >= tries:
+                    raise
+                self.logger.warning(f"{e}; retrying {label} ({i + 1}/{tries - 1})")
+        raise AssertionError("unreachable")
