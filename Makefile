@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 90) + 10 )))
 
-.PHONY: setup run test lint bench clean
+.PHONY: setup run test test-fast lint bench clean
 
 setup: $(STAMP)
 
@@ -30,6 +30,10 @@ lint: $(STAMP)
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q test
+
+# The core alone: no ROS process, no process pool, no build (under 30 s); `make test` runs all.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not ros and not slow" test
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kernel.py

@@ -367,6 +367,7 @@ time.sleep(60)
 """
 
 
+@pytest.mark.slow
 def test_crash_mid_trial_leaves_no_half_bag(tmp_path: Path) -> None:
     repo = str(Path(__file__).resolve().parent.parent)
     p = subprocess.Popen([sys.executable, "-c", CRASH_SCRIPT.format(repo=repo, out=str(tmp_path))],

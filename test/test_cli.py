@@ -164,6 +164,7 @@ def test_bad_schedule_field_writes_nothing(tmp_path: Path, capsys: pytest.Captur
 
 
 # --- the installed entry point ----------------------------------------------------------------------
+@pytest.mark.slow
 def test_entry_point_bad_payload(tmp_path: Path) -> None:
     p = subprocess.run([str(EXE), "trial", "--payload", "-0.5"], capture_output=True, text=True,
                        cwd=tmp_path, timeout=60)
@@ -174,6 +175,7 @@ def test_entry_point_bad_payload(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_entry_point_trial_json(tmp_path: Path) -> None:
     p = subprocess.run([str(EXE), "trial", "--policy", "imitation", "--payload", "0.5", "--json"],
                        capture_output=True, text=True, cwd=tmp_path, timeout=120)
@@ -267,6 +269,7 @@ def test_learn(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert (out_dir / "run_000" / "summary.json").is_file()
 
 
+@pytest.mark.slow
 def test_help_runs() -> None:
     p = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "--help"], capture_output=True,
                        text=True, timeout=60, cwd=REPO)
@@ -274,6 +277,7 @@ def test_help_runs() -> None:
 
 
 # --- calibrate -------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_calibrate_baseline(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from weightlift_ros.app.cli import capacity
 

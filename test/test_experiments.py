@@ -16,6 +16,8 @@ from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.experiments import common
 from weightlift_ros.model.world import World
 
+pytestmark = [pytest.mark.slow]   # processes, pools or a build: not in make test-fast
+
 TINY = ["--schedule", "learning_short.yaml", "--workers", "1", "--no-progress", "--seed", "3"]
 
 

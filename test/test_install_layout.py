@@ -17,6 +17,8 @@ import yaml
 
 from weightlift_ros.rosio import contract
 
+pytestmark = [pytest.mark.slow]   # processes, pools or a build: not in make test-fast
+
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "weightlift_ros"
 EXECUTABLES = ("simulator", "controller", "learner", "replay")

@@ -150,6 +150,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_pure_python_path_equals_compiled() -> None:
     """NUMBA_DISABLE_JIT=1 runs the very same source uncompiled: the step loop and the kernel
     loop, interpreted, give the compiled kernel's results."""

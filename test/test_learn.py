@@ -25,6 +25,7 @@ SHORT = ShapingSchedule.load("learning_short.yaml")
 
 
 @pytest.mark.parametrize("noise", [None, SensorNoise(0.002, 0.01, 77)])
+@pytest.mark.slow
 def test_kernel_and_step_by_step_runs_agree(tmp_path: Path, noise: SensorNoise | None) -> None:
     """Two payloads of the short schedule, evaluated once by the compiled kernel and once by the
     in-process trial loop (the ROS graph's arithmetic): identical records."""

@@ -16,6 +16,8 @@ from weightlift_ros.run import parallel
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.noise import SensorNoise
 
+pytestmark = [pytest.mark.slow]   # processes, pools or a build: not in make test-fast
+
 REPO = Path(__file__).resolve().parent.parent
 
 

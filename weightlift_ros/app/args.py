@@ -26,46 +26,37 @@ def fail(msg: str) -> NoReturn:
     raise SystemExit(2)
 
 
-def payload_type(name: str) -> Callable[[str], float]:
-    """An argparse type for a payload in kg; errors name the option ``name``."""
-    def parse(s: str) -> float:
+def number_arg(name: str, lo: float, hi: float, kind: type = float,
+               unit: str = "") -> Callable[[str], Any]:
+    """An argparse type for a finite number (``kind``: float or int) in [lo, hi]; errors name the
+    option ``name`` and its range."""
+    what = "an integer" if kind is int else f"a number{' in ' + unit if unit else ''}"
+
+    def parse(s: str) -> Any:
         try:
-            v = float(s)
+            v = kind(s)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected a number in kg, got {s!r}") from None
-        if not (math.isfinite(v) and PAYLOAD_RANGE[0] <= v <= PAYLOAD_RANGE[1]):
-            raise argparse.ArgumentTypeError(outside(name, s, *PAYLOAD_RANGE, "kg"))
+            raise argparse.ArgumentTypeError(f"{name}: expected {what}, got {s!r}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(outside(name, s, lo, hi, unit))
         return v
     return parse
 
 
-payload_arg = payload_type("--payload")
+def payload_type(name: str) -> Callable[[str], float]:
+    """An argparse type for a payload in kg."""
+    return number_arg(name, *PAYLOAD_RANGE, unit="kg")
 
 
 def int_arg(name: str, lo: int, hi: int) -> Callable[[str], int]:
-    """An argparse type for an integer in [lo, hi]; errors name the option ``name``."""
-    def parse(s: str) -> int:
-        try:
-            v = int(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s!r}") from None
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(outside(name, v, lo, hi))
-        return v
-    return parse
+    return number_arg(name, lo, hi, int)
 
 
 def float_arg(name: str, lo: float, hi: float) -> Callable[[str], float]:
-    """An argparse type for a finite number in [lo, hi]; errors name the option ``name``."""
-    def parse(s: str) -> float:
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {s!r}") from None
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise argparse.ArgumentTypeError(outside(name, s, lo, hi))
-        return v
-    return parse
+    return number_arg(name, lo, hi)
+
+
+payload_arg = payload_type("--payload")
 
 
 def noise_arg(s: str) -> tuple[float, float]:

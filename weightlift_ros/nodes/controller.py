@@ -20,11 +20,7 @@ the services and parameters by the executor; arming and disarming are handed to 
 
 from __future__ import annotations
 
-import os
-import signal
 import sys
-import threading
-import traceback
 from typing import Any
 
 import numpy as np
@@ -114,16 +110,9 @@ class MotorProgramController(Node):
         self.reader = cdr.JointStateReader(self.joint_names)
         self.command = cdr.CommandWriter()
         self.tau = np.zeros(3)
-        self._stop = threading.Event()
-        self.exit_code = 0
-        self.rt_priority = 0
-        self._hot_ready = threading.Event()
-        self._thread = threading.Thread(target=self._hot_main, name="motor_program-hot", daemon=True)
-        self._thread.start()
-        self._hot_ready.wait(5.0)
-        if self.rt_priority:
-            hot.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
-                                      keep=[self._thread.native_id or 0])
+        self.loop = hot.HotThread("motor_program command loop", self._loop, self.hot,
+                                  self.get_logger())
+        self.loop.start(int(self.get_parameter("rt_priority").value))
         self.get_logger().info(
             f"motor program ready: {self.program.n_controllers} controllers, switch times "
             f"{[round(float(t), 4) for t in self.program.switch_times]} s")
@@ -191,21 +180,8 @@ class MotorProgramController(Node):
         return res
 
     # --- the hot loop -------------------------------------------------------------------
-    def _hot_main(self) -> None:
-        hot.lower_timer_slack()
-        self.rt_priority = hot.raise_priority(int(self.get_parameter("rt_priority").value),
-                                                 self.get_logger())
-        self._hot_ready.set()
-        try:
-            self._loop()
-        except Exception:  # noqa: BLE001 - report, then take the whole node down
-            if not self._stop.is_set():
-                self.get_logger().fatal("command loop failed:\n" + traceback.format_exc())
-                self.exit_code = 1
-                os.kill(os.getpid(), signal.SIGTERM)
-
     def _loop(self) -> None:
-        hot, stop, reader, tau, command = self.hot, self._stop, self.reader, self.tau, self.command
+        hot, stop, reader, tau, command = self.hot, self.loop.stop, self.reader, self.tau, self.command
         while not stop.is_set():
             hot.wait(200_000_000)
             self.requests.run_pending()
@@ -237,10 +213,12 @@ class MotorProgramController(Node):
         msg.stamp.sec, msg.stamp.nanosec = stamp // 1_000_000_000, stamp % 1_000_000_000
         self.start_pub.publish(msg)
 
+    @property
+    def exit_code(self) -> int:
+        return self.loop.exit_code
+
     def close(self) -> None:
-        self._stop.set()
-        self.hot.wake()
-        self._thread.join(timeout=2.0)
+        self.loop.close()
 
 
 def main(args: list[str] | None = None) -> int:

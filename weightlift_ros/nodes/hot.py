@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import ctypes
 import os
+import signal
 import threading
+import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -306,3 +308,48 @@ def fifo_other_threads(priority: int, logger: Any, keep: Sequence[int] = ()) -> 
         except OSError as e:
             logger.warn(f"SCHED_FIFO {priority} for thread {tid} not permitted ({e})")
             return
+
+
+class HotThread:
+    """A node's hot loop in a thread of its own: 1 us timer slack, SCHED_FIFO at ``priority`` when
+    permitted (0: normal scheduling) with the process's other threads one below, and a loop that
+    raises takes the whole node down (``exit_code`` 1, SIGTERM to the process) - a driver or
+    controller that stopped stepping must not look alive."""
+
+    def __init__(self, name: str, loop: Callable[[], None], subscriptions: HotSubscriptions,
+                 logger: Any) -> None:
+        self.name = name
+        self._loop = loop
+        self._subs = subscriptions
+        self._logger = logger
+        self.stop = threading.Event()
+        self.exit_code = 0
+        self.rt_priority = 0
+        self._ready = threading.Event()
+        self._priority = 0
+        self._thread = threading.Thread(target=self._main, name=name, daemon=True)
+
+    def start(self, priority: int) -> None:
+        self._priority = priority
+        self._thread.start()
+        self._ready.wait(5.0)
+        if self.rt_priority:
+            fifo_other_threads(self.rt_priority - 1, self._logger,
+                               keep=[self._thread.native_id or 0])
+
+    def _main(self) -> None:
+        lower_timer_slack()
+        self.rt_priority = raise_priority(self._priority, self._logger)
+        self._ready.set()
+        try:
+            self._loop()
+        except Exception:  # noqa: BLE001 - report, then take the whole node down
+            if not self.stop.is_set():
+                self._logger.fatal(f"{self.name} failed:\n" + traceback.format_exc())
+                self.exit_code = 1
+                os.kill(os.getpid(), signal.SIGTERM)
+
+    def close(self) -> None:
+        self.stop.set()
+        self._subs.wake()
+        self._thread.join(timeout=2.0)

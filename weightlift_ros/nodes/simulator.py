@@ -16,12 +16,8 @@ from __future__ import annotations
 
 import gc
 import math
-import os
-import signal
 import sys
-import threading
 import time
-import traceback
 from typing import Any
 
 import numpy as np
@@ -150,19 +146,16 @@ class ArmSimulator(Node):
         self._stats_time = time.monotonic_ns()
         self.requests = hot.HotRequests(self.hot)
         self._published = False             # any sample yet (sim time starts at 0)
-        self._stop = threading.Event()
-        self.exit_code = 0
-        self.rt_priority = 0
         self._markers = ArmMarkers(self.world)
         self._publish_markers()         # also compiles (or loads) the marker geometry now
         self._reset()
-        self._hot_ready = threading.Event()
-        self._thread = threading.Thread(target=self._hot_main, name="arm_simulator-hot", daemon=True)
-        self._thread.start()
-        self._hot_ready.wait(5.0)
-        if self.rt_priority:
-            hot.fifo_other_threads(self.rt_priority - 1, self.get_logger(),
-                                      keep=[self._thread.native_id or 0])
+        self.loop = hot.HotThread(
+            "arm_simulator step loop",
+            self._lockstep_loop if self.mode == "lockstep" else self._realtime_loop, self.hot,
+            self.get_logger())
+        # lockstep never raises the priority: it waits for each command, it keeps no deadline
+        self.loop.start(int(self.get_parameter("rt_priority").value)
+                        if self.mode == "realtime" else 0)
         gc.freeze()     # what exists now lives as long as the node: no collector passes over it
         self.get_logger().info(
             f"{self.mode} driver up: dt {self.dt_ns} ns, payload {self.plant.payload} kg, "
@@ -294,25 +287,8 @@ class ArmSimulator(Node):
                                throttle_duration_sec=1.0)
         return False
 
-    def _hot_main(self) -> None:
-        hot.lower_timer_slack()
-        if self.mode == "realtime":
-            self.rt_priority = hot.raise_priority(int(self.get_parameter("rt_priority").value),
-                                                     self.get_logger())
-        self._hot_ready.set()
-        try:
-            if self.mode == "lockstep":
-                self._lockstep_loop()
-            else:
-                self._realtime_loop()
-        except Exception:  # noqa: BLE001 - report, then take the whole node down
-            if not self._stop.is_set():
-                self.get_logger().fatal("step loop failed:\n" + traceback.format_exc())
-                self.exit_code = 1
-                os.kill(os.getpid(), signal.SIGTERM)
-
     def _lockstep_loop(self) -> None:
-        hot, stop = self.hot, self._stop
+        hot, stop = self.hot, self.loop.stop
         while not stop.is_set():
             hot.wait(REPUBLISH_NS if self.awaiting_first else 200_000_000)
             self.requests.run_pending()
@@ -326,7 +302,7 @@ class ArmSimulator(Node):
                 self._publish_sample()
 
     def _realtime_loop(self) -> None:
-        hot, stop, dt = self.hot, self._stop, self.dt_ns
+        hot, stop, dt = self.hot, self.loop.stop, self.dt_ns
         deadline = time.monotonic_ns() + dt
         while not stop.is_set():
             now = time.monotonic_ns()
@@ -397,7 +373,7 @@ class ArmSimulator(Node):
             "protective_stop": plant.stop_event or "", "steps": plant.k,
             "t0_ns": self.epoch_ns, "stamp_ns": self.stamp_ns, "payload_mass": plant.payload,
             "late_ticks": self.late_ticks, "overruns": self.overruns,
-            "rt_priority": self.rt_priority,
+            "rt_priority": self.loop.rt_priority,
             "command_publishers": self.cmd_sub.get_publisher_count(),
         }
         msg = DiagnosticArray()
@@ -411,10 +387,12 @@ class ArmSimulator(Node):
         self.marker_pub.publish(self._markers.message(plant.q.copy(), plant.payload, self.stamp_ns))
 
     # --- shutdown -----------------------------------------------------------------------
+    @property
+    def exit_code(self) -> int:
+        return self.loop.exit_code
+
     def close(self) -> None:
-        self._stop.set()
-        self.hot.wake()
-        self._thread.join(timeout=2.0)
+        self.loop.close()
 
 
 def main(args: list[str] | None = None) -> int:
