@@ -17,6 +17,12 @@ setup(
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
     install_requires=["setuptools"],
+    # optional: the Gymnasium environments (weightlift_ros.envs) and the Ray backend for sweeps;
+    # the core imports neither. The RL baseline's own extra is "rl-baseline" (docs/results.md).
+    extras_require={
+        "rl": ["gymnasium>=1.0"],
+        "ray": ["ray>=2.9"],
+    },
     zip_safe=False,
     maintainer="weightlift_ros developers",
     maintainer_email="weightlift@example.org",
