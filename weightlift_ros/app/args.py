@@ -94,6 +94,15 @@ def add_world_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=0)
 
 
+def add_backend_args(p: argparse.ArgumentParser) -> None:
+    """--backend and --address: where the runs of a sweep run (run/parallel.py)."""
+    p.add_argument("--backend", choices=("pool", "ray"), default="pool",
+                   help="pool: a local process pool (default); ray: Ray tasks (pip install .[ray])")
+    p.add_argument("--address", default=None,
+                   help="with --backend ray: an existing Ray cluster (e.g. auto or HOST:6379); "
+                        "default: a local Ray with --workers CPUs")
+
+
 def world_from(args: argparse.Namespace) -> World:
     try:
         return World.load(args.arm, args.arena, obstacles=not args.no_obstacles)

@@ -16,6 +16,7 @@ from weightlift_ros import experiments
 from weightlift_ros.app import bagtools, graph
 from weightlift_ros.app.args import (
     Parser,
+    add_backend_args,
     add_world_args,
     emit,
     fail,
@@ -107,11 +108,13 @@ def cmd_learn(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     t0 = time.monotonic()
     results = []
-    if args.workers > 1:
-        # run r: seed + r and its own noise seed, on a process pool (weightlift_ros/parallel.py)
+    many = args.workers > 1 or args.backend != "pool"
+    if many:
+        # run r: seed + r and its own noise seed, on a process pool or Ray (run/parallel.py)
         results = [r.summary for r in run_many(
-            specs(world, schedule, args.runs, args.seed, program, noise, out), args.workers)]
-    for run in range(args.runs if args.workers == 1 else 0):
+            specs(world, schedule, args.runs, args.seed, program, noise, out), args.workers,
+            backend=args.backend, address=args.address)]
+    for run in range(0 if many else args.runs):
         progress = Progress(sys.stderr, label="")
         s = learn_run(world, schedule, args.seed + run, run, out, program=program,
                       noise=run_noise(noise, run), progress=progress)
@@ -163,6 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (resumes a run found there)")
     p.add_argument("--workers", type=int_arg("--workers", 1, 64), default=1,
                    help="processes running runs in parallel (results do not depend on it)")
+    add_backend_args(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_learn)
 

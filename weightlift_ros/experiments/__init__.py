@@ -10,7 +10,14 @@ import json
 import math
 from typing import Any
 
-from weightlift_ros.app.args import add_world_args, float_arg, int_arg, schedule_from, world_from
+from weightlift_ros.app.args import (
+    add_backend_args,
+    add_world_args,
+    float_arg,
+    int_arg,
+    schedule_from,
+    world_from,
+)
 from weightlift_ros.model.units import PAYLOAD_RANGE, SEED_RANGE
 
 NAMES = {
@@ -52,6 +59,7 @@ def register(subparsers: Any) -> None:
         e.add_argument("--out", default=f"results/{name}", help="output folder")
         e.add_argument("--workers", type=int_arg("--workers", 1, 64), default=default_workers(),
                        help="processes running runs in parallel (results do not depend on it)")
+        add_backend_args(e)
         e.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=1,
                        help="run r of a condition has seed SEED + r")
         e.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
@@ -69,11 +77,13 @@ def _module(name: str) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from weightlift_ros.run.parallel import using_backend
 
     schedule = schedule_from(args)
     world = world_from(args)
     mod = importlib.import_module(f"{__name__}.{args.experiment_module}")
-    manifest: dict[str, Any] = mod.run(args, world, schedule)
+    with using_backend(args.backend, args.address):
+        manifest: dict[str, Any] = mod.run(args, world, schedule)
     if args.json:
         print(json.dumps(manifest, default=str))
     else:

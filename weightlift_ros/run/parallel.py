@@ -6,17 +6,24 @@ noise, ``noise.seed + NOISE_SEED_STRIDE * r`` (its noise streams; trial t then u
 as learn.kernel_evaluator does). A run's result therefore depends only on its index, never on the
 worker count or on which worker ran it; results come back in run order. Progress is one tqdm bar
 over runs and one over trials (workers report after each payload).
+
+The backend is this process pool ("pool", the default) or Ray ("ray", run/ray_backend.py: a
+local Ray or a cluster at ``address``): ``run_many(..., backend="ray")``, or for every run_many
+inside a block, ``with using_backend("ray", address): ...`` (how ``weightlift experiment
+--backend ray`` reaches the experiments' sweeps).
 """
 
 from __future__ import annotations
 
+import contextvars
 import math
 import multiprocessing as mp
 import os
 import queue
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -34,6 +41,26 @@ from weightlift_ros.sim.noise import SensorNoise
 
 NOISE_SEED_STRIDE = 1_000_000       # > the trials of any run, so no two runs share a noise stream
 MAX_WORKERS = 64
+BACKENDS = ("pool", "ray")
+# (backend, Ray address) for run_many calls that name no backend
+_BACKEND: contextvars.ContextVar[tuple[str, str | None]] = contextvars.ContextVar(
+    "backend", default=("pool", None))
+
+
+def check_backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: {backend!r} is not one of {', '.join(BACKENDS)}")
+    return backend
+
+
+@contextmanager
+def using_backend(backend: str, address: str | None = None) -> Iterator[None]:
+    """Every run_many in this block without a backend of its own runs on ``backend``."""
+    token = _BACKEND.set((check_backend(backend), address))
+    try:
+        yield
+    finally:
+        _BACKEND.reset(token)
 
 
 @dataclass(frozen=True)
@@ -235,7 +262,7 @@ def run_one(spec: RunSpec, q: Any = None) -> RunResult:
     return result
 
 
-def _bars(total_runs: int, desc: str, enabled: bool) -> tuple[Any, Any]:
+def bars(total_runs: int, desc: str, enabled: bool) -> tuple[Any, Any]:
     from tqdm import tqdm
 
     runs = tqdm(total=total_runs, desc=f"{desc} runs".strip(), unit="run", position=0,
@@ -247,12 +274,20 @@ def _bars(total_runs: int, desc: str, enabled: bool) -> tuple[Any, Any]:
 
 def run_many(run_specs: Sequence[RunSpec], workers: int = 1, progress: bool = True,
              desc: str = "", start_method: str = "spawn",
-             on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
-    """Every run of ``run_specs``, on ``workers`` processes (1: in this process); results in the
-    order of ``run_specs``."""
+             on_result: Callable[[RunResult], None] | None = None, backend: str | None = None,
+             address: str | None = None) -> list[RunResult]:
+    """Every run of ``run_specs``, on ``workers`` processes (1: in this process) or, with
+    backend "ray", as Ray tasks (``workers`` = the CPUs of a local Ray; a cluster at ``address``
+    has its own); results in the order of ``run_specs``."""
     if not 1 <= workers <= MAX_WORKERS:
         raise ValueError(f"workers: {workers} is outside the allowed range [1, {MAX_WORKERS}]")
-    bar_runs, bar_trials = _bars(len(run_specs), desc, progress)
+    if backend is None:
+        backend, address = _BACKEND.get()
+    if check_backend(backend) == "ray":
+        from weightlift_ros.run.ray_backend import run_many_ray
+
+        return run_many_ray(run_specs, workers, progress, desc, on_result, address)
+    bar_runs, bar_trials = bars(len(run_specs), desc, progress)
     results: list[RunResult | None] = [None] * len(run_specs)
     try:
         if workers == 1 or len(run_specs) <= 1:

@@ -1,0 +1,114 @@
+"""The Ray backend of run_many: on a local Ray with 2 CPUs (dashboard off, loopback only), the
+same seeds give the process pool's results bit for bit - through run_many, `weightlift learn`
+and `weightlift experiment`; a run whose worker dies is retried and counted once."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from weightlift_ros.app.cli import main
+from weightlift_ros.model.world import World
+from weightlift_ros.run import parallel
+from weightlift_ros.search.schedule import ShapingSchedule
+from weightlift_ros.sim.noise import SensorNoise
+
+ray = pytest.importorskip("ray", reason="the Ray backend needs the ray extra: pip install .[ray]")
+from weightlift_ros.run import ray_backend  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def local_ray() -> Iterator[None]:
+    """One local Ray for the module (its start-up is the slow part: a few seconds)."""
+    assert ray_backend.init(2, None)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
+def comparable(r: parallel.RunResult) -> dict[str, Any]:
+    d = r.as_dict()
+    d["summary"] = {k: v for k, v in d["summary"].items() if k != "wall_time"}
+    return d
+
+
+def short_specs(runs: int = 3) -> list[parallel.RunSpec]:
+    sch = replace(ShapingSchedule.load("learning_short.yaml"), max_payload=0.5)
+    return parallel.specs(World.load(), sch, runs, 40, noise=SensorNoise(0.005, 0.05, 1),
+                          trace_every=16)
+
+
+def test_ray_equals_the_pool(local_ray: None) -> None:
+    sp = short_specs()
+    pool = parallel.run_many(sp, workers=1, progress=False)
+    seen: list[int] = []
+    on_ray = parallel.run_many(sp, workers=2, progress=False, backend="ray",
+                               on_result=lambda r: seen.append(r.run))
+    assert [comparable(r) for r in on_ray] == [comparable(r) for r in pool]
+    assert [r.run for r in on_ray] == [0, 1, 2] and sorted(seen) == [0, 1, 2]
+    # using_backend routes the run_many calls that name no backend (the experiments')
+    with parallel.using_backend("ray"):
+        again = parallel.run_many(sp[:1], workers=2, progress=False)
+    assert comparable(again[0]) == comparable(pool[0])
+
+
+def test_a_run_whose_worker_dies_is_retried_once_counted(local_ray: None, tmp_path: Path) -> None:
+    sp = short_specs(2)
+    marker = str(tmp_path / "killed")
+
+    def dies_once(spec: parallel.RunSpec, q: Any) -> parallel.RunResult:
+        if spec.run == 1:
+            try:
+                os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                pass
+            else:
+                q.put(("trials", 32))      # progress of the attempt that is lost
+                os._exit(1)                # the worker process dies mid-run
+        return parallel.run_one(spec, q)
+
+    on_ray = ray_backend.run_many_ray(sp, 2, progress=False, work=dies_once)
+    assert os.path.exists(marker)
+    pool = parallel.run_many(sp, workers=1, progress=False)
+    assert [comparable(r) for r in on_ray] == [comparable(r) for r in pool]
+
+
+def test_progress_counts_a_retried_run_once() -> None:
+    count = ray_backend.TrialCount()
+    for run, trials in [(0, 32), (1, 32), (1, 64), (1, 32), (1, 64), (1, 96), (0, 64)]:
+        count.report(run, trials)
+    assert count.total == 160
+    assert count.report(1, 96) == 0
+
+
+def test_learn_cli_on_ray(local_ray: None, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["learn", "--runs", "2", "--seed", "9", "--schedule", "learning_short.yaml",
+            "--max-payload", "0.25", "--json"]
+    assert main(args) == 0
+    serial = json.loads(capsys.readouterr().out)
+    assert main([*args, "--backend", "ray", "--workers", "2"]) == 0
+    on_ray = json.loads(capsys.readouterr().out)
+    for key in ("max_payload", "trials", "end_reasons"):
+        assert on_ray[key] == serial[key]
+
+
+def test_experiment_cli_on_ray(local_ray: None, tmp_path: Path) -> None:
+    tiny = ["--schedule", "learning_short.yaml", "--no-progress", "--seed", "3", "--runs", "2",
+            "--max-payload", "0.5", "--conditions", "standard"]
+    assert main(["experiment", "fig5", "--out", str(tmp_path / "pool"), "--workers", "1", *tiny]) == 0
+    assert main(["experiment", "fig5", "--out", str(tmp_path / "ray"), "--workers", "2",
+                 "--backend", "ray", *tiny]) == 0
+    pool = (tmp_path / "pool" / "fig5_runs.csv").read_text()
+    assert pool == (tmp_path / "ray" / "fig5_runs.csv").read_text() and pool.count("\n") == 3
+
+
+def test_bad_backend() -> None:
+    with pytest.raises(ValueError, match="backend"):
+        parallel.run_many([], backend="spark")
