@@ -228,6 +228,28 @@ def test_vector_env_equals_plain_env(world: World, program: MotorProgram, noisy:
     assert "goal" in outcomes or skip > 1      # a held torque is not the PD program's
 
 
+def test_vector_same_step_autoreset(world: World) -> None:
+    vec = TorqueVectorEnv(num_envs=2, world=world, autoreset_mode="SameStep", frame_skip=10)
+    plain = TorqueEnv(world, frame_skip=10)
+    vec.reset()
+    plain.reset()
+    push = np.array([[50.0, 50.0, 50.0], [0.0, 0.0, 0.0]])     # env 0 hits something soon
+    for _ in range(500):
+        obs, rew, term, trunc, info = vec.step(push)
+        o, r, te, tr, _ = plain.step(push[0])
+        assert rew[0] == r and (term[0], trunc[0]) == (te, tr)
+        if te or tr:
+            assert info["_final_obs"].tolist() == [True, False]
+            assert np.array_equal(info["final_obs"][0], o)
+            assert obs[0, 6] == 0.0 and obs[1, 6] > 0.0     # env 0 restarted, env 1 goes on
+            break
+        assert np.array_equal(obs[0], o)
+    else:
+        pytest.fail("full torque never ended the trial")
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        TorqueVectorEnv(world=world, autoreset_mode="Disabled")
+
+
 def test_make_vec(world: World) -> None:
     vec = gym.make_vec(envs.TORQUE_ID, num_envs=2, vectorization_mode="vector_entry_point")
     obs, _ = vec.reset(seed=0)

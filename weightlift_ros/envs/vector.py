@@ -10,7 +10,9 @@ bit for bit, also with sensor noise.
 Sub-env i reads its sensor noise from a table of rows drawn at its reset by the kernel's
 :class:`~weightlift_ros.engine.kernel.NoiseRows` (the very numbers of its NoiseStream).
 Autoreset is Gymnasium's default, next-step: the step after a sub-env's episode ended resets it
-(its action is ignored, reward 0).
+(its action is ignored, reward 0); with ``autoreset_mode=AutoresetMode.SAME_STEP`` (what skrl's
+trainers expect) the step that ends an episode returns the next trial's first observation and
+the final one in ``info["final_obs"]``.
 """
 
 from __future__ import annotations
@@ -117,10 +119,17 @@ class TorqueVectorEnv(VectorEnv[Any, Any, Any]):
 
     def __init__(self, num_envs: int = 1, world: World | None = None, payload: float = 0.0,
                  noise: SensorNoise | tuple[float, float] | None = None, obstacles: bool = True,
-                 arm: str = "arm.yaml", arena: str = "arena.yaml", frame_skip: int = 1) -> None:
+                 arm: str = "arm.yaml", arena: str = "arena.yaml", frame_skip: int = 1,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
         lo, hi = NUM_ENVS_RANGE
         if not (isinstance(num_envs, int) and lo <= num_envs <= hi):
             raise ValueError(f"num_envs: {num_envs} is outside the allowed range [{lo}, {hi}]")
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        mode = AutoresetMode(autoreset_mode)
+        if mode not in modes:
+            raise ValueError(f"autoreset_mode: {mode.value!r} is not one of "
+                             f"{', '.join(m.value for m in modes)}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.world = make_world(world, arm, arena, obstacles)
         self.num_envs = num_envs
         self.noise = make_noise(noise)
@@ -206,7 +215,14 @@ class TorqueVectorEnv(VectorEnv[Any, Any, Any]):
         for i in restart:
             self._reset_one(int(i), None)
         self._active[done] = False
-        self._autoreset[:] = done
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
+            if done.any():
+                info["final_obs"] = np.where(done[:, None], self._obs, 0.0)
+                info["_final_obs"] = done.copy()
+            for i in np.flatnonzero(done):
+                self._reset_one(int(i), None)
+        else:
+            self._autoreset[:] = done
         return self._obs.copy(), reward, terminated, truncated, info
 
     def _name(self, code: int) -> str:
