@@ -18,10 +18,12 @@ setup(
     ],
     install_requires=["setuptools"],
     # optional: the Gymnasium environments (weightlift_ros.envs) and the Ray backend for sweeps;
-    # the core imports neither. The RL baseline's own extra is "rl-baseline" (docs/results.md).
+    # the core imports neither.
     extras_require={
         "rl": ["gymnasium>=1.0"],
         "ray": ["ray>=2.9"],
+        # bench/baseline_ppo.py: skrl's PPO on JAX (CPU jaxlib), no torch
+        "rl-baseline": ["gymnasium>=1.0", "skrl[jax]==2.1.1"],
     },
     zip_safe=False,
     maintainer="weightlift_ros developers",
