@@ -3,7 +3,7 @@ compiled vector env at 0 kg, then its mean action run as one trial through the p
 
     pip install .[rl-baseline]          # skrl[jax]: jax, flax, optax - about 0.5 GB, no torch
     nice -n 10 .venv/bin/python bench/baseline_ppo.py [--timesteps 20000] [--num-envs 16]
-        [--frame-skip 10] [--seed 1] [--json]
+        [--frame-skip 10] [--init-std 15] [--seed 1] [--json]
 
 The agent acts every ``--frame-skip`` ms (10: 500 decisions per 5 s trial); it sees the
 measured q, qd, t and the payload, standardised by skrl's running scaler, and its reward is the
@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--num-envs", type=int, default=16)
     ap.add_argument("--frame-skip", type=int, default=10, help="plant steps (ms) per action")
     ap.add_argument("--payload", type=float, default=0.0)
+    ap.add_argument("--init-std", type=float, default=15.0, help="initial action std (Nm)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
@@ -60,7 +61,7 @@ def main() -> None:
     models = {
         "policy": gaussian_model(observation_space=env.observation_space,
                                  action_space=env.action_space, device=device, clip_actions=True,
-                                 initial_log_std=float(np.log(0.3 * limit)), network=net,
+                                 initial_log_std=float(np.log(a.init_std)), network=net,
                                  output=f"{limit} * tanh(ACTIONS)"),
         "value": deterministic_model(observation_space=env.observation_space,
                                      action_space=env.action_space, device=device, network=net,
@@ -118,7 +119,8 @@ def main() -> None:
             break
     out = {"timesteps": a.timesteps, "env_steps": a.timesteps * a.num_envs,
            "plant_steps": a.timesteps * a.num_envs * a.frame_skip, "num_envs": a.num_envs,
-           "frame_skip": a.frame_skip, "payload": a.payload, "seed": a.seed, "wall_s": wall,
+           "frame_skip": a.frame_skip, "init_std": a.init_std, "payload": a.payload,
+           "seed": a.seed, "wall_s": wall,
            "training_outcomes": dict(outcomes),
            "training_goal_effort_min": min(efforts) if efforts else None,
            "greedy_trial": info["trial"], "greedy_return": ret}

@@ -1,15 +1,17 @@
 """Sweeps on Ray against the process pool, in one process: wall time of the same batch of
 shaping runs on 1 and 2 workers, the speed-up, and Ray's overhead per task.
 
-    .venv/bin/python bench/bench_ray.py [--runs 8] [--max-payload 1.0] [--json]
+    .venv/bin/python bench/bench_ray.py [--runs 8] [--schedule learning.yaml] [--max-payload 2.0]
+        [--json]
 
 - pool, 1 worker: run_many in this process (the reference);
 - pool, 2 workers: the spawned process pool;
 - ray, 1 and 2 CPUs: a local Ray (dashboard off, loopback) started with that many CPUs; its
   start-up is timed apart and not in the run's wall time.
 
-Every backend runs the same runs (seed 1 + r, the short schedule capped at ``--max-payload``)
-and the bench checks that their results are equal. Overhead per task: the round trip of an
+Every backend runs the same runs (seed 1 + r, ``--schedule`` capped at ``--max-payload``) and
+the bench checks that their results are equal. A worker's first run also pays its start: the
+imports and loading the compiled kernel from numba's cache. Overhead per task: the round trip of an
 empty Ray task, and (ray 1 CPU - pool 1 worker) / runs, what a run pays on Ray in practice.
 """
 
@@ -40,16 +42,18 @@ def comparable(results: list[parallel.RunResult]) -> list[dict[str, Any]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=8)
-    ap.add_argument("--max-payload", type=float, default=1.0)
+    ap.add_argument("--schedule", default="learning.yaml")
+    ap.add_argument("--max-payload", type=float, default=2.0)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    sch = replace(ShapingSchedule.load("learning_short.yaml"), max_payload=a.max_payload)
+    sch = replace(ShapingSchedule.load(a.schedule), max_payload=a.max_payload)
     sp = parallel.specs(World.load(), sch, a.runs, 1)
     parallel.run_many(sp[:1], workers=1, progress=False)        # compile the kernel
     wall: dict[str, float] = {}
     start: dict[str, float] = {}
     ref: list[dict[str, Any]] = []
     overhead = 0.0
+    warmup = (0.0, 0.0)
     for name, backend, workers in [("pool 1", "pool", 1), ("pool 2", "pool", 2),
                                    ("ray 1", "ray", 1), ("ray 2", "ray", 2)]:
         if backend == "ray":
@@ -58,6 +62,7 @@ def main() -> None:
             start[name] = time.perf_counter() - t0
             if workers == 1:
                 overhead = ray_backend.task_overhead()
+                warmup = ray_backend.worker_start(1)
         t0 = time.perf_counter()
         res = parallel.run_many(sp, workers=workers, progress=False, backend=backend)
         wall[name] = time.perf_counter() - t0
@@ -70,7 +75,8 @@ def main() -> None:
     out = {"runs": a.runs, "trials": trials, "wall_s": wall, "ray_start_s": start,
            "speedup_pool": wall["pool 1"] / wall["pool 2"],
            "speedup_ray": wall["ray 1"] / wall["ray 2"],
-           "empty_task_round_trip_s": overhead,
+           "empty_task_round_trip_s": overhead, "worker_first_trial_s": warmup[0],
+           "worker_warm_trial_s": warmup[1],
            "ray_overhead_per_run_s": (wall["ray 1"] - wall["pool 1"]) / a.runs}
     if a.json:
         print(json.dumps(out))
@@ -80,7 +86,8 @@ def main() -> None:
         print(f"{k:7s} {v:7.2f} s  {trials / v:7.0f} trials/s{extra}")
     print(f"speed-up 1 -> 2 workers: pool {out['speedup_pool']:.2f}x, ray {out['speedup_ray']:.2f}x")
     print(f"ray overhead: empty task round trip {overhead * 1e3:.1f} ms; "
-          f"per run in practice {out['ray_overhead_per_run_s'] * 1e3:.0f} ms")
+          f"per run in practice {out['ray_overhead_per_run_s'] * 1e3:.0f} ms; a fresh worker's "
+          f"first trial {warmup[0]:.2f} s (warm: {warmup[1] * 1e3:.1f} ms)")
     print("results: equal on every backend")
 
 

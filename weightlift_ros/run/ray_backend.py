@@ -133,6 +133,28 @@ def run_many_ray(run_specs: Sequence[RunSpec], workers: int = 1, progress: bool 
     return [r for r in results if r is not None]
 
 
+def _one_trial() -> float:
+    from weightlift_ros.engine.imitation import imitation_program
+    from weightlift_ros.engine.kernel import Kernel
+    from weightlift_ros.model.world import World
+
+    t0 = time.perf_counter()
+    world = World.load()
+    Kernel(world).evaluate(imitation_program(world), 0.0)
+    return time.perf_counter() - t0
+
+
+def worker_start(workers: int) -> tuple[float, float]:
+    """(seconds of a fresh worker's first one-trial task, of the same task once warm): what a
+    worker's first run pays for the imports and loading the compiled kernel."""
+    import ray
+
+    task = ray.remote(num_cpus=1)(_one_trial)
+    first = max(ray.get([task.remote() for _ in range(workers)]))
+    warm = ray.get(task.remote())
+    return first, warm
+
+
 def task_overhead(n: int = 50) -> float:
     """Seconds per round trip of an empty task on the connected Ray (for docs/running.md)."""
     import ray
