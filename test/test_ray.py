@@ -109,6 +109,11 @@ def test_experiment_cli_on_ray(local_ray: None, tmp_path: Path) -> None:
     assert pool == (tmp_path / "ray" / "fig5_runs.csv").read_text() and pool.count("\n") == 3
 
 
-def test_bad_backend() -> None:
+def test_bad_backend(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(ValueError, match="backend"):
         parallel.run_many([], backend="spark")
+    with pytest.raises(ValueError, match="address"):
+        parallel.run_many([], address="127.0.0.1:6379", backend="pool")
+    with pytest.raises(SystemExit) as e:
+        main(["learn", "--address", "auto", "--runs", "2"])
+    assert e.value.code == 2 and "address" in capsys.readouterr().err

@@ -102,8 +102,9 @@ def cmd_learn(args: argparse.Namespace) -> int:
     schedule = schedule_from(args)
     noise = noise_from(args)
     from weightlift_ros.engine.imitation import imitation_program
-    from weightlift_ros.run.parallel import run_many, run_noise, specs
+    from weightlift_ros.run.parallel import check_backend, run_many, run_noise, specs
 
+    check_backend(args.backend, args.address)
     program = imitation_program(world)
     out = Path(args.out) if args.out else None
     t0 = time.monotonic()

@@ -47,16 +47,18 @@ _BACKEND: contextvars.ContextVar[tuple[str, str | None]] = contextvars.ContextVa
     "backend", default=("pool", None))
 
 
-def check_backend(backend: str) -> str:
+def check_backend(backend: str, address: str | None = None) -> str:
     if backend not in BACKENDS:
         raise ValueError(f"backend: {backend!r} is not one of {', '.join(BACKENDS)}")
+    if address and backend != "ray":
+        raise ValueError(f"address: {address!r} names a Ray cluster; it needs backend ray")
     return backend
 
 
 @contextmanager
 def using_backend(backend: str, address: str | None = None) -> Iterator[None]:
     """Every run_many in this block without a backend of its own runs on ``backend``."""
-    token = _BACKEND.set((check_backend(backend), address))
+    token = _BACKEND.set((check_backend(backend, address), address))
     try:
         yield
     finally:
@@ -283,7 +285,7 @@ def run_many(run_specs: Sequence[RunSpec], workers: int = 1, progress: bool = Tr
         raise ValueError(f"workers: {workers} is outside the allowed range [1, {MAX_WORKERS}]")
     if backend is None:
         backend, address = _BACKEND.get()
-    if check_backend(backend) == "ray":
+    if check_backend(backend, address) == "ray":
         from weightlift_ros.run.ray_backend import run_many_ray
 
         return run_many_ray(run_specs, workers, progress, desc, on_result, address)

@@ -80,10 +80,14 @@ def init(workers: int, address: str | None) -> bool:
 
     if ray.is_initialized():
         return False
-    env = {"env_vars": {"PYTHONPATH": os.environ["PYTHONPATH"]}} if "PYTHONPATH" in os.environ else None
     if address:
-        ray.init(address=address, runtime_env=env, log_to_driver=False)
+        # a cluster's nodes have the package installed (docs/running.md); this machine's paths
+        # mean nothing there
+        ray.init(address=address, log_to_driver=False)
     else:
+        # the local workers import the package from where this process does
+        path = os.environ.get("PYTHONPATH")
+        env = {"env_vars": {"PYTHONPATH": path}} if path else None
         # the machine's others share its cores: the local Ray gets ``workers`` CPUs, no
         # dashboard, and listens on loopback only
         loopback_only()
