@@ -1,12 +1,10 @@
 """The Gymnasium environments (weightlift_ros/envs): check_env, a PD policy through the torque
 env equal to the core's run_trial bit for bit, a random policy replayed through run_trial, the
-vector env equal to the plain env, the motor-program env equal to the kernel, and the core's
-independence of gymnasium."""
+vector env equal to the plain env, the motor-program env equal to the kernel. (That the core
+runs without gymnasium: test/test_extras.py.)"""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 from typing import Any
 
@@ -21,19 +19,6 @@ from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.sim.judge import effort_increment
 from weightlift_ros.sim.noise import SensorNoise
-
-from .conftest import REPO
-
-
-def test_core_imports_neither_gymnasium_nor_ray() -> None:
-    code = ("import sys, weightlift_ros, weightlift_ros.app.cli, weightlift_ros.run.parallel, "
-            "weightlift_ros.engine.kernel, weightlift_ros.experiments.fig5; "
-            "bad = [m for m in ('gymnasium', 'ray') if m in sys.modules]; "
-            "sys.exit(f'imported {bad}' if bad else 0)")
-    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
-                       timeout=120)
-    assert r.returncode == 0, r.stderr + r.stdout
-
 
 gym = pytest.importorskip("gymnasium", reason="the envs need the rl extra: pip install .[rl]")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
