@@ -134,9 +134,9 @@ class TorqueEnv(gym.Env[Any, Any]):
         self._q, self._qd = self._plant.measured()
         # run_trial judges the start sample too; a task whose start is already decided has no
         # step to take
-        if self._judge.update(0, self._q, self._qd, self._plant.applied) is not None:
-            raise ValueError("task.start: the trial is decided at its start "
-                             f"({self._judge.result.outcome if self._judge.result else ''})")
+        decided = self._judge.update(0, self._q, self._qd, self._plant.applied)
+        if decided is not None:
+            raise ValueError(f"task.start: the trial is decided at its start ({decided.outcome})")
         return self._obs(), {}
 
     def step(self, action: FloatArray) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:

@@ -163,21 +163,24 @@ class TorqueVectorEnv(VectorEnv[Any, Any, Any]):
         self._qd[i] = 0.0
         self._k[i] = 0
         self._effort[i] = 0.0
+        self._obs[i, :3] = self._q[i]
+        self._obs[i, 3:6] = self._qd[i]
         if self.noise is not None:
             s = noise_seed(None, self.np_random) if seed is None else seed
-            rows = NoiseRows(SensorNoise(self.noise.q_std, self.noise.qd_std, s), self._noise.shape[1])
-            self._noise[i] = rows.extend(self._noise.shape[1])
-        z = self._noise[i, 0] if self.noise is not None else np.zeros(6)
-        self._obs[i, :3] = self._q[i] + z[:3] if self.noise is not None else self._q[i]
-        self._obs[i, 3:6] = self._qd[i] + z[3:] if self.noise is not None else self._qd[i]
+            rows = self._noise.shape[1]
+            self._noise[i] = NoiseRows(SensorNoise(self.noise.q_std, self.noise.qd_std, s),
+                                       rows).extend(rows)
+            self._obs[i, :6] += self._noise[i, 0]
         self._obs[i, 6] = 0.0
         self._obs[i, 7] = self.payload[i]
         self._active[i] = True
         self._autoreset[i] = False
 
-    def reset(self, *, seed: int | list[int | None] | None = None,
+    def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[FloatArray, dict[str, Any]]:
-        super().reset(seed=seed if isinstance(seed, int) or seed is None else None)
+        """``seed`` seeds the env's generator (the sub-envs' noise seeds are drawn from it
+        unless ``options["noise_seed"]`` gives them)."""
+        super().reset(seed=seed)
         if options is not None and "payload" in options:
             p = np.broadcast_to(np.asarray(options["payload"], dtype=np.float64), (self.num_envs,))
             self.payload = np.array([check_payload(x) for x in p])
