@@ -33,6 +33,54 @@ def local_ray() -> Iterator[None]:
         ray.shutdown()
 
 
+def _descendants(root: int) -> set[int]:
+    parent: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            parent[int(d.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, grew = {root}, True
+    while grew:
+        more = {p for p, pp in parent.items() if pp in out} - out
+        grew = bool(more)
+        out |= more
+    return out
+
+
+def _listening(pids: set[int]) -> list[str]:
+    """Local addresses (hex, as /proc/net/tcp{,6} has them) of the TCP sockets these processes
+    listen on."""
+    inodes: set[str] = set()
+    for pid in pids:
+        try:
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                link = os.readlink(fd)
+                if link.startswith("socket:["):
+                    inodes.add(link[8:-1])
+        except OSError:
+            continue
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            f = line.split()
+            if f[3] == "0A" and f[9] in inodes:         # 0A: LISTEN
+                found.append(f[1].split(":")[0])
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux's /proc")
+def test_local_ray_listens_on_loopback_only(local_ray: None) -> None:
+    loopback = {"0100007F",                                 # 127.0.0.1
+                "0000000000000000FFFF00000100007F",         # ::ffff:127.0.0.1
+                "00000000000000000000000001000000"}         # ::1
+    addrs = _listening(_descendants(os.getpid()))
+    assert addrs, "found none of Ray's listening sockets"
+    assert set(addrs) <= loopback, addrs
+
+
 def comparable(r: parallel.RunResult) -> dict[str, Any]:
     d = r.as_dict()
     d["summary"] = {k: v for k, v in d["summary"].items() if k != "wall_time"}
