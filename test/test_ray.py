@@ -23,6 +23,22 @@ ray = pytest.importorskip("ray", reason="the Ray backend needs the ray extra: pi
 from weightlift_ros.run import ray_backend  # noqa: E402
 
 
+def test_using_backend_connects_once_for_its_block() -> None:
+    """(First in the module: it needs Ray not yet running.) An experiment's batches share one
+    local Ray, started and stopped by the block."""
+    assert not ray.is_initialized()
+    sp = short_specs(2)
+    with parallel.using_backend("ray", workers=2):
+        assert ray.is_initialized()
+        node = ray.get_runtime_context().get_node_id()
+        first = parallel.run_many(sp[:1], workers=2, progress=False)
+        second = parallel.run_many(sp[1:], workers=2, progress=False)
+        assert ray.is_initialized() and ray.get_runtime_context().get_node_id() == node
+    assert not ray.is_initialized()
+    pool = parallel.run_many(sp, workers=1, progress=False)
+    assert [comparable(r) for r in first + second] == [comparable(r) for r in pool]
+
+
 @pytest.fixture(scope="module")
 def local_ray() -> Iterator[None]:
     """One local Ray for the module (its start-up is the slow part: a few seconds)."""

@@ -82,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
     schedule = schedule_from(args)
     world = world_from(args)
     mod = importlib.import_module(f"{__name__}.{args.experiment_module}")
-    with using_backend(args.backend, args.address):
+    with using_backend(args.backend, args.address, args.workers):
         manifest: dict[str, Any] = mod.run(args, world, schedule)
     if args.json:
         print(json.dumps(manifest, default=str))

@@ -56,13 +56,22 @@ def check_backend(backend: str, address: str | None = None) -> str:
 
 
 @contextmanager
-def using_backend(backend: str, address: str | None = None) -> Iterator[None]:
-    """Every run_many in this block without a backend of its own runs on ``backend``."""
+def using_backend(backend: str, address: str | None = None, workers: int = 1) -> Iterator[None]:
+    """Every run_many in this block without a backend of its own runs on ``backend``. For Ray,
+    the block connects once (a local Ray with ``workers`` CPUs, or the cluster at ``address``),
+    so that an experiment's many batches do not each pay Ray's start-up."""
     token = _BACKEND.set((check_backend(backend, address), address))
+    started = False
     try:
+        if backend == "ray":
+            from weightlift_ros.run import ray_backend
+
+            started = ray_backend.init(workers, address)
         yield
     finally:
         _BACKEND.reset(token)
+        if started:
+            ray_backend.shutdown()
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,12 @@ def init(workers: int, address: str | None) -> bool:
     return True
 
 
+def shutdown() -> None:
+    import ray
+
+    ray.shutdown()
+
+
 def run_many_ray(run_specs: Sequence[RunSpec], workers: int = 1, progress: bool = True,
                  desc: str = "", on_result: Callable[[RunResult], None] | None = None,
                  address: str | None = None, work: Task = run_one,
@@ -133,7 +139,7 @@ def run_many_ray(run_specs: Sequence[RunSpec], workers: int = 1, progress: bool 
         bar_trials.close()
         bar_runs.close()
         if started:
-            ray.shutdown()
+            shutdown()
     return [r for r in results if r is not None]
 
 
