@@ -19,8 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.world import World
+from weightlift_ros.run.batch import specs, summarize
 from weightlift_ros.run.learn import kernel_evaluator, learn_run
-from weightlift_ros.run.parallel import default_workers, run_many, specs, summarize
+from weightlift_ros.run.parallel import default_workers, run_many
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.search.shaping import TrialRequest
 from weightlift_ros.sim.judge import TrialResult

@@ -26,11 +26,11 @@ from typing import Any
 import ray
 
 from weightlift_ros.model.world import World
-from weightlift_ros.run import parallel, ray_backend
+from weightlift_ros.run import batch, parallel, ray_backend
 from weightlift_ros.search.schedule import ShapingSchedule
 
 
-def comparable(results: list[parallel.RunResult]) -> list[dict[str, Any]]:
+def comparable(results: list[batch.RunResult]) -> list[dict[str, Any]]:
     out = []
     for r in results:
         d = r.as_dict()
@@ -47,7 +47,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     sch = replace(ShapingSchedule.load(a.schedule), max_payload=a.max_payload)
-    sp = parallel.specs(World.load(), sch, a.runs, 1)
+    sp = batch.specs(World.load(), sch, a.runs, 1)
     parallel.run_many(sp[:1], workers=1, progress=False)        # compile the kernel
     wall: dict[str, float] = {}
     start: dict[str, float] = {}

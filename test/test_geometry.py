@@ -11,7 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from weightlift_ros.model.world import Arena, World
-from weightlift_ros.sim.events import EVENT_FIRST_OBSTACLE, EVENT_JOINT_LIMIT, EVENT_NONE, EVENT_SELF_CONTACT
+from weightlift_ros.sim.events import (
+    EVENT_FIRST_OBSTACLE,
+    EVENT_JOINT_LIMIT,
+    EVENT_NONE,
+    EVENT_SELF_CONTACT,
+    event_name,
+)
 from weightlift_ros.sim.geometry import (
     contact_at,
     joint_points,
@@ -132,8 +138,8 @@ def test_contact_names_each_obstacle() -> None:
     assert _contact([-math.pi / 2, 0, 0]) == STRIPED
     # link 1 up, links 2 and 3 folded down to the right: the tip 2 cm above the post's top
     assert _contact([math.radians(-180), math.radians(-122), math.radians(-40)]) == SUPPORT
-    assert ARENA.event_name(STRIPED) == "contact:striped_obstacle"
-    assert ARENA.event_name(SUPPORT) == "contact:support_structure"
+    assert event_name(STRIPED, ARENA.names) == "contact:striped_obstacle"
+    assert event_name(SUPPORT, ARENA.names) == "contact:support_structure"
 
 
 def test_capsule_radius_is_the_contact_margin() -> None:

@@ -14,6 +14,8 @@ from typing import Any
 
 import pytest
 
+from weightlift_ros.nodes.errors import StartupError
+
 pytestmark = [pytest.mark.ros]
 
 TOPIC = "/hot_fallback_test"
@@ -187,10 +189,10 @@ def test_the_probe_picks_the_fallback_when_the_private_api_is_broken(
 
 
 def test_an_unknown_force_value_is_refused(rig: Rig, monkeypatch: pytest.MonkeyPatch) -> None:
-    from weightlift_ros.nodes import hot, runner
+    from weightlift_ros.nodes import hot
 
     monkeypatch.setenv(hot.PUBLIC_ENV, "yes")
-    with pytest.raises(runner.StartupError, match=r"WEIGHTLIFT_RCLPY_PUBLIC: 'yes' is not one of 0, 1"):
+    with pytest.raises(StartupError, match=r"WEIGHTLIFT_RCLPY_PUBLIC: 'yes' is not one of 0, 1"):
         rig.subscribe()
 
 

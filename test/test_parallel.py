@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from weightlift_ros.model.world import World
-from weightlift_ros.run import parallel
+from weightlift_ros.run import batch, parallel
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.noise import SensorNoise
 
@@ -25,25 +25,25 @@ def short_schedule(cap: float = 0.75) -> ShapingSchedule:
     return replace(ShapingSchedule.load("learning_short.yaml"), max_payload=cap)
 
 
-def comparable(r: parallel.RunResult) -> dict:
+def comparable(r: batch.RunResult) -> dict:
     d = r.as_dict()
     d["summary"] = {k: v for k, v in d["summary"].items() if k != "wall_time"}
     return d
 
 
 def test_specs_seed_each_run_independently() -> None:
-    sp = parallel.specs(World.load(), short_schedule(), 4, 100, noise=SensorNoise(0.01, 0.1, 7))
+    sp = batch.specs(World.load(), short_schedule(), 4, 100, noise=SensorNoise(0.01, 0.1, 7))
     assert [s.seed for s in sp] == [100, 101, 102, 103]
     seeds = [s.noise.seed for s in sp if s.noise is not None]
     assert len(set(seeds)) == 4 and seeds[0] == 7
     # trial t of run r uses noise seed + t: the streams of two runs never coincide in a run's life
-    assert min(b - a for a, b in itertools.pairwise(seeds)) >= parallel.NOISE_SEED_STRIDE
-    assert parallel.specs(World.load(), short_schedule(), 2, 5)[0].noise is None
+    assert min(b - a for a, b in itertools.pairwise(seeds)) >= batch.NOISE_SEED_STRIDE
+    assert batch.specs(World.load(), short_schedule(), 2, 5)[0].noise is None
 
 
 def test_same_results_for_any_worker_count(tmp_path: Path) -> None:
     world = World.load()
-    sp = parallel.specs(world, short_schedule(), 3, 40, noise=SensorNoise(0.005, 0.05, 1),
+    sp = batch.specs(world, short_schedule(), 3, 40, noise=SensorNoise(0.005, 0.05, 1),
                         trace_every=16)
     one = parallel.run_many(sp, workers=1, progress=False)
     two = parallel.run_many(sp, workers=2, progress=False)
@@ -51,7 +51,7 @@ def test_same_results_for_any_worker_count(tmp_path: Path) -> None:
     assert [r.run for r in two] == [0, 1, 2]
     # different seeds give different runs, and a run repeated gives itself
     assert len({json.dumps(r.trace_best_cost) for r in one}) == 3
-    again = parallel.run_one(sp[1])
+    again = batch.run_one(sp[1])
     assert comparable(again) == comparable(one[1])
     for r in one:
         assert r.trace_trials == list(range(0, r.trials, 16))
@@ -61,7 +61,7 @@ def test_same_results_for_any_worker_count(tmp_path: Path) -> None:
 
 def test_run_folders_from_workers(tmp_path: Path) -> None:
     world = World.load()
-    sp = parallel.specs(world, short_schedule(0.25), 2, 3, out=tmp_path)
+    sp = batch.specs(world, short_schedule(0.25), 2, 3, out=tmp_path)
     res = parallel.run_many(sp, workers=2, progress=False)
     for r in res:
         folder = tmp_path / f"run_{r.run:03d}"
@@ -72,7 +72,7 @@ def test_run_folders_from_workers(tmp_path: Path) -> None:
 
 def test_held_payload_keeps_learning_at_the_cap() -> None:
     sch = short_schedule(0.25)           # two payloads of 32 trials
-    r = parallel.run_one(parallel.specs(World.load(), sch, 1, 8, hold_trials=200,
+    r = batch.run_one(batch.specs(World.load(), sch, 1, 8, hold_trials=200,
                                         trace_every=8)[0])
     per_block = sch.trials_per_payload
     assert r.summary["held_blocks"] >= 1

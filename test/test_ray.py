@@ -15,7 +15,7 @@ import pytest
 
 from weightlift_ros.app.cli import main
 from weightlift_ros.model.world import World
-from weightlift_ros.run import parallel
+from weightlift_ros.run import batch, parallel
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.noise import SensorNoise
 
@@ -97,15 +97,15 @@ def test_local_ray_listens_on_loopback_only(local_ray: None) -> None:
     assert set(addrs) <= loopback, addrs
 
 
-def comparable(r: parallel.RunResult) -> dict[str, Any]:
+def comparable(r: batch.RunResult) -> dict[str, Any]:
     d = r.as_dict()
     d["summary"] = {k: v for k, v in d["summary"].items() if k != "wall_time"}
     return d
 
 
-def short_specs(runs: int = 3) -> list[parallel.RunSpec]:
+def short_specs(runs: int = 3) -> list[batch.RunSpec]:
     sch = replace(ShapingSchedule.load("learning_short.yaml"), max_payload=0.5)
-    return parallel.specs(World.load(), sch, runs, 40, noise=SensorNoise(0.005, 0.05, 1),
+    return batch.specs(World.load(), sch, runs, 40, noise=SensorNoise(0.005, 0.05, 1),
                           trace_every=16)
 
 
@@ -127,7 +127,7 @@ def test_a_run_whose_worker_dies_is_retried_once_counted(local_ray: None, tmp_pa
     sp = short_specs(2)
     marker = str(tmp_path / "killed")
 
-    def dies_once(spec: parallel.RunSpec, q: Any) -> parallel.RunResult:
+    def dies_once(spec: batch.RunSpec, q: Any) -> batch.RunResult:
         if spec.run == 1:
             try:
                 os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
@@ -136,7 +136,7 @@ def test_a_run_whose_worker_dies_is_retried_once_counted(local_ray: None, tmp_pa
             else:
                 q.put(("trials", 32))      # progress of the attempt that is lost
                 os._exit(1)                # the worker process dies mid-run
-        return parallel.run_one(spec, q)
+        return batch.run_one(spec, q)
 
     on_ray = ray_backend.run_many_ray(sp, 2, progress=False, work=dies_once)
     assert os.path.exists(marker)

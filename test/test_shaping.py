@@ -17,10 +17,11 @@ from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.run.learn import kernel_evaluator, learn_run
 from weightlift_ros.run.records import RunFolder
+from weightlift_ros.search.errors import RecordError
 from weightlift_ros.search.schedule import PD, TIMING, ShapingSchedule
 from weightlift_ros.search.shaping import ShapingRun, TrialRequest
 from weightlift_ros.search.srs import SRSSettings
-from weightlift_ros.search.trial_record import RecordError, TrialRecord
+from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
 
 WORLD = World.load()

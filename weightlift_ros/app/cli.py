@@ -104,7 +104,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
     schedule = schedule_from(args)
     noise = noise_from(args)
     from weightlift_ros.engine.imitation import imitation_program
-    from weightlift_ros.run.parallel import check_backend, run_many, run_noise, specs
+    from weightlift_ros.run.batch import run_noise, specs
+    from weightlift_ros.run.parallel import check_backend, run_many
 
     seed = args.seed if args.seed is not None else int(schedule_file_parameters(args.schedule)["seed"])
     check_backend(args.backend, args.address)

@@ -20,7 +20,8 @@ from weightlift_ros.experiments import plots
 from weightlift_ros.experiments.common import Output, classify, load_solution, trajectory
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
-from weightlift_ros.run.parallel import run_many, specs
+from weightlift_ros.run.batch import specs
+from weightlift_ros.run.parallel import run_many
 from weightlift_ros.search.schedule import ShapingSchedule
 
 

@@ -25,7 +25,8 @@ from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.experiments import plots
 from weightlift_ros.experiments.common import Output, mann_whitney, welch
 from weightlift_ros.model.world import World
-from weightlift_ros.run.parallel import RunResult, run_many, specs
+from weightlift_ros.run.batch import RunResult, specs
+from weightlift_ros.run.parallel import run_many
 from weightlift_ros.search.schedule import ShapingSchedule
 
 

@@ -36,7 +36,8 @@ from weightlift_ros.experiments.common import (
     welch,
 )
 from weightlift_ros.model.world import World
-from weightlift_ros.run.parallel import RunResult, run_many, run_noise, specs, summarize
+from weightlift_ros.run.batch import RunResult, run_noise, specs, summarize
+from weightlift_ros.run.parallel import run_many
 from weightlift_ros.search.schedule import ShapingSchedule
 
 CONDITIONS = ("standard", "extra", "reversal")

@@ -24,7 +24,8 @@ from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.experiments import plots
 from weightlift_ros.experiments.common import Output, mann_whitney, mean_sd, welch
 from weightlift_ros.model.world import World
-from weightlift_ros.run.parallel import RunResult, run_many, specs, summarize
+from weightlift_ros.run.batch import RunResult, specs, summarize
+from weightlift_ros.run.parallel import run_many
 from weightlift_ros.search import evolution
 from weightlift_ros.search.optimizer import OPTIMIZERS
 from weightlift_ros.search.schedule import ShapingSchedule

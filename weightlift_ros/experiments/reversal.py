@@ -32,7 +32,8 @@ from weightlift_ros.experiments.common import (
     solution_record,
 )
 from weightlift_ros.model.world import World
-from weightlift_ros.run.parallel import RunResult, run_many, specs, summarize
+from weightlift_ros.run.batch import RunResult, specs, summarize
+from weightlift_ros.run.parallel import run_many
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.noise import SensorNoise
 

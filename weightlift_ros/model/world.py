@@ -15,7 +15,6 @@ import numpy as np
 from weightlift_ros.model.config import load_parameters
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import FloatArray, outside, seconds
-from weightlift_ros.sim.events import event_name
 
 INTEGRATORS = ("explicit", "semi_implicit")
 # The arm's joints: every formula of the core is written for three (SPEC §1).
@@ -196,9 +195,6 @@ class Arena:
         for i, r in enumerate(self.rects):
             out[1 + i] = r
         return out
-
-    def event_name(self, code: int) -> str:
-        return event_name(code, self.names)
 
 
 @dataclass(frozen=True)

@@ -18,18 +18,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
+from weightlift_ros.nodes.errors import CallError, Interrupted
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
 from weightlift_ros.sim.noise import SensorNoise
-
-
-class CallError(RuntimeError):
-    """A service call failed: no answer in time, refused, or an answer off the contract."""
-
-
-class Interrupted(Exception):
-    """The caller's stop event was set while it waited."""
 
 
 class Caller:

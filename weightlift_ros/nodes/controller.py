@@ -38,6 +38,7 @@ from weightlift_ros.model.units import seconds
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
 from weightlift_ros.nodes.defaults import Defaults
+from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.policy.imitation import ImitationPolicy
 from weightlift_ros.policy.motor_program import PROGRAM_FIELDS, MotorProgram
 from weightlift_ros.rosio import cdr, contract, errors
@@ -69,7 +70,7 @@ class MotorProgramController(Node):
                                str(self.get_parameter("arena_file").value))
             default = imitation_program(world)
         except (ConfigError, RuntimeError) as e:
-            raise runner.StartupError(str(e)) from None
+            raise StartupError(str(e)) from None
         self.world = world
         self.joint_names = world.arm.joint_names
         for name, value in default.to_fields().items():
@@ -83,7 +84,7 @@ class MotorProgramController(Node):
         try:
             self.program = program_from(self._values())
         except ValueError as e:
-            raise runner.StartupError(str(e)) from None
+            raise StartupError(str(e)) from None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._after_set)
 

@@ -11,20 +11,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from weightlift_ros.model.world import World
-from weightlift_ros.nodes.clients import CallError, ControllerClient, DriverClient, Interrupted
+from weightlift_ros.nodes.clients import ControllerClient, DriverClient
+from weightlift_ros.nodes.errors import CallError, Interrupted, LearnerError, Unrepeatable
 from weightlift_ros.nodes.recorder import Recorder, TrialRecording
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import contract
 from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
-
-
-class LearnerError(RuntimeError):
-    pass
-
-
-class Unrepeatable(LearnerError):
-    """An error that trying again would only repeat."""
 
 
 class LostMessages(LearnerError):

@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy
 from rclpy.subscription import Subscription
 
-from weightlift_ros.nodes.runner import StartupError
+from weightlift_ros.nodes.errors import StartupError
 
 PUBLIC_ENV = "WEIGHTLIFT_RCLPY_PUBLIC"
 WAIT_SET = "rcl wait set (private rclpy API)"

@@ -48,15 +48,10 @@ from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, qos
-from weightlift_ros.nodes.clients import Caller, CallError, ControllerClient, DriverClient, Interrupted
+from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults
-from weightlift_ros.nodes.graph_trial import (
-    GraphTrial,
-    GraphTrials,
-    LearnerError,
-    LostMessages,
-    Unrepeatable,
-)
+from weightlift_ros.nodes.errors import CallError, Interrupted, LearnerError, Unrepeatable
+from weightlift_ros.nodes.graph_trial import GraphTrial, GraphTrials, LostMessages
 from weightlift_ros.nodes.recorder import Recorder, warm_up
 from weightlift_ros.policy.imitation import imitation_switch_times, untimed_program
 from weightlift_ros.policy.motor_program import MotorProgram

@@ -40,18 +40,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from weightlift_ros.app.args import float_arg
 from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import range_error
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import qos
-from weightlift_ros.nodes.clients import Caller, CallError, DriverClient
+from weightlift_ros.nodes.clients import Caller, DriverClient
+from weightlift_ros.nodes.errors import CallError, ReplayError
 from weightlift_ros.nodes.markers import ArmMarkers
 from weightlift_ros.rosio import bag_reader, cdr, contract, errors, stream, typestore
 from weightlift_ros.sim.noise import SensorNoise
-
-
-class ReplayError(RuntimeError):
-    pass
 
 
 def msg_class(msgtype: str) -> Any:
@@ -269,12 +266,12 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
     ap.add_argument("--no-clock", action="store_true", help="do not publish /clock")
     ap.add_argument("--topics", nargs="+", default=None, help="only these topics")
-    ap.add_argument("--wait-for-subscribers", type=float_arg("--wait-for-subscribers", 0.0, 3600.0),
+    ap.add_argument("--wait-for-subscribers", type=float,
                     default=0.0, metavar="S",
                     help="wait up to S s for a subscriber before playing")
     ap.add_argument("--no-markers", action="store_true",
                     help="do not draw /arm/markers from the recorded joint states")
-    ap.add_argument("--marker-period", type=float_arg("--marker-period", 0.001, 10.0), default=0.1,
+    ap.add_argument("--marker-period", type=float, default=0.1,
                     metavar="S", help="s of sample time between /arm/markers (default 0.1)")
     ap.add_argument("--arm-file", default="arm.yaml",
                     help="arm model the markers are drawn with (as the simulator's arm_file)")
@@ -284,14 +281,19 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                     help="re-drive a lockstep simulator with the recorded commands")
     ap.add_argument("--no-spawn", action="store_true",
                     help="with --verify: use a running simulator instead of starting one")
-    ap.add_argument("--tolerance", type=float_arg("--tolerance", 0.0, 1e6), default=1e-9,
+    ap.add_argument("--tolerance", type=float, default=1e-9,
                     help="with --verify: exit 1 if the deviation exceeds this")
-    ap.add_argument("--timeout", type=float_arg("--timeout", 0.1, 3600.0), default=30.0,
+    ap.add_argument("--timeout", type=float, default=30.0,
                     help="s to wait for services/samples")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if not (args.rate > 0 and np.isfinite(args.rate)):
         ap.error(f"--rate: {args.rate} is outside the allowed range (0, inf)")
+    for option, lo, hi in (("--wait-for-subscribers", 0.0, 3600.0), ("--marker-period", 0.001, 10.0),
+                           ("--tolerance", 0.0, 1e6), ("--timeout", 0.1, 3600.0)):
+        err = range_error(option, getattr(args, option[2:].replace("-", "_")), lo, hi)
+        if err:
+            ap.error(err)
     return args
 
 

@@ -15,12 +15,12 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from weightlift_ros.nodes.errors import StartupError
+
 # --- main helper ----------------------------------------------------------------------------
 N = TypeVar("N", bound=Node)
 
 
-class StartupError(Exception):
-    """A node cannot start (bad parameter from a file or the command line): one line, exit 2."""
 
 
 def run_node(node_cls: Callable[..., N], args: list[str] | None = None,

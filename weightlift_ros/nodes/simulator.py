@@ -43,6 +43,7 @@ from weightlift_ros.model.units import (
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
 from weightlift_ros.nodes.defaults import Defaults
+from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.markers import ArmMarkers, time_msg
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.noise import SensorNoise
@@ -92,16 +93,16 @@ class ArmSimulator(Node):
                                        descriptors.float_descriptor(text, lo, hi))
             self._declare_others(d)
         except ConfigError as e:
-            raise runner.StartupError(str(e)) from None
+            raise StartupError(str(e)) from None
         self.mode = str(self.get_parameter(contract.MODE).value)
         if self.mode not in contract.MODES:
-            raise runner.StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
+            raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
                                       f"{self.mode!r}")
         try:
             self.world = World.load(str(self.get_parameter("arm_file").value),
                                     str(self.get_parameter("arena_file").value))
         except ConfigError as e:
-            raise runner.StartupError(str(e)) from None
+            raise StartupError(str(e)) from None
         self.dt_ns = self.world.arm.dt_ns
         self.plant = self._new_plant()
         self.add_on_set_parameters_callback(self._on_set)

@@ -2,7 +2,7 @@
 ``pip install .[ray]``): one Ray task per run, on a local Ray (started here with ``workers`` CPUs,
 no dashboard, bound to 127.0.0.1) or on an existing cluster (``address``).
 
-The task is :func:`weightlift_ros.run.parallel.run_one` on the run's spec - the pool's work
+The task is :func:`weightlift_ros.run.batch.run_one` on the run's spec - the pool's work
 exactly - so a run's result depends on its index alone and equals the pool's bit for bit
 (test/test_ray.py). A task whose worker dies (a killed process, a lost node) is run again by Ray
 (``max_retries``); results are keyed by run index, so a retried run is counted once, and the
@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from weightlift_ros.run.parallel import RunResult, RunSpec, bars, run_one
+from weightlift_ros.run.batch import RunResult, RunSpec, bars, run_one
 
 MAX_RETRIES = 3             # re-runs of a task whose worker died (not of a task that raised)
 POLL_S = 0.2                # how often the driver looks for progress and finished runs

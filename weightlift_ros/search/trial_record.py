@@ -16,6 +16,7 @@ from typing import Any
 
 from weightlift_ros.policy.coupling import coupling
 from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.search.errors import RecordError
 from weightlift_ros.sim.judge import TrialResult
 
 # The motor program's fields as the status lists them, flat beside the record's own (docs/bags.md).
@@ -24,10 +25,6 @@ _PROGRAM_KEYS = ("via_points", "goal", "gains", "switch_times", "final_target", 
 
 
 _GRAPH_FIELDS = ("t0_ns", "samples", "lost_messages", "noise_seed", "mode", "wall_time")
-
-
-class RecordError(ValueError):
-    """A stored record does not parse; the message names the field."""
 
 
 @dataclass(frozen=True)

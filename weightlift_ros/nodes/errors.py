@@ -1,0 +1,27 @@
+"""The node layer's exceptions."""
+
+from __future__ import annotations
+
+
+class StartupError(Exception):
+    """A node cannot start (bad parameter from a file or the command line): one line, exit 2."""
+
+
+class CallError(RuntimeError):
+    """A service call failed: no answer in time, refused, or an answer off the contract."""
+
+
+class Interrupted(Exception):
+    """The caller's stop event was set while it waited."""
+
+
+class LearnerError(RuntimeError):
+    """A trial over the graph failed (undecided, timed out, off the contract)."""
+
+
+class Unrepeatable(LearnerError):
+    """An error that trying again would only repeat."""
+
+
+class ReplayError(RuntimeError):
+    """A bag cannot be replayed or verified; the message says why."""
