@@ -32,6 +32,7 @@ import numpy as np
 
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import hot, qos
+from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.rosio import cdr, contract
 
 # the arm's joints, as config/arm.yaml names them
@@ -71,7 +72,6 @@ class Listener:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
-        from std_srvs.srv import Trigger
 
         rclpy.init()
         self.rclpy = rclpy
@@ -86,23 +86,20 @@ class Listener:
                                                  raw=True)
         self.hot = hot.HotSubscriptions(self.node, [self.sub], self.group)
         self.reader = cdr.JointStateReader(JOINT_NAMES)
-        self.Trigger = Trigger
         self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
         self.spinner.start()
 
-    def call(self, service: str, timeout: float = 30.0) -> str:
-        cli = self.node.create_client(self.Trigger, service)
-        if not cli.wait_for_service(timeout_sec=timeout):
-            raise RuntimeError(f"{service} did not come up")
-        done = threading.Event()
-        fut = cli.call_async(self.Trigger.Request())
-        fut.add_done_callback(lambda _f: done.set())
-        done.wait(timeout)
-        res = fut.result()
-        self.node.destroy_client(cli)
-        if res is None or not res.success:
-            raise RuntimeError(f"{service} failed: {res}")
-        return str(res.message)
+    def start_trial(self, timeout: float = 30.0) -> None:
+        """Reset the driver and arm the controller, through the package's own clients."""
+        caller = Caller(self.node, timeout)
+        driver, controller = DriverClient(self.node, caller), ControllerClient(self.node, caller)
+        caller.wait_for_services([*driver.services, *controller.services], timeout)
+        driver.reset()
+        controller.start()
+
+    def stop_trial(self, timeout: float = 30.0) -> None:
+        caller = Caller(self.node, timeout)
+        ControllerClient(self.node, caller).stop()
 
     def wait_publisher(self, timeout: float = 60.0) -> None:
         end = time.monotonic() + timeout
@@ -200,8 +197,7 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
                                             str(params), "-p", f"output_dir:={bags}"], env, logdir))
             time.sleep(15.0)       # the learner runs its imitation trial, then drives trials
         else:
-            listener.call("/arm_simulator/reset")
-            listener.call("/motor_program/start_trial")
+            listener.start_trial()
         listener.listen(1.0)                                  # settle
         if mode == "realtime" and priority:
             _all_threads_fifo(priority)
@@ -217,7 +213,7 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
                         "real_time_factor": sim / wall,
                         "us_per_step": wall / max(steps, 1) * 1e6})
         if not learner:
-            listener.call("/motor_program/stop")
+            listener.stop_trial()
     finally:
         listener.close()
         _stop(procs)
