@@ -88,28 +88,14 @@ def test_perturbations_have_the_search_size() -> None:
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=seeds, alpha=fractions, n=st.integers(1, 40))
-def test_beta_one_is_a_random_walk(seed: int, alpha: float, n: int) -> None:
-    """beta = 1: the base point steps alpha of the way to each test point, whatever its cost."""
+@given(seed=seeds, alpha=fractions, n=st.integers(1, 40), beta=st.sampled_from([0.0, 1.0]))
+def test_the_base_point_steps_toward_the_test_point_or_the_best(seed: int, alpha: float, n: int,
+                                                                 beta: float) -> None:
+    """beta = 1: a random walk - the base point steps alpha of the way to each test point, whatever
+    its cost; beta = 0: alpha of the way to the best point so far (this one included when it is
+    the new best)."""
     rng = np.random.default_rng(seed)
-    opt = SimpleRandomSearch(np.zeros(4), SRSSettings(0.3, 0.01, 0.9, alpha, 1.0), rng)
-    cost = np.random.default_rng(seed + 7)
-    x = opt.ask()
-    opt.tell(x, 10.0)
-    for _ in range(n):
-        base = opt.base.copy()
-        x = opt.ask()
-        opt.tell(x, float(cost.uniform(0.0, 20.0)))
-        np.testing.assert_allclose(opt.base, base + alpha * (x - base), rtol=0, atol=1e-12)
-
-
-@settings(max_examples=40, deadline=None)
-@given(seed=seeds, alpha=fractions, n=st.integers(1, 40))
-def test_beta_zero_steps_toward_the_best(seed: int, alpha: float, n: int) -> None:
-    """beta = 0: the base point steps alpha of the way to the best point so far (this one
-    included when it is the new best)."""
-    rng = np.random.default_rng(seed)
-    opt = SimpleRandomSearch(np.zeros(4), SRSSettings(0.3, 0.01, 0.9, alpha, 0.0), rng)
+    opt = SimpleRandomSearch(np.zeros(4), SRSSettings(0.3, 0.01, 0.9, alpha, beta), rng)
     cost = np.random.default_rng(seed + 7)
     x = opt.ask()
     opt.tell(x, 10.0)
@@ -118,7 +104,8 @@ def test_beta_zero_steps_toward_the_best(seed: int, alpha: float, n: int) -> Non
         x = opt.ask()
         opt.tell(x, float(cost.uniform(0.0, 20.0)))
         assert opt.x_best is not None
-        np.testing.assert_allclose(opt.base, base + alpha * (opt.x_best - base), rtol=0, atol=1e-12)
+        toward = x if beta == 1.0 else opt.x_best
+        np.testing.assert_allclose(opt.base, base + alpha * (toward - base), rtol=0, atol=1e-12)
 
 
 def test_alpha_one_beta_zero_jumps_to_the_best() -> None:

@@ -42,13 +42,16 @@ CAPACITY_STEP = 0.05
 
 
 # --- commands -----------------------------------------------------------------------------------
+def world_and_policy(args: argparse.Namespace) -> tuple[World, MotorProgram]:
+    world = world_from(args)
+    return world, policy_from(world, args.policy)
+
+
 def cmd_trial(args: argparse.Namespace) -> int:
     from weightlift_ros.engine.trial import run_trial
 
-    world = world_from(args)
-    program = policy_from(world, args.policy)
-    trial = run_trial(world, program, args.payload, noise_from(args))
-    r = trial.result
+    world, program = world_and_policy(args)
+    r = run_trial(world, program, args.payload, noise_from(args)).result
     obj = {**r.as_dict(), "payload": args.payload, "policy": args.policy,
            "coupling": coupling(program.gains)}
     emit(args, obj, f"{r.outcome}: cost {r.cost:.3f} Nm*s after {r.duration:.3f} s "
@@ -88,8 +91,7 @@ def capacity(world: World, program: MotorProgram, noise: SensorNoise | None = No
 
 
 def cmd_capacity(args: argparse.Namespace) -> int:
-    world = world_from(args)
-    program = policy_from(world, args.policy)
+    world, program = world_and_policy(args)
     cap, first_fail = capacity(world, program, noise_from(args), limit=args.max_payload)
     obj = {"capacity": cap, "first_failure": first_fail, "step": CAPACITY_STEP, "policy": args.policy}
     emit(args, obj, f"capacity: {'nothing' if cap is None else f'{cap:.2f} kg'}"

@@ -24,6 +24,13 @@ JOINTS = 3
 P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_G, P_TAU_MAX, P_QLIM, P_LIM2, P_LIM3, P_LIM1 = range(12)
 
 
+def _section(p: dict[str, Any], name: str) -> dict[str, Any]:
+    section = p.get(name)
+    if not isinstance(section, dict):
+        raise ConfigError(f"{name}: section missing")
+    return section
+
+
 def _missing(d: dict[str, Any], key: str, where: str) -> None:
     if key not in d:
         raise ConfigError(f"{where}.{key}: missing (every value lives in the config file)")
@@ -71,9 +78,7 @@ class ArmModel:
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> ArmModel:
-        a = p.get("arm")
-        if not isinstance(a, dict):
-            raise ConfigError("arm: section missing")
+        a = _section(p, "arm")
         names = a.get("joint_names")
         if not isinstance(names, list) or len(names) != 3 or not all(isinstance(n, str) for n in names):
             raise ConfigError(f"arm.joint_names: expected 3 names, got {names!r}")
@@ -126,9 +131,7 @@ class Task:
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> Task:
-        t = p.get("task")
-        if not isinstance(t, dict):
-            raise ConfigError("task: section missing")
+        t = _section(p, "task")
         start = [math.radians(x) for x in _floats(t, "start_deg", 3, "task")]
         goal = [math.radians(x) for x in _floats(t, "goal_deg", 3, "task")]
         return cls(
@@ -159,9 +162,7 @@ class Arena:
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> Arena:
-        a = p.get("arena")
-        if not isinstance(a, dict):
-            raise ConfigError("arena: section missing")
+        a = _section(p, "arena")
         _missing(a, "obstacles", "arena")
         names = a["obstacles"]
         if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
@@ -208,9 +209,7 @@ class ProgramDefaults:
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> ProgramDefaults:
-        m = p.get("motor_program")
-        if not isinstance(m, dict):
-            raise ConfigError("motor_program: section missing")
+        m = _section(p, "motor_program")
         v = [math.radians(x) for x in _floats(m, "via_point_deg", 3, "motor_program")]
         return cls(
             via_point=(v[0], v[1], v[2]),

@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
@@ -53,7 +52,7 @@ def program_from(values: dict[str, Any]) -> MotorProgram:
     return MotorProgram.from_fields(values, size_hint=SIZE_HINT)
 
 
-class MotorProgramController(Node):
+class MotorProgramController(runner.HotNode):
     def __init__(self) -> None:
         super().__init__(contract.CONTROLLER_NODE)
         try:
@@ -214,17 +213,10 @@ class MotorProgramController(Node):
         msg.stamp.sec, msg.stamp.nanosec = stamp // 1_000_000_000, stamp % 1_000_000_000
         self.start_pub.publish(msg)
 
-    @property
-    def exit_code(self) -> int:
-        return self.loop.exit_code
-
-    def close(self) -> None:
-        self.loop.close()
 
 
 def main(args: list[str] | None = None) -> int:
-    sys.setswitchinterval(0.0002)
-    return runner.run_node(MotorProgramController, args)
+    return runner.run_hot_node(MotorProgramController, args)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from weightlift_ros.nodes.errors import StartupError
+from weightlift_ros.nodes.hot import HotThread
 
 # --- main helper ----------------------------------------------------------------------------
 N = TypeVar("N", bound=Node)
@@ -71,3 +72,24 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
             pass
         rclpy.try_shutdown()
     return code
+
+
+class HotNode(Node):
+    """A node whose hot loop runs in a thread of its own (``self.loop``, a
+    :class:`~weightlift_ros.nodes.hot.HotThread`): the loop's exit code is the node's, and closing
+    the node stops the loop."""
+
+    loop: HotThread
+
+    @property
+    def exit_code(self) -> int:
+        return self.loop.exit_code
+
+    def close(self) -> None:
+        self.loop.close()
+
+
+def run_hot_node(node_cls: Callable[..., N], args: list[str] | None = None) -> int:
+    # The executor thread must hand the GIL to the hot loop within 0.2 ms, not CPython's 5 ms.
+    sys.setswitchinterval(0.0002)
+    return run_node(node_cls, args)

@@ -24,7 +24,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -83,7 +82,7 @@ def _kv(values: dict[str, Any]) -> list[KeyValue]:
     return out
 
 
-class ArmSimulator(Node):
+class ArmSimulator(runner.HotNode):
     def __init__(self) -> None:
         super().__init__(contract.DRIVER_NODE)
         try:
@@ -388,18 +387,10 @@ class ArmSimulator(Node):
         self.marker_pub.publish(self._markers.message(plant.q.copy(), plant.payload, self.stamp_ns))
 
     # --- shutdown -----------------------------------------------------------------------
-    @property
-    def exit_code(self) -> int:
-        return self.loop.exit_code
-
-    def close(self) -> None:
-        self.loop.close()
 
 
 def main(args: list[str] | None = None) -> int:
-    # The executor thread must hand the GIL to the step loop within 0.2 ms, not CPython's 5 ms.
-    sys.setswitchinterval(0.0002)
-    return runner.run_node(ArmSimulator, args)
+    return runner.run_hot_node(ArmSimulator, args)
 
 
 if __name__ == "__main__":
