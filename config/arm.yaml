@@ -12,6 +12,7 @@
       joint_limit_deg: 150.0                 # |q2|, |q3| <= 150 deg
       dt: 0.001                              # s, Euler step
       integrator: explicit                   # explicit | semi_implicit
+      substeps: 1                            # k: in-process controller + Euler at dt/k (docs/model.md, Chatter); 1 = the paper
     task:
       start_deg: [0.0, 0.0, 0.0]
       goal_deg: [-180.0, 0.0, 0.0]

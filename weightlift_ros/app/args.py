@@ -15,7 +15,7 @@ from typing import Any, NoReturn
 
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import NOISE_STD_RANGE, PAYLOAD_RANGE, SEED_RANGE
-from weightlift_ros.model.world import World
+from weightlift_ros.model.world import SUBSTEPS_RANGE, World
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.noise import SensorNoise
@@ -92,11 +92,16 @@ def add_world_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",
                    help="sensor noise std on measured q (rad) and qd (rad/s)")
     p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=0)
+    p.add_argument("--substeps", type=int_arg("--substeps", *SUBSTEPS_RANGE), default=None,
+                   metavar="K", help="controller and Euler at dt/K in-process (default: arm.substeps "
+                   "of the arm file, 1 = the paper; docs/model.md)")
 
 
 def world_from(args: argparse.Namespace) -> World:
     try:
-        return World.load(args.arm, args.arena, obstacles=not args.no_obstacles)
+        world = World.load(args.arm, args.arena, obstacles=not args.no_obstacles)
+        k = getattr(args, "substeps", None)
+        return world if k is None else world.with_substeps(k)
     except ConfigError as e:
         fail(str(e))
 

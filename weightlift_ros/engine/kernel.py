@@ -44,6 +44,8 @@ def trial_kernel(model: FloatArray, integrator: int, dt_ns: int, task: FloatArra
                  state: FloatArray) -> tuple[int, float, int]:
     """Returns (outcome, effort, steps): outcome OUTCOME_GOAL, OUTCOME_TIMEOUT or an event code.
 
+    ``dt_ns`` is the step: the arm's dt divided by ``arm.substeps`` (Kernel passes it).
+
     ``noise`` is (0, 6) (no sensor noise) or the first rows of the trial's noise stream, one per
     sample; when a step needs a row beyond them the kernel saves its state and returns
     OUTCOME_MORE_NOISE, and a call with a longer table (same ``rec`` and ``state``) resumes
@@ -157,7 +159,7 @@ class Kernel:
         self._task = world.task.packed()
         self._arena = world.arena.packed()
         self._start = np.array(world.task.start, dtype=np.float64)
-        self.max_steps = world.task.max_duration_ns // world.arm.dt_ns + 1
+        self.max_steps = world.task.max_duration_ns // world.arm.step_ns + 1
 
     def evaluate(self, program: MotorProgram, payload: float, noise: SensorNoise | None = None,
                  record: bool = False) -> tuple[TrialResult, FloatArray | None]:
@@ -172,7 +174,7 @@ class Kernel:
             if stream is not None:
                 table = stream.extend(stream.rows + NOISE_ROWS)
             code, effort, steps = trial_kernel(
-                self._model, w.arm.integrator_code, w.arm.dt_ns, self._task,
+                self._model, w.arm.integrator_code, w.arm.step_ns, self._task,
                 w.task.max_duration_ns, self._arena, self._start, program.targets, program.gains,
                 program.switch_times, program.final_target, program.kp, program.kv,
                 program.torque_limit, float(payload), table, rec, state)
@@ -185,5 +187,5 @@ class Kernel:
         else:
             outcome = event_name(code, w.arena.names)
         cost = effort if outcome == GOAL else w.task.failure_cost
-        result = TrialResult(outcome, cost, seconds(steps * w.arm.dt_ns), effort, steps)
+        result = TrialResult(outcome, cost, seconds(steps * w.arm.step_ns), effort, steps)
         return result, (rec[: steps + 1] if record else None)

@@ -39,7 +39,7 @@ def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise |
               record: bool = False) -> Trial:
     plant = Plant(world, payload, noise)
     judge = TrialJudge(world.task, 0)
-    dt_ns = world.arm.dt_ns
+    dt_ns = plant.step_ns           # dt / arm.substeps
     tau = np.zeros(3)
     q, qd = plant.measured()
     rows: list[tuple[float, FloatArray, FloatArray, FloatArray]] = []

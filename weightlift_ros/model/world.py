@@ -12,12 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from weightlift_ros.model.config import load_parameters
+from weightlift_ros.model.config import load_parameters, resolve
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import FloatArray, seconds
 from weightlift_ros.sim.events import event_name
 
 INTEGRATORS = ("explicit", "semi_implicit")
+SUBSTEPS_RANGE = (1, 1000)
 
 # Layout of ArmModel.packed() - the compiled formulas index it by these positions.
 P_L1, P_L2, P_L3, P_M1, P_M2, P_M3, P_G, P_TAU_MAX, P_QLIM, P_LIM2, P_LIM3, P_LIM1 = range(12)
@@ -56,10 +57,32 @@ class ArmModel:
     joint_limit: float = math.radians(150.0)
     dt_ns: int = 1_000_000
     integrator: str = "explicit"
+    # k: the in-process trial runs its controller, Euler step, contact and goal tests, effort sum
+    # and sensor samples at dt/k (docs/model.md, "Chatter"); 1 is the paper's 1 ms. The ROS graph
+    # steps at dt: a driver cannot give the controller a finer rate than its messages.
+    substeps: int = 1
+
+    def __post_init__(self) -> None:
+        lo, hi = SUBSTEPS_RANGE
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
+                or not lo <= self.substeps <= hi:
+            raise ConfigError(f"arm.substeps: expected an integer in [{lo}, {hi}], got "
+                              f"{self.substeps!r}")
+        if self.dt_ns % self.substeps:
+            raise ConfigError(f"arm.substeps: {self.substeps} does not divide dt = {self.dt_ns} ns")
 
     @property
     def dt(self) -> float:
         return seconds(self.dt_ns)
+
+    @property
+    def step_ns(self) -> int:
+        """The in-process trial's step: dt / substeps."""
+        return self.dt_ns // self.substeps
+
+    @property
+    def step(self) -> float:
+        return seconds(self.step_ns)
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> ArmModel:
@@ -76,6 +99,10 @@ class ArmModel:
         if integrator not in INTEGRATORS:
             raise ConfigError(f"arm.integrator: expected one of {INTEGRATORS}, got {integrator!r}")
         dt = _float(a, "dt", "arm", 1e-6, 0.1)
+        substeps = a.get("substeps")
+        if isinstance(substeps, bool) or not isinstance(substeps, int):
+            lo, hi = SUBSTEPS_RANGE
+            raise ConfigError(f"arm.substeps: expected an integer in [{lo}, {hi}], got {substeps!r}")
         lengths = _floats(a, "link_lengths", 3, "arm")
         masses = _floats(a, "link_masses", 3, "arm")
         if min(lengths) <= 0 or min(masses) <= 0:
@@ -90,6 +117,7 @@ class ArmModel:
             joint_limit=math.radians(_float(a, "joint_limit_deg", "arm", 0.0, 360.0)),
             dt_ns=round(dt * 1e9),
             integrator=integrator,
+            substeps=substeps,
         )
 
     def packed(self) -> FloatArray:
@@ -228,10 +256,19 @@ class World:
     def load(cls, arm_file: str = "arm.yaml", arena_file: str = "arena.yaml",
              obstacles: bool = True) -> World:
         p = load_parameters(arm_file)
-        arena = Arena.from_params(load_parameters(arena_file))
-        return cls(
-            arm=ArmModel.from_params(p),
-            task=Task.from_params(p),
-            arena=arena if obstacles else arena.without_obstacles(),
-            program=ProgramDefaults.from_params(p),
-        )
+        try:
+            arena = Arena.from_params(load_parameters(arena_file))
+        except ConfigError as e:
+            raise ConfigError(f"{resolve(arena_file)}: {e}") from None
+        try:
+            return cls(
+                arm=ArmModel.from_params(p),
+                task=Task.from_params(p),
+                arena=arena if obstacles else arena.without_obstacles(),
+                program=ProgramDefaults.from_params(p),
+            )
+        except ConfigError as e:
+            raise ConfigError(f"{resolve(arm_file)}: {e}") from None
+
+    def with_substeps(self, k: int) -> World:
+        return replace(self, arm=replace(self.arm, substeps=k))

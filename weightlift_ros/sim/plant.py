@@ -35,7 +35,9 @@ class Plant:
         self._model = world.arm.packed()
         self._arena = world.arena.packed()
         self._integrator = world.arm.integrator_code
-        self._dt = world.arm.dt
+        # dt / arm.substeps: one step of the controller and the integrator (docs/model.md)
+        self._dt = world.arm.step
+        self.step_ns = world.arm.step_ns
         self._scratch = np.zeros(3)
         self._q_prev = np.zeros(3)
         self.reset()
@@ -52,6 +54,8 @@ class Plant:
         self.world = world
         self._model = world.arm.packed()
         self._arena = world.arena.packed()
+        self._dt = world.arm.step
+        self.step_ns = world.arm.step_ns
 
     def measured(self) -> tuple[FloatArray, FloatArray]:
         """What the joint encoders report for the current step (a copy)."""
