@@ -117,3 +117,13 @@ def test_cli_option(capsys: pytest.CaptureFixture[str]) -> None:
         main(["trial", "--substeps", "0"])
     assert e.value.code == 2
     assert "--substeps" in capsys.readouterr().err
+
+
+def test_pd3_at_rest_at_the_goal_settles_off_it_at_1ms() -> None:
+    from weightlift_ros.experiments.chatter import settle_at_goal, stability_number
+
+    assert stability_number(world(), np.zeros(3), world().program.kv) > 6.0   # needs < 2
+    coarse = settle_at_goal(world())
+    assert min(coarse["error_deg"][1:]) > 4.0 and coarse["in_goal_box_last_0.5s"] == 0.0
+    fine = settle_at_goal(world().with_substeps(5))
+    assert max(fine["error_deg"]) < 0.01 and fine["in_goal_box_last_0.5s"] == 1.0

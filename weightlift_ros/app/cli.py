@@ -27,7 +27,7 @@ from weightlift_ros.app.args import (
     schedule_from,
     world_from,
 )
-from weightlift_ros.experiments import calibration
+from weightlift_ros.experiments import calibration, run_plots
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import PAYLOAD_RANGE, SEED_RANGE
 from weightlift_ros.model.world import World
@@ -126,6 +126,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
         [f"run {i}: max payload {p} kg after {s['trials']} trials ({s['end_reason']})"
          for i, (p, s) in enumerate(zip(pays, results, strict=True))]
         + [f"{args.runs} run(s), {trials} trials in {wall:.1f} s ({trials / max(wall, 1e-9):.0f} trials/s)"]))
+    if out is not None:
+        run_plots.announce(out, sys.stderr if args.json else sys.stdout)
     return 0
 
 
@@ -167,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_learn)
 
     for register in (bagtools.register, graph.register, experiments.register,
-                     calibration.register):
+                     calibration.register, run_plots.register):
         register(sub)
     return ap
 

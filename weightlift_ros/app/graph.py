@@ -274,6 +274,9 @@ def cmd_graph(args: argparse.Namespace) -> int:
                   + ("agrees with the live run" if c["agrees"] else
                      "no record to compare" if c["agrees"] is None else "DISAGREES with the live run"))
     info["checks"] = [{k: c.get(k) for k in ("bag", "outcome", "cost", "agrees")} for c in checks]
+    from weightlift_ros.experiments.run_plots import announce  # a plotting error only warns
+
+    announce(folder.path, sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(info))
     if any(c["agrees"] is False for c in checks):

@@ -159,3 +159,97 @@ def joint_angles(t: FloatArray, q_deg: FloatArray, path: str | Path, title: str,
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def torque_traces(series: Mapping[str, tuple[FloatArray, FloatArray]], path: str | Path,
+                  title: str, t_max: float | None = None) -> Path:
+    """Applied torque per joint against time, one line per series (label -> (t, tau (n, 3)))."""
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), sharey=True)
+    for i, (label, (t, tau)) in enumerate(series.items()):
+        keep = t <= t_max if t_max is not None else np.ones(len(t), dtype=bool)
+        for j, ax in enumerate(axes):
+            ax.step(t[keep], tau[keep, j], where="pre", lw=0.9, color=_COLORS[i % len(_COLORS)],
+                    label=label)
+    for j, (ax, name) in enumerate(zip(axes, ("shoulder", "elbow", "wrist"), strict=True)):
+        ax.set_title(f"{name} torque", fontsize=9)
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+        if j == 0:
+            ax.set_ylabel("Nm")
+    axes[-1].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def filmstrip(world: World, frames: Sequence[tuple[float, FloatArray]], path: str | Path,
+              title: str, labels: Mapping[int, str] | None = None) -> Path:
+    """One small arena panel per (t, q) of ``frames``, left to right; ``labels[i]`` names frame i
+    (e.g. V1, V2)."""
+    model = world.arm.packed()
+    n = len(frames)
+    cols = min(n, 4)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols, 3.0 * rows), squeeze=False)
+    for i, ax in enumerate(axes.ravel()):
+        if i >= n:
+            ax.axis("off")
+            continue
+        t, q = frames[i]
+        arena_axes(ax, world)
+        pts = link_polyline(model, q)
+        ax.plot(pts[:, 0], pts[:, 1], "-o", color="tab:blue", lw=2.4, ms=3)
+        ax.plot(pts[-1, 0], pts[-1, 1], "s", color="k", ms=5)
+        name = f"{labels[i]}: " if labels and i in labels else ""
+        ax.set_title(f"{name}t = {t:.2f} s", fontsize=9,
+                     weight="bold" if name else "normal")
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        ax.tick_params(labelsize=6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def learning_curves(runs: Mapping[str, tuple[FloatArray, FloatArray, FloatArray]], path: str | Path,
+                    title: str) -> Path:
+    """Payload and best cost (y_best of the current phase) against trial, a line per run
+    (label -> (trial, payload, best_cost))."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    many = len(runs) > 1
+    for i, (label, (trial, payload, best)) in enumerate(runs.items()):
+        c = _COLORS[i % len(_COLORS)]
+        a1.step(trial, payload, where="post", color=c, lw=1.0 if many else 1.4, label=label)
+        a2.plot(trial, best, color=c, lw=0.8 if many else 1.1, label=label)
+    a1.set_ylabel("payload (kg)")
+    a2.set_ylabel("best cost of the phase (Nm*s)")
+    a2.set_xlabel("trial")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+    if len(runs) <= 10:
+        a1.legend(fontsize=7)
+    a1.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def q_and_tau(t: FloatArray, q_deg: FloatArray, tau: FloatArray, path: str | Path, title: str,
+              switch_times: Sequence[float] = ()) -> Path:
+    """Joint angles and applied torques against time, the switching times t1*, t2*, ... marked."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    for j, name in enumerate(("shoulder", "elbow", "wrist")):
+        a1.plot(t, q_deg[:, j], color=_COLORS[j], lw=1.2, label=f"q{j + 1} ({name})")
+        a2.step(t, tau[:, j], where="pre", color=_COLORS[j], lw=0.8, label=f"tau{j + 1}")
+    for i, s in enumerate(switch_times):
+        for ax in (a1, a2):
+            ax.axvline(s, color="0.4", ls="--", lw=0.8)
+        a1.text(s, a1.get_ylim()[1], f" t{i + 1}*", va="top", fontsize=8, color="0.3")
+    a1.set_ylabel("deg")
+    a2.set_ylabel("Nm")
+    a2.set_xlabel("t since trial start (s)")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower left")
+    a1.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
