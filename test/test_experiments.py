@@ -102,11 +102,13 @@ def test_fig4(tmp_path: Path, reversal_file: Path) -> None:
     m = experiment("fig4", tmp_path, "--reversal", str(reversal_file))
     png(tmp_path / "fig4.png")
     png(tmp_path / "fig4_angles.png")
+    png(tmp_path / "fig4_overlay.png")
     frames = rows(tmp_path / "fig4_frames.csv")
     steps = m["results"]["trial"]["steps"]
-    assert len(frames) == math.ceil(steps / 100) + (1 if steps % 100 else 0)
-    assert [round(float(f["t_s"]), 3) for f in frames[:3]] == [0.0, 0.1, 0.2]
+    assert len(frames) == math.ceil(steps / 200) + (1 if steps % 200 else 0)
+    assert [round(float(f["t_s"]), 3) for f in frames[:3]] == [0.0, 0.2, 0.4]
     assert set(m["results"]["via_points_deg"]) == {"V1", "V2"}
+    assert m["results"]["named_frames"] == {"V1": 3, "V2": 5}      # as in the paper
 
 
 def test_fig4_needs_a_solution(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

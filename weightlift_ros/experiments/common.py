@@ -165,6 +165,18 @@ def mann_whitney(a: Iterable[float], b: Iterable[float]) -> float:
     return float(stats.mannwhitneyu(x, y, alternative="two-sided").pvalue)
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a proportion k/n (95 % at z = 1.96): unlike p +- z sd it stays in
+    [0, 1] and is not empty at k = 0 or k = n."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
 def mean_sd(x: Sequence[float]) -> tuple[float, float]:
     a = np.asarray(x, dtype=float)
     return float(a.mean()) if len(a) else math.nan, float(a.std(ddof=1)) if len(a) > 1 else math.nan

@@ -81,6 +81,11 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
         rows.append((f"c_learned_seed_{seed_used}", pay, r.outcome, r.cost, r.duration))
         _table(out, "c", rec[:, 0], rec[:, 1:4])
         out.json("fig2_c_program.json", learned.to_json())
+        idx = np.linspace(0, len(rec) - 1, plots.FILMSTRIP_FRAMES).round().astype(int)
+        plots.filmstrip(world, [(float(rec[i, 0]), rec[i, 1:4]) for i in idx],
+                        out.file("fig2_c_filmstrip.png"),
+                        f"the learned standard lift at {pay:g} kg (seed {seed_used}): {r.outcome} "
+                        f"after {r.duration:.2f} s, {r.cost:.1f} Nm*s")
 
     sol = load_solution(args.reversal)
     if sol is not None:

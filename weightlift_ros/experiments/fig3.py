@@ -14,9 +14,11 @@ no correction for multiplicity). The Mann-Whitney U test is reported alongside i
 from __future__ import annotations
 
 import argparse
+import csv
 import math
 import warnings
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,9 +39,13 @@ def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:
     p.add_argument("--every", type=t["int"]("--every", 1, 10**5), default=50,
                    help="sample C every this many trials")
     p.add_argument("--alpha", type=t["float"]("--alpha", 1e-12, 0.5), default=0.01)
+    p.add_argument("--redraw", action="store_true",
+                   help="only draw fig3_effort.png again from the fig3_coupling.csv in --out")
 
 
 def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> dict[str, Any]:
+    if args.redraw:
+        return redraw(Path(args.out), schedule)
     out = Output(args.out, "fig3")
     program = imitation_program(world)
     pays = sorted(set(args.payloads))
@@ -94,8 +100,7 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
                  f"Welch p < {args.alpha:g} vs no payload)")
     e_series = {("no payload" if p == 0 else f"{p:g} kg"): (
         np.nanmean(effort[p], axis=0), np.zeros(len(grid))) for p in pays}
-    plots.curves(grid.astype(float), e_series, None, out.file("fig3_effort.png"),
-                 "best cost so far (Nm*s)", "effort of the best program (mean over runs)")
+    draw_effort(grid, e_series, pays, schedule, out.file("fig3_effort.png"))
     final = {("no payload" if p == 0 else f"{p:g} kg"): {
         "C_mean_at_end": float(np.nanmean(coupling[p][:, -1])),
         "runs_reaching_payload": reached[p]} for p in pays}
@@ -111,6 +116,37 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
                      {"final": final, "significance": counts})
     m["lines"] = lines
     return m
+
+
+def draw_effort(grid: np.ndarray, series: dict[str, tuple[np.ndarray, np.ndarray]],
+                pays: list[float], schedule: ShapingSchedule, path: Path) -> Path:
+    """The best cost at the current payload: each payload step (every block of timing + PD
+    trials, until P) re-measures the best program at the heavier payload, so the curve jumps up
+    and learning brings it down again - the teeth end where the condition reaches P (dotted)."""
+    block = schedule.trials_per_payload
+    reach = {("no payload" if p == 0 else f"{p:g} kg"): block * round(p / schedule.payload_step)
+             for p in pays}
+    return plots.curves(grid.astype(float), series, None, path,
+                        "best cost at the current payload (Nm*s)",
+                        f"effort of the best program, mean over runs: payload +"
+                        f"{schedule.payload_step:g} kg every {block} trials up to P (dotted), each "
+                        f"step re-measured at the heavier payload", vlines=reach)
+
+
+def redraw(out: Path, schedule: ShapingSchedule) -> dict[str, Any]:
+    """fig3_effort.png again from the fig3_coupling.csv in ``out`` (no runs)."""
+    with open(out / "fig3_coupling.csv", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    pays = sorted({float(r["payload_kg"]) for r in rows})
+    series = {}
+    grid = np.array(sorted({int(r["trial"]) for r in rows}))
+    for p in pays:
+        by = {int(r["trial"]): float(r["best_cost_mean"] or "nan") for r in rows
+              if float(r["payload_kg"]) == p}
+        series["no payload" if p == 0 else f"{p:g} kg"] = (
+            np.array([by.get(int(t), np.nan) for t in grid]), np.zeros(len(grid)))
+    draw_effort(grid, series, pays, schedule, out / "fig3_effort.png")
+    return {"wall_time_s": 0.0, "files": ["fig3_effort.png"], "lines": ["redrawn from the CSV"]}
 
 
 def _grid(res: list[RunResult], grid: np.ndarray, key: str) -> np.ndarray:

@@ -19,6 +19,7 @@ from weightlift_ros.sim.geometry import link_polyline
 matplotlib.use("Agg")
 
 _COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+FILMSTRIP_FRAMES = 8        # poses in a filmstrip of a whole lift
 
 
 def _save(fig: Any, path: str | Path) -> Path:
@@ -37,6 +38,13 @@ def config_space(panels: Sequence[tuple[str, FloatArray]], marks: Mapping[str, S
     cols = min(n, 2)
     rows = math.ceil(n / cols)
     fig = plt.figure(figsize=(5.2 * cols, 4.6 * rows))
+    # one box for every panel (paths and marks), so that the panels compare at a glance
+    every = np.vstack([q for _, q in panels] + [np.asarray(m, dtype=float)[None, :]
+                                                 for m in marks.values()]
+                      + [np.asarray(m, dtype=float)[None, :] for e in (extra_marks or ())
+                         for m in e.values()])
+    lo, hi = every.min(axis=0), every.max(axis=0)
+    pad = 0.05 * (hi - lo) + 1.0
     for i, (title, q) in enumerate(panels):
         ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
         ax.plot(q[:, 0], q[:, 1], q[:, 2], lw=1.4, color=_COLORS[0])
@@ -46,6 +54,9 @@ def config_space(panels: Sequence[tuple[str, FloatArray]], marks: Mapping[str, S
         for label, m in allmarks.items():
             ax.scatter([m[0]], [m[1]], [m[2]], color="k", s=18)
             ax.text(m[0], m[1], m[2], f" {label}", fontsize=10, weight="bold")
+        ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
+        ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
+        ax.set_zlim(lo[2] - pad[2], hi[2] + pad[2])
         ax.set_xlabel("q1 (deg)")
         ax.set_ylabel("q2 (deg)")
         ax.set_zlabel("q3 (deg)")
@@ -56,9 +67,9 @@ def config_space(panels: Sequence[tuple[str, FloatArray]], marks: Mapping[str, S
 
 def curves(x: FloatArray, series: Mapping[str, tuple[FloatArray, FloatArray]],
            significant: Mapping[str, FloatArray] | None, path: str | Path, ylabel: str,
-           title: str, xlabel: str = "trial") -> Path:
+           title: str, xlabel: str = "trial", vlines: Mapping[str, float] | None = None) -> Path:
     """Mean curves with a +-1 s.e.m. band; where ``significant[label]`` is true the marker is
-    solid, elsewhere open."""
+    solid, elsewhere open; ``vlines[label]`` draws a dotted line in the label's colour there."""
     fig, ax = plt.subplots(figsize=(8, 4.8))
     for i, (label, (mean, sem)) in enumerate(series.items()):
         c = _COLORS[i % len(_COLORS)]
@@ -71,6 +82,8 @@ def curves(x: FloatArray, series: Mapping[str, tuple[FloatArray, FloatArray]],
             ax.scatter(x[idx][sig[idx]], mean[idx][sig[idx]], color=c, s=16, zorder=3)
             ax.scatter(x[idx][~sig[idx]], mean[idx][~sig[idx]], facecolors="none", edgecolors=c,
                        s=16, zorder=3)
+        if vlines is not None and label in vlines:
+            ax.axvline(vlines[label], color=c, ls=":", lw=1.0)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
@@ -94,7 +107,8 @@ def arena_axes(ax: Any, world: World) -> None:
 
 
 def strobe(world: World, frames: Sequence[tuple[float, FloatArray]], path: str | Path,
-           title: str, highlight: Mapping[str, FloatArray] | None = None) -> Path:
+           title: str, highlight: Mapping[str, FloatArray] | None = None,
+           time_labels: bool = True) -> Path:
     """The arm drawn at each (t, q) of ``frames`` over the arena, darker with time; the
     configurations in ``highlight`` (label -> q) drawn bold and labelled."""
     model = world.arm.packed()
@@ -106,7 +120,8 @@ def strobe(world: World, frames: Sequence[tuple[float, FloatArray]], path: str |
         pts = link_polyline(model, q)
         shade = 0.85 - 0.75 * (i / max(1, n - 1))
         ax.plot(pts[:, 0], pts[:, 1], "-o", color=str(shade), lw=2.0, ms=2.5)
-        if np.hypot(*(pts[-1] - last)) > 0.25:      # label the time where the tip has moved on
+        # label the time where the tip has moved on
+        if time_labels and np.hypot(*(pts[-1] - last)) > 0.25:
             ax.text(pts[-1, 0], pts[-1, 1], f" {t:.1f}", fontsize=6, color="0.2")
             last = pts[-1]
     for label, q in (highlight or {}).items():
@@ -251,5 +266,29 @@ def q_and_tau(t: FloatArray, q_deg: FloatArray, tau: FloatArray, path: str | Pat
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower left")
     a1.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def proportions(labels: Sequence[str], k: Sequence[int], n: Sequence[int], path: str | Path,
+                ylabel: str, title: str) -> Path:
+    """k/n per label as a point with its 95 % Wilson interval (never past 0 or 1), "k/n" beside."""
+    from weightlift_ros.experiments.common import wilson
+
+    fig, ax = plt.subplots(figsize=(1.7 * len(labels) + 2.5, 4.2))
+    for i, (ki, ni) in enumerate(zip(k, n, strict=True)):
+        lo, hi = wilson(ki, ni)
+        p = ki / ni if ni else math.nan
+        ax.errorbar([i], [p], yerr=[[p - lo], [hi - p]], fmt="o", color=_COLORS[i % len(_COLORS)],
+                    capsize=6, ms=7, lw=1.6)
+        ax.text(i + 0.08, p, f"{ki}/{ni}\n[{100 * lo:.1f}, {100 * hi:.1f}] %", fontsize=8,
+                va="center")
+    ax.set_xticks(range(len(labels)), labels, fontsize=9)
+    ax.set_xlim(-0.5, len(labels) - 0.3)
+    top = max(wilson(ki, ni)[1] for ki, ni in zip(k, n, strict=True))
+    ax.set_ylim(0, min(1.0, top * 1.25 + 0.02))
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)

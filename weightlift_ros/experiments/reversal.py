@@ -13,7 +13,8 @@ payload is written to reversal_solution.json, with its configurations at t = 0.4
 from __future__ import annotations
 
 import argparse
-import math
+import csv
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,7 @@ from weightlift_ros.experiments.common import (
     scaled_sigma,
     shape_of,
     solution_record,
+    wilson,
 )
 from weightlift_ros.model.world import World
 from weightlift_ros.run.parallel import RunResult, run_many, specs, summarize
@@ -44,20 +46,27 @@ def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:
                    help="the large initial sigma: the paper's times this (default 5)")
     p.add_argument("--conditions", default="plain,noise,large-sigma,noise+large-sigma",
                    help="comma-separated subset of plain, noise, large-sigma, noise+large-sigma")
+    p.add_argument("--redraw", action="store_true",
+                   help="only draw reversal.png again from the reversal_summary.csv in --out")
 
 
-def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return math.nan, math.nan
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+def draw(names: list[str], reversal: list[int], runs: list[int], path: Path) -> Path:
+    return plots.proportions(names, reversal, runs, path, "share of runs ending as reversal",
+                             "reversal solutions per condition (95 % Wilson intervals)")
+
+
+def redraw(out: Path) -> dict[str, Any]:
+    """reversal.png again from the reversal_summary.csv in ``out`` (no runs)."""
+    with open(out / "reversal_summary.csv", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    draw([r["condition"] for r in rows], [int(r["reversal"]) for r in rows],
+         [int(r["runs"]) for r in rows], out / "reversal.png")
+    return {"wall_time_s": 0.0, "files": ["reversal.png"], "lines": ["redrawn from the CSV"]}
 
 
 def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> dict[str, Any]:
-
+    if args.redraw:
+        return redraw(Path(args.out))
     names = [c.strip() for c in args.conditions.split(",") if c.strip()]
     allowed = ("plain", "noise", "large-sigma", "noise+large-sigma")
     if not names or any(c not in allowed for c in names):
@@ -92,7 +101,7 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
                          sh.q2_positive, sh.q3_positive, sh.outcome])
             if sh.kind == REVERSAL:
                 found.append((pay, c, r))
-        lo, hi = _wilson(counts[REVERSAL], len(res))
+        lo, hi = wilson(counts[REVERSAL], len(res))
         table[c] = {"runs": len(res), "counts": counts, "reversal_fraction": counts[REVERSAL] / len(res),
                     "reversal_ci95": [lo, hi],
                     "max_payload_mean_by_kind": {k: float(np.mean(v)) if v else None
@@ -111,9 +120,8 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
               t["counts"][WRIST_REVERSAL], t["counts"][STANDARD], t["reversal_fraction"],
               *t["reversal_ci95"], t["max_payload_mean"],
               t["max_payload_mean_by_kind"][REVERSAL], t["wall_time"]] for c, t in table.items()))
-    plots.bars(names, [[1.0 if row[5] == REVERSAL else 0.0 for row in rows if row[0] == c]
-                       for c in names], out.file("reversal.png"), "fraction of runs (reversal)",
-               f"reversal solutions ({args.runs} runs per condition; dots: runs)")
+    draw(names, [table[c]["counts"][REVERSAL] for c in names], [table[c]["runs"] for c in names],
+         out.file("reversal.png"))
     solution = None
     if found:
         pay, c, r = max(found, key=lambda f: (f[0], -f[2].run))

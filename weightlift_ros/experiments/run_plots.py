@@ -27,8 +27,6 @@ import numpy as np
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import Arena, ArmModel, ProgramDefaults, Task, World
 
-FRAMES = 8                  # poses in a filmstrip
-
 
 # --- reading a run folder ------------------------------------------------------------------------
 def read_records(run: Path) -> list[dict[str, Any]]:
@@ -100,7 +98,7 @@ def filmstrip_of(world: World, record: dict[str, Any], path: Path, title: str) -
     trial = run_trial(world, program, float(record["payload"]), record=True)
     tr = trial.trajectory
     assert tr is not None
-    idx = np.linspace(0, len(tr.t) - 1, FRAMES).round().astype(int)
+    idx = np.linspace(0, len(tr.t) - 1, plots.FILMSTRIP_FRAMES).round().astype(int)
     r = trial.result
     return plots.filmstrip(world, [(float(tr.t[i]), tr.q[i]) for i in idx], path,
                            f"{title}: {r.outcome}, {r.cost:.1f} Nm*s, {r.duration:.2f} s "
