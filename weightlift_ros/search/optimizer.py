@@ -9,7 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from weightlift_ros.model.units import FloatArray
-from weightlift_ros.search import evolution
+from weightlift_ros.search import evolution, scaled
 from weightlift_ros.search.srs import SimpleRandomSearch, SRSSettings
 
 
@@ -32,7 +32,7 @@ def _srs(x0: FloatArray, settings: SRSSettings, rng: np.random.Generator,
 
 OptimizerFactory = Callable[[FloatArray, SRSSettings, np.random.Generator,
                              tuple[FloatArray, FloatArray]], Optimizer]
-OPTIMIZERS: dict[str, OptimizerFactory] = {"srs": _srs, **evolution.FACTORIES}
+OPTIMIZERS: dict[str, OptimizerFactory] = {"srs": _srs, **evolution.FACTORIES, **scaled.FACTORIES}
 
 
 def register_optimizer(name: str, factory: OptimizerFactory) -> None:
