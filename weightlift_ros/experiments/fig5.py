@@ -36,6 +36,7 @@ from weightlift_ros.experiments.common import (
     welch,
 )
 from weightlift_ros.model.world import World
+from weightlift_ros.policy.coupling import coupling
 from weightlift_ros.run.parallel import RunResult, run_many, run_noise, specs, summarize
 from weightlift_ros.search.schedule import ShapingSchedule
 
@@ -82,7 +83,7 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
         noise = SensorNoise(args.noise[0], args.noise[1], args.noise_seed)
     results: dict[str, list[RunResult]] = {}
     stats: dict[str, dict[str, Any]] = {}
-    ccw: dict[tuple[str, int], tuple[str, float]] = {}
+    ccw: dict[tuple[str, int], tuple[str, float, float]] = {}
     for c in conds:
         try:
             program = coached_program(world, vias[c])
@@ -97,8 +98,9 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
             tr, rec = trajectory(world, r.best_program, r.max_payload or 0.0)
             k = classify(rec[:, 1:4], tr.outcome).kind
             kinds[k] = kinds.get(k, 0) + 1
-            ccw[(c, r.run)] = (k, initial_ccw_shoulder_s(rec))
+            ccw[(c, r.run)] = (k, initial_ccw_shoulder_s(rec), coupling(r.best_program.gains))
         ccw_s = [ccw[(c, r.run)][1] for r in res]
+        cpl = [ccw[(c, r.run)][2] for r in res]
         m, sd = mean_sd(pays)
         stats[c] = {"via_points_deg": vias[c], "switch_times": program.switch_times.tolist(),
                     "max_payload_mean": m, "max_payload_sd": sd,
@@ -106,9 +108,10 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
                     "trials_mean": float(np.mean([r.trials for r in res])), "shapes": kinds,
                     "initial_ccw_shoulder_ms_median": 1e3 * float(np.median(ccw_s)),
                     "runs_with_initial_ccw_shoulder_50ms": int(sum(x >= 0.05 for x in ccw_s)),
+                    "coupling_final_mean": float(np.mean(cpl)),
                     **st}
     out.csv("fig5_runs.csv", ["condition", "run", "seed", "max_payload_kg", "trials", "end_reason",
-                              "solution_kind", "initial_ccw_shoulder_torque_s"],
+                              "solution_kind", "initial_ccw_shoulder_torque_s", "coupling_final"],
             ([c, r.run, r.seed, r.max_payload, r.trials, r.summary["end_reason"], *ccw[(c, r.run)]]
              for c in conds for r in results[c]))
     pv = []
@@ -134,7 +137,8 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
              f"(median {s['max_payload_median']:g}, range {s['min']:g}-{s['max']:g}), "
              f"{s['trials_mean']:.0f} trials/run, {s['wall_time']:.0f} s; shapes {s['shapes']}; "
              f"initial ccw shoulder torque >= 50 ms in {s['runs_with_initial_ccw_shoulder_50ms']} "
-             f"runs (median {s['initial_ccw_shoulder_ms_median']:.0f} ms)" for c, s in stats.items()]
+             f"runs (median {s['initial_ccw_shoulder_ms_median']:.0f} ms); final C "
+             f"{s['coupling_final_mean']:.2f}" for c, s in stats.items()]
     lines += [f"{p['a']} vs {p['b']}: Welch p = {p['p_welch']:.2e}, MWU p = {p['p_mwu']:.2e}"
               for p in pairs]
     man = out.manifest(args, {"conditions": conds, "via_points_deg": {c: vias[c] for c in conds},
