@@ -28,11 +28,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from weightlift_ros.app.args import fail
+from weightlift_ros.app.args import fail, int_arg
 from weightlift_ros.engine.imitation import imitate
 from weightlift_ros.engine.kernel import Kernel
 from weightlift_ros.engine.trial import run_trial
-from weightlift_ros.model.world import World
+from weightlift_ros.model.world import SUBSTEPS_RANGE, World
 from weightlift_ros.policy.imitation import ImitationPolicy
 from weightlift_ros.policy.motor_program import MotorProgram
 
@@ -267,6 +267,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     try:
         base = World.load(args.arm, args.arena)
+        if args.substeps is not None:
+            base = base.with_substeps(args.substeps)
     except ConfigError as e:
         fail(str(e))
     names = [v.name for v in variants(base)]
@@ -293,6 +295,9 @@ def register(sub: Any) -> None:
     p = sub.add_parser("calibrate", help="the paper's baseline table for the model and its variants")
     p.add_argument("--arm", default="arm.yaml", help="arm/task parameter file (default: config/arm.yaml)")
     p.add_argument("--arena", default="arena.yaml", help="arena parameter file (default: config/arena.yaml)")
+    p.add_argument("--substeps", type=int_arg("--substeps", *SUBSTEPS_RANGE), default=None,
+                   metavar="K", help="controller and Euler at dt/K (default: arm.substeps; "
+                   "docs/model.md)")
     p.add_argument("--only", default=None, metavar="NAME[,NAME]",
                    help="compute only these variants (the configured baseline always)")
     p.add_argument("--out", default=None, metavar="DIR",
