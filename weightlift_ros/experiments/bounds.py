@@ -57,8 +57,9 @@ def gravity_grid(world: World, step_deg: float
     """G(q) at 0 kg and its change per kg of payload on the grid (the torque is linear in the
     payload mass), shape (n1, n2, n3, 3) each."""
     lim = math.degrees(world.arm.joint_limit)
-    a1 = np.arange(-200.0, 20.0 + 1e-9, step_deg)
-    a2 = np.arange(-lim, lim + 1e-9, step_deg)
+    # multiples of the step, so that start, goal and the horizontal links lie on the grid
+    a1 = step_deg * np.arange(math.ceil(-200.0 / step_deg), math.floor(20.0 / step_deg) + 1)
+    a2 = step_deg * np.arange(math.ceil(-lim / step_deg), math.floor(lim / step_deg) + 1)
     shape = (len(a1), len(a2), len(a2))
     g0 = np.empty((*shape, 3))
     g1 = np.empty((*shape, 3))
