@@ -20,6 +20,7 @@ NAMES = {
     "fig5": "maximum payload after learning: standard, extra via point, reversal via points",
     "reversal": "how often runs find the reversal solution (sensor noise, large sigma)",
     "optimizers": "SRS against CMA-ES, sep-CMA-ES and the (1+1)-ES on the paper's schedule",
+    "pursuit": "one long CMA-ES PD search: which parameters it widens, shoulder reversal, C",
     "bounds": "the baseline pair: straight-arm energy bound, quasi-static path bound, PD work",
     "chatter": "the 1 ms PD chatter: sign flips, PD3 settling, effort, capacities at dt/k",
 }
