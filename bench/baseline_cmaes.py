@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +24,6 @@ import weightlift_ros.envs as envs
 from weightlift_ros.envs.program import MotorProgramEnv, program_vector
 from weightlift_ros.search.evolution import CMAES
 from weightlift_ros.search.schedule import ShapingSchedule
-from weightlift_ros.search.srs import SRSSettings
 
 
 def main() -> None:
@@ -41,7 +41,7 @@ def main() -> None:
     scale = np.concatenate([np.full(n, sch.timing.srs.sigma), np.full(12 * n, sch.pd.srs.sigma)])
     x0 = program_vector(raw.base)
     lo, hi = raw.bounds
-    es = CMAES(np.zeros(x0.size), SRSSettings(sigma=1.0, sigma_min=0.0, gamma=1.0, alpha=0.3, beta=0.0),
+    es = CMAES(np.zeros(x0.size), replace(sch.pd.srs, sigma=1.0, sigma_min=0.0, gamma=1.0),
                np.random.default_rng(a.seed), ((lo - x0) / scale, (hi - x0) / scale))
     env.reset(seed=a.seed)
     best, first_lift, curve = np.inf, None, []

@@ -10,10 +10,10 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parent.parent / "weightlift_ros"
 # A layer may import itself and the layers before it in this list.
 LAYERS = ["jit", "model", "sim", "policy", "engine", "search", "run", "rosio",
-          "app", "experiments", "envs", "nodes"]
-# The command line registers the experiments' sub-commands; the experiments take their argument
-# types from app.args: one module each way, no module cycle.
-ALLOWED_UPWARD = {("app.cli", "experiments"), ("app.cli", "experiments.calibration")}
+          "experiments", "envs", "app", "nodes"]
+# The experiments are sub-commands of the command line: they take its argument types and error
+# line from app.args (which imports no experiment, so no module cycle).
+ALLOWED_UPWARD = {("experiments", "app.args")}
 
 
 def modules() -> dict[str, Path]:
@@ -83,7 +83,7 @@ def test_each_layer_imports_only_the_layers_below() -> None:
         if layer(name) < 0:
             continue                                      # the package root and the re-export
         for d in deps:
-            if layer(d) > layer(name) and (name, d) not in ALLOWED_UPWARD:
+            if layer(d) > layer(name) and (name.split(".")[0], d) not in ALLOWED_UPWARD:
                 bad.append(f"{name} imports {d}")
     assert not bad, bad
 

@@ -34,9 +34,8 @@ from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.trial import Policy
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import seconds
-from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
-from weightlift_ros.nodes.defaults import Defaults
+from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.policy.imitation import ImitationPolicy
 from weightlift_ros.policy.motor_program import PROGRAM_FIELDS, MotorProgram
@@ -65,7 +64,7 @@ class MotorProgramController(runner.HotNode):
             self.declare_parameter("rt_priority", int(d["rt_priority"]), descriptors.int_descriptor(
                 "SCHED_FIFO priority of the command thread for a realtime graph (0: normal "
                 "scheduling); the node's other threads run one below", 0, 98, read_only=True))
-            world = World.load(str(self.get_parameter("arm_file").value),
+            world = graph_world(str(self.get_parameter("arm_file").value),
                                str(self.get_parameter("arena_file").value))
             default = imitation_program(world)
         except (ConfigError, RuntimeError) as e:

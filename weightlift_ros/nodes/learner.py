@@ -46,10 +46,9 @@ from rclpy.serialization import serialize_message
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
-from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, qos
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
-from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults
+from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults, graph_world
 from weightlift_ros.nodes.errors import CallError, Interrupted, LearnerError, Unrepeatable
 from weightlift_ros.nodes.graph_trial import GraphTrial, GraphTrials, LostMessages
 from weightlift_ros.nodes.recorder import Recorder, warm_up
@@ -139,7 +138,7 @@ class Learner(Node):
         super().__init__(contract.LEARNER_NODE)
         self.stop_event = stop or threading.Event()
         self._declare()
-        self.world = World.load(self.p("arm_file"), self.p("arena_file"))
+        self.world = graph_world(self.p("arm_file"), self.p("arena_file"))
         self.schedule = ShapingSchedule.from_params(self._schedule_params())
         self.record = record_topics(self.get_parameter("record").value)
         self.noise = SensorNoise(self.p("noise_q_std"), self.p("noise_qd_std"),

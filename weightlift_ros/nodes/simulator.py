@@ -39,9 +39,8 @@ from weightlift_ros.model.units import (
     outside,
     range_error,
 )
-from weightlift_ros.model.world import World
 from weightlift_ros.nodes import descriptors, hot, qos, runner
-from weightlift_ros.nodes.defaults import Defaults
+from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.markers import ArmMarkers, time_msg
 from weightlift_ros.rosio import cdr, contract, errors
@@ -98,7 +97,7 @@ class ArmSimulator(runner.HotNode):
             raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
                                       f"{self.mode!r}")
         try:
-            self.world = World.load(str(self.get_parameter("arm_file").value),
+            self.world = graph_world(str(self.get_parameter("arm_file").value),
                                     str(self.get_parameter("arena_file").value))
         except ConfigError as e:
             raise StartupError(str(e)) from None
