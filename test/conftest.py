@@ -104,6 +104,21 @@ class Processes:
                 p.wait()
 
 
+@pytest.fixture(scope="module")
+def module_graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[int, Processes]]:
+    """A ROS domain of its own and processes started in it, shared by a module's tests (for a
+    node that each test can put back into a known state)."""
+    d, f = _allocate_domain()
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(d),
+               PYTHONUNBUFFERED="1")
+    procs = Processes(env, tmp_path_factory.mktemp("module_graph"))
+    try:
+        yield d, procs
+    finally:
+        procs.stop_all()
+        f.close()
+
+
 @pytest.fixture
 def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Processes]:
     procs = Processes(ros_env, tmp_path)

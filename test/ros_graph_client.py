@@ -60,6 +60,7 @@ class GraphClient:
     TOPICS = (contract.JOINT_STATES, contract.DIAGNOSTICS, contract.TRIAL_START, contract.COMMANDS)
 
     def __init__(self, domain: int, name: str = "test_client") -> None:
+        self.started_with: dict[str, Any] = {}     # what a fixture read when the node came up
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)

@@ -30,14 +30,29 @@ NODE = "motor_program"
 RNG = np.random.default_rng(0)
 
 
-@pytest.fixture
-def controller(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+@pytest.fixture(scope="module")
+def controller_node(module_graph: tuple[int, Processes]) -> Iterator[GraphClient]:
+    """One controller process for the module's tests."""
+    domain, processes = module_graph
     processes.start_module("controller", "weightlift_ros.nodes.controller")
-    client = GraphClient(ros_domain)
+    client = GraphClient(domain)
     client.wait_for(lambda: client.js_pub.get_subscription_count() > 0
                     and client.subs[3].get_publisher_count() > 0, 30, "the controller")
+    client.started_with = client.get_params(NODE, POLICY_PARAMS)   # before any test set them
     yield client
     client.close()
+
+
+@pytest.fixture
+def controller(controller_node: GraphClient) -> GraphClient:
+    """The module's controller as a fresh one: disarmed, the default program set again, nothing
+    received yet."""
+    c = controller_node
+    assert c.trigger("/motor_program/stop").success
+    ok, reason = c.set_params_atomically(NODE, PROGRAM.to_fields())
+    assert ok, reason
+    c.clear()
+    return c
 
 
 def expected(program: MotorProgram, t0: int, stamp: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -53,7 +68,7 @@ def quiet(c: GraphClient, n: int, wait: float = 0.3) -> None:
 
 
 def test_defaults_are_the_imitation_program(controller: GraphClient) -> None:
-    got = controller.get_params(NODE, POLICY_PARAMS)
+    got = controller.started_with
     want = PROGRAM.to_fields()
     assert got.keys() == want.keys()
     for k in want:
