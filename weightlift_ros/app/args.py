@@ -8,7 +8,7 @@ import json
 import math
 import re
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NoReturn
@@ -57,6 +57,15 @@ def float_arg(name: str, lo: float, hi: float) -> Callable[[str], float]:
 
 
 payload_arg = payload_type("--payload")
+
+
+def choices_from(option: str, text: str, allowed: Sequence[str]) -> list[str]:
+    """A comma-separated list of names, each one of ``allowed`` (the error names the option)."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in allowed]
+    if bad or not names:
+        fail(f"{option}: {','.join(bad) or 'nothing'} is not among {', '.join(sorted(allowed))}")
+    return names
 
 
 def noise_arg(s: str) -> tuple[float, float]:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from weightlift_ros.app.args import fail
+from weightlift_ros.app.args import choices_from, fail
 from weightlift_ros.experiments import plots
 from weightlift_ros.experiments.common import (
     Output,
@@ -71,10 +71,7 @@ def via_points(args: argparse.Namespace, world: World) -> dict[str, list[list[fl
 
 
 def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> dict[str, Any]:
-    conds = [c.strip() for c in args.conditions.split(",") if c.strip()]
-    bad = [c for c in conds if c not in CONDITIONS]
-    if bad or not conds:
-        fail(f"--conditions: {','.join(bad) or 'nothing'} is not among {', '.join(CONDITIONS)}")
+    conds = choices_from("--conditions", args.conditions, CONDITIONS)
     out = Output(args.out, "fig5")
     vias = via_points(args, world)
     noise = None

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from weightlift_ros.app.args import fail
+from weightlift_ros.app.args import choices_from
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.experiments import plots
 from weightlift_ros.experiments.common import Output, mann_whitney, mean_sd, welch
@@ -39,10 +39,7 @@ def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:
 
 
 def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> dict[str, Any]:
-    names = [n.strip() for n in args.optimizers.split(",") if n.strip()]
-    bad = [n for n in names if n not in OPTIMIZERS]
-    if bad or not names:
-        fail(f"--optimizers: {','.join(bad) or 'nothing'} is not among {', '.join(sorted(OPTIMIZERS))}")
+    names = choices_from("--optimizers", args.optimizers, tuple(OPTIMIZERS))
     out = Output(args.out, "optimizers")
     program = imitation_program(world)
     results: dict[str, list[RunResult]] = {}
@@ -73,7 +70,7 @@ def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> di
         s["final_effort_mean"] = float(np.mean(fin)) if fin else None
         stats[n] = s
     ref = names[0]
-    pairs = []
+    pairs: list[dict[str, Any]] = []
     for a, b in itertools.combinations(names, 2):
         x = [r.max_payload or 0.0 for r in results[a]]
         y = [r.max_payload or 0.0 for r in results[b]]
