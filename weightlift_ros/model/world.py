@@ -48,6 +48,11 @@ def _floats(d: dict[str, Any], key: str, n: int, where: str) -> list[float]:
     return out
 
 
+def _radians(d: dict[str, Any], key: str, where: str) -> list[float]:
+    """Three angles given in degrees (``*_deg``), in radians."""
+    return [math.radians(x) for x in _floats(d, key, 3, where)]
+
+
 def _float(d: dict[str, Any], key: str, where: str, lo: float, hi: float) -> float:
     _missing(d, key, where)
     v = d.get(key)
@@ -160,8 +165,8 @@ class Task:
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> Task:
         t = _section(p, "task")
-        start = [math.radians(x) for x in _floats(t, "start_deg", 3, "task")]
-        goal = [math.radians(x) for x in _floats(t, "goal_deg", 3, "task")]
+        start = _radians(t, "start_deg", "task")
+        goal = _radians(t, "goal_deg", "task")
         return cls(
             start=(start[0], start[1], start[2]),
             goal=(goal[0], goal[1], goal[2]),
@@ -238,7 +243,7 @@ class ProgramDefaults:
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> ProgramDefaults:
         m = _section(p, "motor_program")
-        v = [math.radians(x) for x in _floats(m, "via_point_deg", 3, "motor_program")]
+        v = _radians(m, "via_point_deg", "motor_program")
         return cls(
             via_point=(v[0], v[1], v[2]),
             kp=_float(m, "kp", "motor_program", 0.0, 1e5),
