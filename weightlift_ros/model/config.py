@@ -49,7 +49,7 @@ def resolve(path: str | os.PathLike[str]) -> Path:
     raise ConfigError(f"config file not found: {path}")
 
 
-def _nest(flat: dict[str, Any]) -> dict[str, Any]:
+def nest(flat: dict[str, Any]) -> dict[str, Any]:
     """ROS allows ``a.b: v`` as well as nested maps; normalise to nested maps."""
     out: dict[str, Any] = {}
     for key, value in flat.items():
@@ -58,7 +58,7 @@ def _nest(flat: dict[str, Any]) -> dict[str, Any]:
         for part in parts[:-1]:
             d = d.setdefault(part, {})
         if isinstance(value, dict):
-            d.setdefault(parts[-1], {}).update(_nest(value))
+            d.setdefault(parts[-1], {}).update(nest(value))
         else:
             d[parts[-1]] = value
     return out
@@ -84,7 +84,7 @@ def load_parameters(path: str | os.PathLike[str], node: str | None = None) -> di
         params = section.get("ros__parameters") if isinstance(section, dict) else None
         if not isinstance(params, dict):
             raise ConfigError(f"{p}: section {key!r} has no ros__parameters map")
-        deep_update(merged, _nest(params))
+        deep_update(merged, nest(params))
     return merged
 
 

@@ -44,6 +44,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 
 from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.model.config import nest
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
 from weightlift_ros.nodes import descriptors, qos
@@ -97,17 +98,6 @@ FLAGS = {
     "verbose": "log every trial",
     "retry_lost_samples": "lockstep: run a trial again if the transport lost samples",
 }
-
-
-def _nest(flat: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in flat.items():
-        d = out
-        parts = key.split(".")
-        for p in parts[:-1]:
-            d = d.setdefault(p, {})
-        d[parts[-1]] = value
-    return out
 
 
 def record_topics(value: Any) -> tuple[str, ...]:
@@ -184,7 +174,7 @@ class Learner(Node):
     def _schedule_params(self) -> dict[str, Any]:
         flat = {k: self.p(k) for k in SCHEDULE_PARAMETERS}
         flat["optimizer"] = self.p("optimizer")
-        return _nest(flat)
+        return nest(flat)
 
     def close(self) -> None:
         self.recorder.close()
