@@ -15,6 +15,8 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
+        # the generator's output, committed (test/test_urdf.py: equal to `weightlift urdf`)
+        (f"share/{PACKAGE}/urdf", sorted(glob("urdf/*.urdf"))),
     ],
     install_requires=["setuptools"],
     # optional: the Gymnasium environments (weightlift_ros.envs) and the Ray backend for sweeps;

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from weightlift_ros import experiments
-from weightlift_ros.app import bagtools, graph
+from weightlift_ros.app import bagtools, description, graph
 from weightlift_ros.app.args import (
     Parser,
     add_backend_args,
@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_learn)
 
     for register in (bagtools.register, graph.register, experiments.register,
-                     calibration.register):
+                     calibration.register, description.register):
         register(sub)
     return ap
 

@@ -41,8 +41,16 @@ COMMANDS = f"{ROOT}effort_controller/commands"
 CLOCK = f"{ROOT}clock"
 DIAGNOSTICS = f"{ROOT}diagnostics"
 MARKERS = f"{ROOT}arm/markers"
+ROBOT_DESCRIPTION = f"{ROOT}robot_description"
 TRIAL_START = node_name(CONTROLLER_NODE, "trial_start")
 TRIALS = node_name(LEARNER_NODE, "trials")
+
+# --- frames (REP-103; the mapping from the core's plane: rosio/frames.py) -------------------------
+WORLD_FRAME = "world"
+ROBOT_NAME = "weightlifter"
+LINK_FRAMES = ("link1", "link2", "link3")     # link i turns about joint i (arm.joint_names)
+PAYLOAD_FRAME = "payload"                     # at the tip of link 3
+PAYLOAD_JOINT = "payload_joint"
 
 # --- topics: types and the QoS their publishers offer --------------------------------------------
 
@@ -74,6 +82,10 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
               "an event (contact, joint limit) must not be dropped"),
     TopicSpec(MARKERS, "visualization_msgs/msg/MarkerArray", 1, True, True,
               "a late viewer still gets the arena"),
+    TopicSpec(ROBOT_DESCRIPTION, "std_msgs/msg/String", 1, True, True,
+              "robot_state_publisher's and gz_ros2_control's convention: published once and again "
+              "only when the payload changes (at ~/reset), so a viewer or a recorder that joins "
+              "late must still get the newest one"),
     TopicSpec(TRIAL_START, "std_msgs/msg/Header", 1, True, True,
               "tells the judge which sample is t = 0, also to a subscriber that joins late"),
     TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, True, True,
