@@ -465,7 +465,8 @@ def test_topic_qos_is_the_contracts() -> None:
                           (contract.COMMANDS, qos.COMMANDS_QOS),
                           (contract.DIAGNOSTICS, qos.DIAGNOSTICS_QOS),
                           (contract.TRIAL_START, qos.TRIAL_START_QOS),
-                          (contract.TRIALS, qos.TRIALS_QOS), (contract.CLOCK, qos.CLOCK_QOS)):
+                          (contract.TRIALS, qos.TRIALS_QOS), (contract.CLOCK, qos.CLOCK_QOS),
+                          (contract.ROBOT_DESCRIPTION, qos.ROBOT_DESCRIPTION_QOS)):
         spec = contract.TOPICS[name]
         assert profile.depth == spec.depth, name
         assert (profile.reliability.name == "RELIABLE") == spec.reliable, name

@@ -109,10 +109,12 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
         k = (stamp - got[0]) // WORLD.arm.dt_ns
         x1, y1, x2, y2, x3, y3 = joint_points(WORLD.arm.packed(), tr.q[k])
         arm = next(a for a in m.markers if a.ns == "arm")
-        assert [c for p in arm.points for c in (p.x, p.y)] == pytest.approx([0, 0, x1, y1, x2, y2, x3, y3],
-                                                                             abs=1e-12)
+        # in the REP-103 world frame: the core's (x, y) is (x, 0, y)
+        assert [c for p in arm.points for c in (p.x, p.y, p.z)] == pytest.approx(
+            [0, 0, 0, x1, 0, y1, x2, 0, y2, x3, 0, y3], abs=1e-12)
         payload = next(a for a in m.markers if a.ns == "payload")
-        assert (payload.pose.position.x, payload.pose.position.y) == pytest.approx((x3, y3), abs=1e-12)
+        tip = payload.pose.position
+        assert (tip.x, tip.y, tip.z) == pytest.approx((x3, 0, y3), abs=1e-12)
         assert payload.scale.x == pytest.approx(0.06 + 0.04 * 0.5 ** 0.5)
         assert {a.text for a in m.markers if a.ns == "arena"} == set(WORLD.arena.names)
 

@@ -7,17 +7,20 @@ from __future__ import annotations
 
 import math
 import time
+import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from test.conftest import Processes
 from test.ros_graph_client import GraphClient
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import qos
-from weightlift_ros.rosio import cdr, contract
+from weightlift_ros.rosio import cdr, contract, frames
+from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
@@ -110,12 +113,37 @@ def test_markers_reach_a_late_subscriber_with_the_arena(lockstep: GraphClient) -
     assert set(arena) == set(WORLD.arena.names)
     for name, (x0, x1, y0, y1) in zip(WORLD.arena.names, WORLD.arena.rects, strict=True):
         m = arena[name]
-        assert m.pose.position.x == pytest.approx((x0 + x1) / 2)
-        assert m.pose.position.y == pytest.approx((y0 + y1) / 2)
-        assert (m.scale.x, m.scale.y) == pytest.approx((x1 - x0, y1 - y0))
+        # REP-103 world (rosio/frames.py): the core's (x, y) is (x, 0, y), z up
+        assert m.header.frame_id == contract.WORLD_FRAME
+        p = m.pose.position
+        assert (p.x, p.y, p.z) == pytest.approx(frames.to_world((x0 + x1) / 2, (y0 + y1) / 2))
+        assert (m.scale.x, m.scale.z) == pytest.approx((x1 - x0, y1 - y0))
     arm = next(m for m in got[0].markers if m.ns == "arm")
-    # At rest at the start, hanging straight down from the shoulder.
-    assert [c for p in arm.points for c in (p.x, p.y)] == pytest.approx([0, 0, 0, -1, 0, -2, 0, -3])
+    # At rest at the start, hanging straight down from the shoulder: along world -z.
+    assert [c for p in arm.points for c in (p.x, p.y, p.z)] == pytest.approx(
+        [0, 0, 0, 0, 0, -1, 0, 0, -2, 0, 0, -3])
+
+
+def test_robot_description_reaches_a_late_subscriber_and_follows_the_payload(
+        lockstep: GraphClient) -> None:
+    """/robot_description (transient local): the URDF of the simulated World with the payload
+    applied; republished when a reset applies another payload, and only then."""
+    got: list[String] = []
+    lockstep.node.create_subscription(String, contract.ROBOT_DESCRIPTION, got.append,
+                                      qos.ROBOT_DESCRIPTION_QOS)
+    lockstep.wait_for(lambda: got, 10, "/robot_description")
+    assert got[0].data == robot_description(WORLD, 0.0)
+    assert lockstep.set_params(NODE, {"payload_mass": 2.5}) == [(True, "")]
+    assert len(got) == 1                          # the parameter alone changes nothing
+    lockstep.reset()
+    lockstep.wait_for(lambda: len(got) == 2, 10, "the description with 2.5 kg")
+    assert got[1].data == robot_description(WORLD, 2.5)
+    payload = ET.fromstring(got[1].data).find(f"link[@name='{contract.PAYLOAD_FRAME}']")
+    assert payload is not None and payload.find("inertial/mass").get("value") == "2.5"  # type: ignore[union-attr]
+    lockstep.reset()                              # the same payload: nothing new
+    t0 = lockstep.reset()
+    status_with(lockstep, lambda s: s["t0_ns"] == str(t0))
+    assert len(got) == 2
 
 
 def test_bad_commands_are_rejected_counted_and_the_last_valid_one_held(

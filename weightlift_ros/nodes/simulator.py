@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -46,6 +46,7 @@ from weightlift_ros.nodes.defaults import Defaults
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.markers import ArmMarkers, time_msg
 from weightlift_ros.rosio import cdr, contract, errors
+from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
@@ -103,6 +104,10 @@ class ArmSimulator(Node):
                                     str(self.get_parameter("arena_file").value))
         except ConfigError as e:
             raise StartupError(str(e)) from None
+        try:
+            robot_description(self.world)    # an arm it cannot describe stops the start, not a reset
+        except ConfigError as e:
+            raise StartupError(str(e)) from None
         self.dt_ns = self.world.arm.dt_ns
         self.plant = self._new_plant()
         self.add_on_set_parameters_callback(self._on_set)
@@ -115,6 +120,9 @@ class ArmSimulator(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos.DIAGNOSTICS_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, contract.MARKERS, qos.MARKERS_QOS)
+        self.description_pub = self.create_publisher(String, contract.ROBOT_DESCRIPTION,
+                                                     qos.ROBOT_DESCRIPTION_QOS)
+        self._described: float | None = None    # the payload of the last /robot_description
         self.cmd_sub = self.create_subscription(Float64MultiArray, contract.COMMANDS, lambda _m: None,
                                                 qos.COMMANDS_QOS, callback_group=self.hot_group,
                                                 raw=True)
@@ -225,6 +233,8 @@ class ArmSimulator(Node):
         noise parameters applied; publishes sample 0 and returns its stamp. Sim time goes on
         across resets (sample 0 is one dt after the newest sample), so /clock never jumps back."""
         self.plant = self._new_plant()
+        if self.plant.payload != self._described:
+            self._describe()
         # Commands taken up to now answered samples of the previous trial.
         while self.hot.take(0) is not None:
             pass
@@ -238,6 +248,12 @@ class ArmSimulator(Node):
         self._publish_sample()
         self._event(DiagnosticStatus.OK, "reset", {"t0_ns": self.epoch_ns})
         return self.epoch_ns
+
+    def _describe(self) -> None:
+        """``/robot_description`` of the arm holding the payload now applied: generated from the
+        World this driver simulates, so the description and the simulator cannot disagree."""
+        self._described = self.plant.payload
+        self.description_pub.publish(String(data=robot_description(self.world, self.plant.payload)))
 
     def _write_sample(self) -> None:
         q, qd = self.plant.measured()
