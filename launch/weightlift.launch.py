@@ -1,48 +1,115 @@
-"""The weightlifter graph for a real ROS 2 Jazzy install (``ros2 launch weightlift_ros
-weightlift.launch.py [mode:=lockstep|realtime] [schedule:=learning_short.yaml] [output_dir:=bags]``).
+"""The weightlifter graph for a ROS 2 Jazzy install:
 
-The same three nodes and parameter files as ``weightlift graph``: the graph file
-``config/graph_<mode>.yaml`` for every node, the schedule file for the learner. Only the
-documented launch / launch_ros API is used.
+    ros2 launch weightlift_ros weightlift.launch.py [mode:=lockstep|realtime]
+        [schedule:=learning_short.yaml] [output_dir:=bags] [namespace:=] [rsp:=false]
+
+The same three nodes and parameter files as ``weightlift graph``: ``config/graph_<mode>.yaml`` for
+every node, the schedule file for the learner (it overrides config/learning.yaml, the paper's
+schedule, where it differs). The launch ends by itself when the learner finishes: exit code 0 when
+the learner exits with 0, 1 when it or another node fails (Ctrl-C stops every node). Only the
+documented launch / launch_ros API of Jazzy is used; ``ros2 launch ... --show-args`` lists the
+arguments.
 """
 
 import os
+from collections.abc import Callable
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument, Shutdown
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, TextSubstitution
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, RegisterEventHandler, Shutdown
+from launch.conditions import IfCondition
+from launch.event_handlers import OnProcessExit
+from launch.events.process import ProcessExited
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from launch import LaunchDescription
+from launch import Action, LaunchContext, LaunchDescription
+from weightlift_ros.model.config import resolve
+from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.rosio import contract
 
 PACKAGE = "weightlift_ros"
+RSP_PACKAGE = "robot_state_publisher"
+
+
+class NodeFailed(RuntimeError):
+    """Raised in the launch loop: ``ros2 launch`` then stops every node and exits with 1."""
+
+
+def _on_exit(name: str, ends_the_launch: bool
+             ) -> Callable[[ProcessExited, LaunchContext], list[Action] | None]:
+    def handler(event: ProcessExited, context: LaunchContext) -> list[Action] | None:
+        if context.is_shutdown:           # stopping anyway (Ctrl-C, or the learner ended it)
+            return None
+        if event.returncode != 0:
+            raise NodeFailed(f"{name} exited with code {event.returncode}")
+        if ends_the_launch:
+            return [Shutdown(reason=f"the {name} finished")]
+        raise NodeFailed(f"{name} exited before the learner finished")
+    return handler
+
+
+def _graph(context: LaunchContext) -> list[Action]:
+    """The nodes, with the arguments' values checked and the paths made absolute."""
+    share = get_package_share_directory(PACKAGE)
+    mode = LaunchConfiguration("mode").perform(context)       # one of its choices
+    graph_file = str(resolve(os.path.join(share, "config", f"graph_{mode}.yaml")))
+    try:
+        schedule_file = str(resolve(LaunchConfiguration("schedule").perform(context)).resolve())
+    except ConfigError as e:
+        raise ConfigError(f"schedule: {e} (a file name in {share}/config or a path)") from None
+    # relative to the folder ros2 launch runs in, as `weightlift graph --out` is
+    output_dir = os.path.abspath(LaunchConfiguration("output_dir").perform(context))
+    namespace = LaunchConfiguration("namespace").perform(context)
+    with open(os.path.join(share, "urdf", "weightlifter.urdf")) as f:
+        description = f.read()
+
+    simulator = Node(package=PACKAGE, executable="simulator", name=contract.DRIVER_NODE,
+                     namespace=namespace, output="screen",
+                     parameters=[graph_file, {contract.MODE: mode}])
+    controller = Node(package=PACKAGE, executable="controller", name=contract.CONTROLLER_NODE,
+                      namespace=namespace, output="screen", parameters=[graph_file])
+    learner = Node(package=PACKAGE, executable="learner", name=contract.LEARNER_NODE,
+                   namespace=namespace, output="screen",
+                   parameters=[graph_file, schedule_file, {"output_dir": output_dir}])
+    # TF from /joint_states; our simulator stays the one publisher of /robot_description (with
+    # its payload), so robot_state_publisher's own copy (0 kg) is moved aside.
+    rsp = Node(package=RSP_PACKAGE, executable=RSP_PACKAGE, namespace=namespace, output="screen",
+               condition=IfCondition(LaunchConfiguration("rsp")),
+               parameters=[{"robot_description": description}],
+               remappings=[("robot_description", f"{RSP_PACKAGE}/robot_description")])
+    handlers = [RegisterEventHandler(OnProcessExit(target_action=action,
+                                                   on_exit=_on_exit(name, name == "learner")))
+                for name, action in (("learner", learner), ("simulator", simulator),
+                                     ("controller", controller))]
+    return [LogInfo(msg=f"weightlift: mode {mode}, schedule {schedule_file}, "
+                        f"output {output_dir}/run_NNN"),
+            simulator, controller, learner, rsp, *handlers]
 
 
 def generate_launch_description() -> LaunchDescription:
-    config = os.path.join(get_package_share_directory(PACKAGE), "config")
-    mode = LaunchConfiguration("mode")
-    schedule = LaunchConfiguration("schedule")
-    output_dir = LaunchConfiguration("output_dir")
-    graph_file = PathJoinSubstitution([
-        TextSubstitution(text=config),
-        [TextSubstitution(text="graph_"), mode, TextSubstitution(text=".yaml")]])
-    schedule_file = PathJoinSubstitution([TextSubstitution(text=config), schedule])
     return LaunchDescription([
-        DeclareLaunchArgument("mode", default_value="lockstep",
-                              choices=["lockstep", "realtime"],
-                              description="simulator mode: lockstep or realtime"),
+        DeclareLaunchArgument("mode", default_value="lockstep", choices=list(contract.MODES),
+                              description="the simulator's mode: lockstep (one step per command, "
+                                          "as fast as the graph runs, deterministic) or realtime "
+                                          "(wall-clock 1 kHz)"),
         DeclareLaunchArgument("schedule", default_value="learning_short.yaml",
-                              description="the learner's schedule file in config/ "
-                                          "(learning.yaml: the paper's)"),
+                              description="the learner's schedule file: a name in the package's "
+                                          "config/ or a path; it overrides config/learning.yaml "
+                                          "(the paper's schedule, hours) where it differs"),
         DeclareLaunchArgument("output_dir", default_value="bags",
-                              description="the learner's output folder (run_NNN/ below it)"),
-        Node(package=PACKAGE, executable="simulator", name=contract.DRIVER_NODE, output="screen",
-             parameters=[graph_file, {"mode": mode}]),
-        Node(package=PACKAGE, executable="controller", name=contract.CONTROLLER_NODE, output="screen",
-             parameters=[graph_file]),
-        # When the schedule ends the learner exits, and the whole launch with it.
-        Node(package=PACKAGE, executable="learner", name=contract.LEARNER_NODE, output="screen",
-             parameters=[graph_file, schedule_file, {"output_dir": output_dir}],
-             on_exit=Shutdown(reason="the learner finished")),
+                              description="the learner's output folder, relative to the folder "
+                                          "ros2 launch runs in; the run goes to run_000/ below "
+                                          "it (trials.jsonl, the trial bags) and resumes there"),
+        DeclareLaunchArgument("namespace", default_value="",
+                              description="ROS namespace of the nodes. Today the topic and service "
+                                          "names of the contract are absolute, so only the node "
+                                          "names move and the learner finds no driver in a "
+                                          "namespace: leave it empty until the names are "
+                                          "relative"),
+        DeclareLaunchArgument("rsp", default_value="false", choices=["true", "false"],
+                              description="also start robot_state_publisher with the arm's URDF "
+                                          "(TF of world, link1..3, payload from /joint_states); "
+                                          "needs a ROS install that has robot_state_publisher "
+                                          "(it is not among the PyPI wheels)"),
+        OpaqueFunction(function=_graph),
     ])

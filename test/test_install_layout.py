@@ -147,7 +147,10 @@ def test_launch_file_names_what_is_installed(install: Path, tmp_path: Path) -> N
     share = install / PACKAGE / "share" / PACKAGE
     launch = share / "launch" / "weightlift.launch.py"
     py_compile.compile(str(launch), cfile=str(tmp_path / "launch.pyc"), doraise=True)
-    calls = _launch_calls(launch)
+    every = _launch_calls(launch)
+    # besides ours, only the optional robot_state_publisher (launch argument rsp)
+    assert [c["package"] for c in every if c["package"] != PACKAGE] == ["robot_state_publisher"]
+    calls = [c for c in every if c["package"] == PACKAGE]
     assert {c["executable"] for c in calls} == set(NODE_NAMES)
     for c in calls:
         assert c["package"] == "weightlift_ros"
@@ -155,7 +158,7 @@ def test_launch_file_names_what_is_installed(install: Path, tmp_path: Path) -> N
         assert (install / PACKAGE / "lib" / PACKAGE / str(c["executable"])).is_file()
     text = launch.read_text()
     assert "get_package_share_directory" in text and "LaunchDescription" in text
-    for arg in ("mode", "schedule", "output_dir"):
+    for arg in ("mode", "schedule", "output_dir", "namespace", "rsp"):
         assert f'DeclareLaunchArgument("{arg}"' in text
     # The files its defaults resolve to are installed, and name the nodes it starts.
     for mode in ("lockstep", "realtime"):
@@ -163,3 +166,5 @@ def test_launch_file_names_what_is_installed(install: Path, tmp_path: Path) -> N
         assert doc["arm_simulator"]["ros__parameters"]["mode"] == mode
         assert set(doc) <= {"/**", *NODE_NAMES.values()}
     assert (share / "config" / "learning_short.yaml").is_file()
+    urdf = Path("urdf") / "weightlifter.urdf"
+    assert (share / urdf).read_text() == (REPO / urdf).read_text()

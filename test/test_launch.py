@@ -1,0 +1,162 @@
+"""``ros2 launch weightlift_ros weightlift.launch.py`` under the upstream Jazzy ``ros2`` CLI and
+``launch``/``launch_ros``: the arguments it shows, a tiny schedule run to its end (exit code 0), a
+failing learner ending the launch with 1, and Ctrl-C stopping every node.
+
+Opt-in: those are not among the PyPI wheels. ``shared/tools/ros2cli/build.sh DEST ...`` builds
+them into a scratch venv; ``WEIGHTLIFT_ROS2_ENV=DEST`` (the folder of its ``ACTIVATE.sh``) runs
+these tests, which build a copy of the package with that environment's colcon, as a user would.
+Without it they are skipped with that reason (CI cannot fetch the upstream sources).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from test.test_install_layout import _copy_sources
+
+ENV_VAR = "WEIGHTLIFT_ROS2_ENV"
+ROS2_ENV = os.environ.get(ENV_VAR, "")
+PACKAGE = "weightlift_ros"
+LAUNCH = ["ros2", "launch", PACKAGE, "weightlift.launch.py"]
+ARGUMENTS = ("mode", "schedule", "output_dir", "namespace", "rsp")
+
+pytestmark = [
+    pytest.mark.ros, pytest.mark.slow,
+    pytest.mark.skipif(not ROS2_ENV, reason=f"{ENV_VAR} is not set: it names the folder of the "
+                       "ACTIVATE.sh that shared/tools/ros2cli/build.sh builds (the upstream ros2 "
+                       "CLI and launch)"),
+]
+
+# The tiniest schedule: the imitation trial, then 2 timing and 2 PD trials at 0 kg.
+TINY = """learner:
+  ros__parameters:
+    schedule:
+      max_payload: 0.0
+      timing_trials: 2
+      pd_trials: 2
+"""
+
+
+def _clean_env(env: dict[str, str]) -> dict[str, str]:
+    """The test's ROS environment (its own domain, localhost only) without this venv's paths:
+    ACTIVATE.sh sets up the upstream environment and the install."""
+    out = {k: v for k, v in env.items()
+           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "AMENT_PREFIX_PATH", "WEIGHTLIFT_CONFIG_DIR")}
+    out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return out
+
+
+def _in_env(install: Path | None, argv: list[str]) -> list[str]:
+    activate = Path(ROS2_ENV) / "ACTIVATE.sh"
+    prefix = shlex.quote(str(install)) if install else "-"
+    return ["bash", "-c", f". {shlex.quote(str(activate))} {prefix} && exec {shlex.join(argv)}"]
+
+
+@pytest.fixture(scope="module")
+def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    if not (Path(ROS2_ENV) / "ACTIVATE.sh").is_file():
+        pytest.fail(f"{ENV_VAR}={ROS2_ENV}: no ACTIVATE.sh there")
+    ws = tmp_path_factory.mktemp("launch_ws")
+    _copy_sources(ws / "src" / PACKAGE)
+    r = subprocess.run(_in_env(None, ["colcon", "build", "--packages-select", PACKAGE]), cwd=ws,
+                       env=_clean_env(dict(os.environ)), capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return ws / "install"
+
+
+def _launch(install: Path, env: dict[str, str], cwd: Path, *args: str,
+            timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(_in_env(install, [*LAUNCH, *args]), cwd=cwd, env=_clean_env(env),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_show_args_lists_every_argument(install: Path, ros_env: dict[str, str],
+                                        tmp_path: Path) -> None:
+    r = _launch(install, ros_env, tmp_path, "--show-args", timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    for name in ARGUMENTS:
+        assert f"'{name}':" in r.stdout, name
+    assert "(default: 'lockstep')" in r.stdout and "(default: 'learning_short.yaml')" in r.stdout
+    assert "robot_state_publisher" in r.stdout and "(default: 'false')" in r.stdout
+
+
+def test_a_tiny_schedule_runs_to_its_end(install: Path, ros_env: dict[str, str],
+                                         tmp_path: Path) -> None:
+    schedule = tmp_path / "tiny.yaml"
+    schedule.write_text(TINY)
+    r = _launch(install, ros_env, tmp_path, "mode:=lockstep", f"schedule:={schedule}",
+                "output_dir:=out")
+    log = r.stdout + r.stderr
+    assert r.returncode == 0, log
+    run = tmp_path / "out" / "run_000"          # relative to the folder ros2 launch ran in
+    records = [json.loads(line) for line in (run / "trials.jsonl").read_text().splitlines()]
+    assert [(rec["phase"], rec["payload"]) for rec in records] == \
+        [("timing", 0.0)] * 2 + [("pd", 0.0)] * 2
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["trials"] == 4
+    assert (run / "bags" / "imitation" / "metadata.yaml").is_file()
+    assert "the learner finished" in log or "process[learner-3] was required" in log
+    assert "process has finished cleanly" in log
+
+
+def test_a_failing_learner_fails_the_launch(install: Path, ros_env: dict[str, str],
+                                           tmp_path: Path) -> None:
+    schedule = tmp_path / "bad.yaml"
+    schedule.write_text(TINY.replace("timing_trials: 2", "timing_trials: -2"))
+    r = _launch(install, ros_env, tmp_path, f"schedule:={schedule}", "output_dir:=out",
+                timeout=300)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "learner exited with code 2" in r.stdout + r.stderr
+    r = _launch(install, ros_env, tmp_path, "schedule:=no_such_schedule.yaml", timeout=120)
+    assert r.returncode == 1 and "schedule: config file not found" in r.stdout + r.stderr
+
+
+@pytest.fixture
+def launched(install: Path, ros_env: dict[str, str],
+             tmp_path: Path) -> Iterator[subprocess.Popen[bytes]]:
+    """The default launch (the short schedule, minutes), in a process group of its own."""
+    log = open(tmp_path / "launch.log", "wb")
+    p = subprocess.Popen(_in_env(install, [*LAUNCH, "output_dir:=out"]), cwd=tmp_path,
+                         env=_clean_env(ros_env), stdout=log, stderr=subprocess.STDOUT,
+                         start_new_session=True)
+    try:
+        yield p
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        log.close()
+
+
+def _group_alive(pgid: int) -> list[str]:
+    out = subprocess.run(["ps", "-eo", "pgid=,pid=,args="], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines() if line.split()[0] == str(pgid)]
+
+
+def test_ctrl_c_stops_every_node(launched: subprocess.Popen[bytes], tmp_path: Path) -> None:
+    trials = tmp_path / "out" / "run_000" / "trials.jsonl"
+    deadline = time.monotonic() + 300
+    while not (trials.is_file() and trials.read_text().strip()):
+        assert launched.poll() is None, (tmp_path / "launch.log").read_text()
+        assert time.monotonic() < deadline, "no trial within 300 s"
+        time.sleep(0.5)
+    # what a terminal's Ctrl-C does: SIGINT to the whole foreground process group
+    os.killpg(launched.pid, signal.SIGINT)
+    assert launched.wait(timeout=120) == 0, (tmp_path / "launch.log").read_text()
+    deadline = time.monotonic() + 30
+    while _group_alive(launched.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _group_alive(launched.pid)
+    log = (tmp_path / "launch.log").read_text()
+    assert log.count("process has finished cleanly") == 3, log
+    assert "interrupted; finished trials are in" in log
