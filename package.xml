@@ -22,16 +22,26 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- Python dependencies as rosdep keys (rosdistro rosdep/python.yaml; docs/running.md says
+       how they were checked). Pins: requirements.txt. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- rosdep has no key for mcap itself: this one pip-installs mcap-ros2-support, which
+       requires mcap (and mcap requires zstandard, which has no key either) -->
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- cma (the optimizer "cmaes", search/evolution.py) has no rosdep key: pip install cma
+       (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-mujoco-pip</test_depend>
+  <test_depend>pinocchio</test_depend>
+  <test_depend>python3-yourdfpy-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

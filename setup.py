@@ -1,14 +1,20 @@
 """ament_python package: ``colcon build`` installs the node executables to lib/weightlift_ros."""
 
+import re
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "weightlift_ros"
+# one version: weightlift_ros.__version__ (package.xml repeats it; test_cli checks they agree)
+VERSION = re.search(r'^__version__ = "([^"]+)"$',
+                    Path(__file__).with_name(PACKAGE).joinpath("__init__.py").read_text(),
+                    re.M).group(1)
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version=VERSION,
     packages=find_packages(exclude=["test", "test.*", "bench"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

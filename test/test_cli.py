@@ -3,6 +3,7 @@ stderr naming the field and its allowed range, nothing written."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -344,3 +345,29 @@ def test_calibrate_bad_input(argv: list[str], words: list[str], tmp_path: Path,
     assert len(err.strip().splitlines()) == 1
     assert all(w in err for w in words)
     assert [p.name for p in tmp_path.iterdir()] == ["FILE"]
+
+
+def _options_without_help(parser: argparse.ArgumentParser, path: str) -> list[str]:
+    missing = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                missing += _options_without_help(sub, f"{path} {name}")
+        elif not action.help and not isinstance(action, argparse._HelpAction):
+            missing.append(f"{path} {'/'.join(action.option_strings) or action.dest}")
+    return missing
+
+
+def test_every_option_has_help() -> None:
+    assert _options_without_help(cli.build_parser(), "weightlift") == []
+
+
+def test_version_is_the_packages(capsys: pytest.CaptureFixture[str]) -> None:
+    import xml.etree.ElementTree as ET
+
+    import weightlift_ros
+
+    code, out, _ = run(["--version"], capsys)
+    assert code == 0 and out.strip() == f"weightlift {weightlift_ros.__version__}"
+    # package.xml repeats the version (setup.py reads weightlift_ros.__version__)
+    assert ET.parse(REPO / "package.xml").getroot().findtext("version") == weightlift_ros.__version__

@@ -74,13 +74,18 @@ def noise_arg(s: str) -> tuple[float, float]:
     return vals[0], vals[1]
 
 
+JSON_HELP = "print the result as one JSON object instead of text"
+
+
 def add_world_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arm", default="arm.yaml", help="arm/task parameter file (default: config/arm.yaml)")
     p.add_argument("--arena", default="arena.yaml", help="arena parameter file (default: config/arena.yaml)")
     p.add_argument("--no-obstacles", action="store_true", help="drop every obstacle rectangle")
     p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",
                    help="sensor noise std on measured q (rad) and qd (rad/s)")
-    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=0)
+    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=0,
+                   help=f"seed of the sensor noise stream with --noise, in [{SEED_RANGE[0]}, "
+                        f"{SEED_RANGE[1]}] (default 0; each run of several derives its own)")
 
 
 def add_backend_args(p: argparse.ArgumentParser) -> None:

@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from weightlift_ros.app.args import fail, float_arg
+from weightlift_ros.app.args import JSON_HELP, fail, float_arg
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.world import Task, World
 from weightlift_ros.rosio.bag_reader import Bag
@@ -153,10 +153,10 @@ def register(sub: Any) -> None:
     p.add_argument("--arm", default="arm.yaml", help="arm/task parameter file (default: config/arm.yaml)")
     p.add_argument("--tolerance", type=float_arg("--tolerance", 0.0, 1e6), default=TOLERANCE,
                    help=f"cost agreement tolerance, Nm*s (default {TOLERANCE:g})")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("bags", help="list a run folder's trials and their bags")
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (bags/run_NNN)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_bags)

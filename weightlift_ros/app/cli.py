@@ -12,9 +12,10 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from weightlift_ros import experiments
+from weightlift_ros import __version__, experiments
 from weightlift_ros.app import bagtools, description, graph
 from weightlift_ros.app.args import (
+    JSON_HELP,
     Parser,
     add_backend_args,
     add_world_args,
@@ -139,6 +140,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = Parser(prog="weightlift", description=__doc__)
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                    help="print the package's version and exit")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     p = sub.add_parser("trial", help="run one trial and judge it")
@@ -146,24 +149,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="imitation", help="single-pd, imitation or a policy JSON file")
     p.add_argument("--payload", type=payload_arg, default=0.0,
                    help=f"kg at the tip, in [{PAYLOAD_RANGE[0]:g}, {PAYLOAD_RANGE[1]:g}]")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_trial)
 
     p = sub.add_parser("imitate", help="the imitation trial: print t1*, t2*")
     add_world_args(p)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_imitate)
 
     p = sub.add_parser("capacity", help=f"heaviest payload a fixed policy lifts, to {CAPACITY_STEP} kg")
     add_world_args(p)
-    p.add_argument("--policy", default="imitation")
-    p.add_argument("--max-payload", type=payload_type("--max-payload"), default=20.0)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--policy", default="imitation",
+                   help="single-pd, imitation (default) or a policy JSON file")
+    p.add_argument("--max-payload", type=payload_type("--max-payload"), default=20.0,
+                   help="kg: stop searching there (default 20)")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_capacity)
 
     p = sub.add_parser("learn", help="shaping runs in-process")
     add_world_args(p)
-    p.add_argument("--runs", type=int_arg("--runs", 1, 10000), default=1)
+    p.add_argument("--runs", type=int_arg("--runs", 1, 10000), default=1,
+                   help="independent shaping runs, in [1, 10000] (default 1)")
     p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None,
                    help="seed of run 0 (run r: seed + r); default: the schedule file's seed")
     p.add_argument("--schedule", default="learning.yaml", help="schedule parameter file")
@@ -173,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int_arg("--workers", 1, 64), default=1,
                    help="processes running runs in parallel (results do not depend on it)")
     add_backend_args(p)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_learn)
 
     for register in (bagtools.register, graph.register, experiments.register,

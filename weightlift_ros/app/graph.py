@@ -295,10 +295,14 @@ def register(sub: Any) -> None:
     p.add_argument("--mode", choices=MODES, default=None,
                    help="simulator mode (overrides the config's; picks graph_<mode>.yaml without --config)")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
-    p.add_argument("--run", type=int_arg("--run", 0, 999), default=0)
-    p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None)
-    p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]")
-    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=None)
+    p.add_argument("--run", type=int_arg("--run", 0, 999), default=0,
+                   help="run index in [0, 999]: the run folder OUT/run_NNN (default 0)")
+    p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None,
+                   help="seed of the search (default: the schedule file's seed)")
+    p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",
+                   help="sensor noise std on measured q (rad) and qd (rad/s), set on the driver")
+    p.add_argument("--noise-seed", type=int_arg("--noise-seed", *SEED_RANGE), default=None,
+                   help="trial k's driver noise seed is this + k (default: config/nodes.yaml's)")
     p.add_argument("--no-record", action="store_true", help="write no bags")
     p.add_argument("--arm", default="arm.yaml", help="arm/task file for the bag checks")
     p.add_argument("--check", type=int_arg("--check", 0, 1000), default=3,

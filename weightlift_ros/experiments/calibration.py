@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from weightlift_ros.app.args import fail
+from weightlift_ros.app.args import JSON_HELP, fail
 from weightlift_ros.engine.imitation import imitate
 from weightlift_ros.engine.kernel import Kernel
 from weightlift_ros.engine.trial import run_trial
@@ -297,5 +297,5 @@ def register(sub: Any) -> None:
                    help="compute only these variants (the configured baseline always)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="also write DIR/calibration.json and DIR/calibration.md")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_calibrate)

@@ -37,7 +37,9 @@ def add_args(p: argparse.ArgumentParser, t: dict[str, Any]) -> None:
                    help="trials per run (default 5000: the standard run's length to 4.5 kg)")
     p.add_argument("--every", type=t["int"]("--every", 1, 10**5), default=50,
                    help="sample C every this many trials")
-    p.add_argument("--alpha", type=t["float"]("--alpha", 1e-12, 0.5), default=0.01)
+    p.add_argument("--alpha", type=t["float"]("--alpha", 1e-12, 0.5), default=0.01,
+                   help="significance level of the per-sample tests against no payload "
+                        "(default 0.01, the paper's)")
 
 
 def run(args: argparse.Namespace, world: World, schedule: ShapingSchedule) -> dict[str, Any]:
