@@ -94,13 +94,24 @@ class MujocoArm:
         return np.array(d.qacc[self.dof])
 
 
+def max_error(arm: PinocchioArm | MujocoArm, payload: float, n: int, seed: int) -> float:
+    """The largest |qdd - core| (rad/s^2) over ``n`` random states."""
+    return max(float(np.abs(arm.accelerations(q, qd, tau)
+                            - forward_dynamics(q, qd, tau, payload)).max())
+               for q, qd, tau in states(n, seed))
+
+
+def max_errors(n: int = 200, seed: int = 42) -> dict[str, float]:
+    """docs/interfaces.md's numbers: the largest error of each library over PAYLOADS."""
+    return {kind.__name__: max(max_error(kind(p), p, n, seed) for p in PAYLOADS)
+            for kind in (PinocchioArm, MujocoArm)}
+
+
 @pytest.mark.parametrize("payload", PAYLOADS)
 def test_pinocchio_forward_dynamics_equals_the_core(payload: float) -> None:
     arm = PinocchioArm(payload)
     assert arm.model.nv == 3
-    for q, qd, tau in states(200, seed=int(payload * 100)):
-        np.testing.assert_allclose(arm.accelerations(q, qd, tau),
-                                   forward_dynamics(q, qd, tau, payload), rtol=0, atol=1e-9)
+    assert max_error(arm, payload, 200, seed=int(payload * 100)) <= 1e-9
 
 
 @pytest.mark.parametrize("payload", PAYLOADS)
@@ -108,9 +119,7 @@ def test_mujoco_forward_dynamics_equals_the_core(payload: float) -> None:
     arm = MujocoArm(payload)
     assert arm.model.nv == 3
     np.testing.assert_allclose(arm.model.body_subtreemass[0], sum(ARM.link_masses) + payload)
-    for q, qd, tau in states(200, seed=1 + int(payload * 100)):
-        np.testing.assert_allclose(arm.accelerations(q, qd, tau),
-                                   forward_dynamics(q, qd, tau, payload), rtol=0, atol=1e-9)
+    assert max_error(arm, payload, 200, seed=1 + int(payload * 100)) <= 1e-9
 
 
 def test_random_payloads_both_libraries() -> None:
@@ -164,8 +173,6 @@ def test_the_mapping_keeps_the_sense_of_rotation() -> None:
     assert (r @ np.array([1.0, 0.0, 0.0]))[2] > 0
     hanging = r @ np.array(frames.to_world(0.0, -1.0))
     np.testing.assert_allclose(hanging, frames.to_world(math.sin(0.1), -math.cos(0.1)), atol=1e-15)
-    np.testing.assert_allclose(frames.points_to_world(np.array([[1.0, 2.0], [-3.0, 4.0]])),
-                               [[1.0, 0.0, 2.0], [-3.0, 0.0, 4.0]])
 
 
 def test_an_independent_parser_reads_the_models_values(tmp_path: Path) -> None:

@@ -31,15 +31,6 @@ def _cross(a: tuple[float, float, float], b: tuple[float, float, float]) -> tupl
 JOINT_AXIS: tuple[float, float, float] = _cross(to_world(1.0, 0.0), to_world(0.0, 1.0))
 
 
-def points_to_world(xy: FloatArray) -> FloatArray:
-    """Core plane points, shape (n, 2), in ``world``, shape (n, 3)."""
-    xy = np.asarray(xy, dtype=np.float64)
-    out = np.zeros((xy.shape[0], 3))
-    for i, p in enumerate(xy):
-        out[i] = to_world(float(p[0]), float(p[1]))
-    return out
-
-
 def rotation_quaternion(phi: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of the rotation by the core angle ``phi`` about :data:`JOINT_AXIS`: the
     orientation in ``world`` of a link at absolute angle ``phi`` (its frame is the URDF's)."""
