@@ -14,7 +14,7 @@ arguments.
 import os
 from collections.abc import Callable
 
-from ament_index_python.packages import get_package_share_directory
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, RegisterEventHandler, Shutdown
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
@@ -71,19 +71,28 @@ def _graph(context: LaunchContext) -> list[Action]:
     learner = Node(package=PACKAGE, executable="learner", name=contract.LEARNER_NODE,
                    namespace=namespace, output="screen",
                    parameters=[graph_file, schedule_file, {"output_dir": output_dir}])
-    # TF from /joint_states; our simulator stays the one publisher of /robot_description (with
-    # its payload), so robot_state_publisher's own copy (0 kg) is moved aside.
-    rsp = Node(package=RSP_PACKAGE, executable=RSP_PACKAGE, namespace=namespace, output="screen",
-               condition=IfCondition(LaunchConfiguration("rsp")),
-               parameters=[{"robot_description": description}],
-               remappings=[("robot_description", f"{RSP_PACKAGE}/robot_description")])
+    rsp: list[Action] = []
+    if IfCondition(LaunchConfiguration("rsp")).evaluate(context):
+        # Checked before any node starts: a Node whose package is missing fails only when it is
+        # executed, and the nodes started before it were then left running.
+        try:
+            get_package_share_directory(RSP_PACKAGE)
+        except PackageNotFoundError:
+            raise ConfigError(f"rsp:=true: {RSP_PACKAGE} is not installed (it is not among the "
+                              f"PyPI wheels; a ROS install has it)") from None
+        # TF from /joint_states; our simulator stays the one publisher of /robot_description
+        # (with its payload), so robot_state_publisher's own copy (0 kg) is moved aside.
+        rsp.append(Node(package=RSP_PACKAGE, executable=RSP_PACKAGE, namespace=namespace,
+                        output="screen", parameters=[{"robot_description": description}],
+                        remappings=[("robot_description",
+                                     f"{RSP_PACKAGE}/robot_description")]))
     handlers = [RegisterEventHandler(OnProcessExit(target_action=action,
                                                    on_exit=_on_exit(name, name == "learner")))
                 for name, action in (("learner", learner), ("simulator", simulator),
                                      ("controller", controller))]
     return [LogInfo(msg=f"weightlift: mode {mode}, schedule {schedule_file}, "
                         f"output {output_dir}/run_NNN"),
-            simulator, controller, learner, rsp, *handlers]
+            simulator, controller, learner, *rsp, *handlers]
 
 
 def generate_launch_description() -> LaunchDescription:

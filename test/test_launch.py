@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shlex
 import signal
 import subprocess
@@ -74,10 +75,35 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return ws / "install"
 
 
+def _group_alive(pgid: int) -> list[str]:
+    out = subprocess.run(["ps", "-eo", "pgid=,pid=,args="], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines() if line.split()[0] == str(pgid)]
+
+
+def _no_process_left(pgid: int) -> None:
+    """Every process the launch started has ended (an orphaned node keeps the group id)."""
+    deadline = time.monotonic() + 30
+    while (left := _group_alive(pgid)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    if left:
+        os.killpg(pgid, signal.SIGKILL)
+    assert not left, left
+
+
 def _launch(install: Path, env: dict[str, str], cwd: Path, *args: str,
             timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(_in_env(install, [*LAUNCH, *args]), cwd=cwd, env=_clean_env(env),
-                          capture_output=True, text=True, timeout=timeout)
+    """``ros2 launch`` to its end, in a process group of its own that must be empty after it."""
+    argv = _in_env(install, [*LAUNCH, *args])
+    p = subprocess.Popen(argv, cwd=cwd, env=_clean_env(env), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    _no_process_left(p.pid)
+    return subprocess.CompletedProcess(argv, p.returncode, out, err)
 
 
 def test_show_args_lists_every_argument(install: Path, ros_env: dict[str, str],
@@ -105,7 +131,8 @@ def test_a_tiny_schedule_runs_to_its_end(install: Path, ros_env: dict[str, str],
     summary = json.loads((run / "summary.json").read_text())
     assert summary["trials"] == 4
     assert (run / "bags" / "imitation" / "metadata.yaml").is_file()
-    assert "the learner finished" in log or "process[learner-3] was required" in log
+    # our handler's Shutdown, triggered by the learner's exit (launch logs it this way)
+    assert re.search(r"process\[learner-\d+\] was required: shutting down", log), log
     assert "process has finished cleanly" in log
 
 
@@ -119,6 +146,20 @@ def test_a_failing_learner_fails_the_launch(install: Path, ros_env: dict[str, st
     assert "learner exited with code 2" in r.stdout + r.stderr
     r = _launch(install, ros_env, tmp_path, "schedule:=no_such_schedule.yaml", timeout=120)
     assert r.returncode == 1 and "schedule: config file not found" in r.stdout + r.stderr
+
+
+def test_rsp_without_robot_state_publisher_starts_nothing(install: Path, ros_env: dict[str, str],
+                                                          tmp_path: Path) -> None:
+    """Where robot_state_publisher is missing (the PyPI wheels), rsp:=true is refused before any
+    node starts (_launch: no process left behind)."""
+    have = subprocess.run(_in_env(install, ["ros2", "pkg", "prefix", "robot_state_publisher"]),
+                          env=_clean_env(ros_env), capture_output=True, text=True, timeout=120)
+    if have.returncode == 0:
+        pytest.skip("robot_state_publisher is installed here")
+    r = _launch(install, ros_env, tmp_path, "rsp:=true", timeout=120)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "rsp:=true: robot_state_publisher is not installed" in r.stdout + r.stderr
+    assert "process started" not in r.stdout + r.stderr
 
 
 @pytest.fixture
@@ -138,11 +179,6 @@ def launched(install: Path, ros_env: dict[str, str],
         log.close()
 
 
-def _group_alive(pgid: int) -> list[str]:
-    out = subprocess.run(["ps", "-eo", "pgid=,pid=,args="], capture_output=True, text=True).stdout
-    return [line for line in out.splitlines() if line.split()[0] == str(pgid)]
-
-
 def test_ctrl_c_stops_every_node(launched: subprocess.Popen[bytes], tmp_path: Path) -> None:
     trials = tmp_path / "out" / "run_000" / "trials.jsonl"
     deadline = time.monotonic() + 300
@@ -153,10 +189,7 @@ def test_ctrl_c_stops_every_node(launched: subprocess.Popen[bytes], tmp_path: Pa
     # what a terminal's Ctrl-C does: SIGINT to the whole foreground process group
     os.killpg(launched.pid, signal.SIGINT)
     assert launched.wait(timeout=120) == 0, (tmp_path / "launch.log").read_text()
-    deadline = time.monotonic() + 30
-    while _group_alive(launched.pid) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not _group_alive(launched.pid)
+    _no_process_left(launched.pid)
     log = (tmp_path / "launch.log").read_text()
     assert log.count("process has finished cleanly") == 3, log
     assert "interrupted; finished trials are in" in log
