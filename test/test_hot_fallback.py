@@ -204,3 +204,36 @@ def test_a_hot_subscription_must_be_in_the_hot_group(rig: Rig) -> None:
     sub = rig.node.create_subscription(Header, TOPIC, lambda _m: None, 10, raw=True)
     with pytest.raises(ValueError, match="HotCallbackGroup"):
         hot.HotSubscriptions(rig.node, [sub], hot.HotCallbackGroup())
+
+
+class _NoLoop:
+    """A hot-subscriptions stand-in whose loop never comes: only wake() is used by HotRequests."""
+
+    def wake(self) -> None:
+        pass
+
+
+def test_a_request_that_timed_out_never_runs_later() -> None:
+    """A reset reported as failed (the step loop did not answer in time) must not happen when the
+    loop comes back: the timed-out request is withdrawn."""
+    from weightlift_ros.nodes.hot import HotRequests
+
+    req = HotRequests(_NoLoop())  # type: ignore[arg-type]
+    ran: list[str] = []
+    with pytest.raises(TimeoutError):
+        req.call(lambda: ran.append("late"), timeout=0.01)
+    got: list[int] = []
+
+    def answered() -> int:
+        got.append(1)
+        return 7
+
+    import threading
+
+    t = threading.Thread(target=lambda: got.append(req.call(answered, timeout=10.0)))
+    t.start()
+    while not req._todo:                  # the second request is queued
+        pass
+    req.run_pending()                     # the loop comes back
+    t.join(5.0)
+    assert ran == [] and got == [1, 7]

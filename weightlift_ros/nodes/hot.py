@@ -234,15 +234,17 @@ class HotRequests:
 
     def __init__(self, hot: HotSubscriptions) -> None:
         self._hot = hot
-        self._todo: list[Callable[[], None]] = []
+        self._todo: list[tuple[dict[str, bool], Callable[[], None]]] = []
         self._lock = threading.Lock()
 
     def call(self, fn: Callable[[], Any], timeout: float = 5.0) -> Any:
         """Run ``fn`` in the hot thread and return its result; TimeoutError if that thread does
-        not get to it within ``timeout`` s. Re-raises what ``fn`` raised."""
+        not get to it within ``timeout`` s - and then it never runs (a reset reported as failed
+        must not happen later). Re-raises what ``fn`` raised."""
         done = threading.Event()
         box: list[Any] = []
         err: list[BaseException] = []
+        state = {"cancelled": False, "taken": False}
 
         def run() -> None:
             try:
@@ -253,21 +255,28 @@ class HotRequests:
                 done.set()
 
         with self._lock:
-            self._todo.append(run)
+            self._todo.append((state, run))
         self._hot.wake()
         if not done.wait(timeout):
-            raise TimeoutError("the node's step loop did not answer")
+            with self._lock:
+                if not state["taken"]:          # not started: withdraw it
+                    state["cancelled"] = True
+                    raise TimeoutError("the node's step loop did not answer")
+            done.wait()                         # it started just now: its outcome is the answer
         if err:
             raise err[0]
         return box[0] if box else None
 
     def run_pending(self) -> None:
-        """In the hot thread: run what was handed over (cheap when nothing was)."""
+        """In the hot thread: run what was handed over and not withdrawn (cheap when nothing was)."""
         if self._todo:
             with self._lock:
                 todo, self._todo = self._todo, []
-            for fn in todo:
-                fn()
+                live = [run for state, run in todo if not state["cancelled"]]
+                for state, _ in todo:
+                    state["taken"] = True           # a late timeout can no longer withdraw it
+            for run in live:
+                run()
 
 
 def lower_timer_slack() -> None:
