@@ -27,6 +27,7 @@ from std_srvs.srv import Trigger
 
 from weightlift_ros.model.world import Task, World
 from weightlift_ros.nodes import hot, qos
+from weightlift_ros.nodes.recorder import READER_DEPTH
 from weightlift_ros.rosio import cdr, contract
 from weightlift_ros.sim.judge import TrialResult, judge_stream
 
@@ -68,8 +69,12 @@ class GraphClient:
         self.executor.add_node(self.node)
         self.group = hot.HotCallbackGroup()
         types = (JointState, DiagnosticArray, Header, Float64MultiArray)
-        profiles = (qos.JOINT_STATES_QOS, qos.DIAGNOSTICS_QOS, qos.TRIAL_START_QOS,
-               qos.COMMANDS_QOS)
+        # Reader queues as deep as the learner's recorder: a lockstep graph runs several times
+        # faster than real time, and this test process can stall for longer than the writers'
+        # 1000-sample history lasts (a lost sample would fail a bit-for-bit comparison).
+        profiles = (qos.profile(contract.JOINT_STATES, READER_DEPTH),
+                    qos.profile(contract.DIAGNOSTICS, READER_DEPTH), qos.TRIAL_START_QOS,
+                    qos.profile(contract.COMMANDS, READER_DEPTH))
         self.subs = [self.node.create_subscription(t, topic, lambda _m: None, q,
                                                    callback_group=self.group, raw=True)
                      for t, topic, q in zip(types, self.TOPICS, profiles, strict=True)]
@@ -253,5 +258,6 @@ def run_graph_trial(client: GraphClient, task: Task, payload: float,
     result = client.wait_for(lambda: client.judge(task), timeout, "the trial to be decided", 0.05)
     assert client.trigger("/motor_program/stop").success
     stream = client.samples().from_t0()
-    assert stream.t0_ns == t0_reset            # lockstep: the re-published sample 0 is t = 0
+    # lockstep: the re-published sample 0 is t = 0
+    assert stream.t0_ns == t0_reset, (stream.t0_ns, t0_reset)
     return result, stream

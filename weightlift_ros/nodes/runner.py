@@ -11,12 +11,12 @@ from typing import Any, TypeVar
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from weightlift_ros.nodes.errors import StartupError
-from weightlift_ros.nodes.hot import HotThread
+from weightlift_ros.nodes.hot import EXECUTOR, HotThread
 
 # --- main helper ----------------------------------------------------------------------------
 N = TypeVar("N", bound=Node)
@@ -25,7 +25,7 @@ N = TypeVar("N", bound=Node)
 
 
 def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
-             executor_factory: Callable[[], Any] | None = None, **kwargs: Any) -> int:
+             executor_factory: Callable[[N], Any] | None = None, **kwargs: Any) -> int:
     """Init rclpy, build the node, spin it until SIGINT/SIGTERM, then stop the node's own threads
     (its ``close()``, if it has one), destroy it and shut down. Returns the exit code: 0 after a
     signal, 2 for a :class:`StartupError` (its message printed on one line)."""
@@ -38,11 +38,12 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
 
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
-    executor = (executor_factory or SingleThreadedExecutor)()
+    executor: Any = None
     node: N | None = None
     code = 0
     try:
         node = node_cls(**kwargs)
+        executor = executor_factory(node) if executor_factory else SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.25)
@@ -60,14 +61,16 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
             if callable(close):
                 close()
             try:
-                executor.remove_node(node)
+                if executor is not None:
+                    executor.remove_node(node)
             except Exception:  # noqa: BLE001 - the context may already be gone
                 pass
             node.destroy_node()
             # A node whose own thread failed sets exit_code (and signals the process).
             code = code or int(getattr(node, "exit_code", 0))
         try:
-            executor.shutdown(timeout_sec=1.0)
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
         except Exception:  # noqa: BLE001
             pass
         rclpy.try_shutdown()
@@ -89,7 +92,17 @@ class HotNode(Node):
         self.loop.close()
 
 
+def _hot_executor(node: Node) -> Any:
+    """One executor thread on the rcl wait-set path; on the public-rclpy fallback a second one, so
+    that the hot subscriptions' callbacks go on while a service waits for the hot thread (else a
+    sample published before a stop could reach the hot thread only after the next start)."""
+    hot = getattr(node, "hot", None)
+    if hot is not None and hot.path == EXECUTOR:
+        return MultiThreadedExecutor(num_threads=2)
+    return SingleThreadedExecutor()
+
+
 def run_hot_node(node_cls: Callable[..., N], args: list[str] | None = None) -> int:
     # The executor thread must hand the GIL to the hot loop within 0.2 ms, not CPython's 5 ms.
     sys.setswitchinterval(0.0002)
-    return run_node(node_cls, args)
+    return run_node(node_cls, args, _hot_executor)
