@@ -6,9 +6,12 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from .conftest import REPO
 
 
+@pytest.mark.slow
 def test_core_imports_neither_gymnasium_nor_ray() -> None:
     code = ("import sys, weightlift_ros, weightlift_ros.app.cli, weightlift_ros.run.parallel, "
             "weightlift_ros.engine.kernel, weightlift_ros.experiments.fig5; "

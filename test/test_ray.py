@@ -22,6 +22,8 @@ from weightlift_ros.sim.noise import SensorNoise
 ray = pytest.importorskip("ray", reason="the Ray backend needs the ray extra: pip install .[ray]")
 from weightlift_ros.run import ray_backend  # noqa: E402
 
+pytestmark = [pytest.mark.slow]   # starts Ray: not in make test-fast
+
 
 def test_using_backend_connects_once_for_its_block() -> None:
     """(First in the module: it needs Ray not yet running.) An experiment's batches share one

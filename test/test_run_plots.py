@@ -32,6 +32,7 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_learn_ends_with_its_figures(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = run_dir.parent / "again"
     assert main([*LEARN, "--out", str(out)]) == 0
@@ -41,6 +42,7 @@ def test_learn_ends_with_its_figures(run_dir: Path, capsys: pytest.CaptureFixtur
     assert _png(out / "run_000" / "plots" / "filmstrip.png")
 
 
+@pytest.mark.slow
 def test_json_output_stays_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main([*LEARN, "--out", str(tmp_path), "--json"]) == 0
     cap = capsys.readouterr()
@@ -72,6 +74,7 @@ def test_records_tolerate_extra_keys_and_a_torn_line(tmp_path: Path) -> None:
     assert paths == [run / "plots" / "learning_curve.png"] and _png(paths[0])
 
 
+@pytest.mark.slow
 def test_plot_command_draws_a_bag(run_dir: Path, tmp_path: Path,
                                   capsys: pytest.CaptureFixture[str]) -> None:
     world = World.load()
