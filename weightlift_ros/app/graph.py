@@ -146,6 +146,32 @@ class Graph:
         return codes
 
 
+# Why a graph run ended early, and the exit code of each way it can end (docs/running.md).
+INTERRUPTED, TIMEOUT, NODE_DIED = "interrupted", "timeout", "node died"
+EXIT_DONE, EXIT_FAILED, EXIT_NODE_DIED, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 3, 124, 130
+
+
+def ending(stopped: str | None, learner_code: int | None, finished: bool,
+           disagrees: bool) -> tuple[str, int]:
+    """The last line's first words and the exit code: ``done`` (0) only for a schedule that ended
+    with every checked bag agreeing; Ctrl-C 130, ``--timeout`` 124, a driver or controller that
+    died 3, a failed learner, a disagreeing bag or an unfinished schedule 1 (bad input is 2,
+    before anything starts)."""
+    if stopped == INTERRUPTED:
+        return "interrupted", EXIT_INTERRUPTED
+    if stopped == TIMEOUT:
+        return "stopped at --timeout", EXIT_TIMEOUT
+    if stopped == NODE_DIED:
+        return "stopped: a node died", EXIT_NODE_DIED
+    if learner_code:
+        return f"the learner failed (exit code {learner_code})", EXIT_FAILED
+    if disagrees:
+        return "done, but a bag DISAGREES with the live run", EXIT_FAILED
+    if not finished:
+        return "stopped before the schedule ended", EXIT_FAILED
+    return "done", EXIT_DONE
+
+
 def progress_line(folder: RunFolder, t0: float) -> str | None:
     recs = folder.records()
     if not recs:
@@ -217,9 +243,14 @@ def cmd_graph(args: argparse.Namespace) -> int:
     graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), config {config}, "
               f"schedule {schedule}, output {folder.path}")
     interrupted = threading.Event()
+    stopped: list[str] = []             # why the run was stopped early, the first reason
+
+    def stop_for(reason: str) -> None:
+        stopped.append(reason)
+        interrupted.set()
 
     def on_sigint(_signum: int, _frame: object) -> None:
-        interrupted.set()
+        stop_for(INTERRUPTED)
 
     old = signal.signal(signal.SIGINT, on_sigint)
     old_term = signal.signal(signal.SIGTERM, on_sigint)
@@ -236,10 +267,10 @@ def cmd_graph(args: argparse.Namespace) -> int:
             for name in ("simulator", "controller"):
                 if not graph.alive(name):
                     graph.say(f"graph: {name} exited with code {graph.procs[name].popen.poll()}")
-                    interrupted.set()
+                    stop_for(NODE_DIED)
             if args.timeout and time.monotonic() - t0 > args.timeout:
                 graph.say(f"graph: --timeout {args.timeout:g} s reached")
-                interrupted.set()
+                stop_for(TIMEOUT)
             if time.monotonic() >= next_progress:
                 line = progress_line(folder, t0)
                 if line:
@@ -260,30 +291,28 @@ def cmd_graph(args: argparse.Namespace) -> int:
     info = learned(folder)
     info.update(wall_time=wall, exit_codes=codes, interrupted=interrupted.is_set(),
                 ros_domain_id=int(env["ROS_DOMAIN_ID"]))
+    checks = check_bags(folder, args.arm, args.check)
+    word, code = ending(stopped[0] if stopped else None, codes.get("learner"), info["finished"],
+                        any(c["agrees"] is False for c in checks))
     mp = info["max_payload"]
-    graph.say(f"graph: {'interrupted' if interrupted.is_set() else 'done'} after {wall:.1f} s: "
-              f"{info['trials']} trials, max payload "
+    graph.say(f"graph: {word} after {wall:.1f} s: {info['trials']} trials, max payload "
               f"{'none' if mp is None else f'{mp:g} kg'}"
               + (f", best cost there {info['best_cost_at_max_payload']:.3f} Nm*s"
                  if info["best_cost_at_max_payload"] is not None else "")
               + (f" ({info['end_reason']})" if info["end_reason"] else "")
               + f"; bags in {info['bags']}")
-    checks = check_bags(folder, args.arm, args.check)
     for c in checks:
         graph.say(f"graph: evaluate {c['bag']}: {c['outcome']}, cost {c['cost']:.9f} - "
                   + ("agrees with the live run" if c["agrees"] else
                      "no record to compare" if c["agrees"] is None else "DISAGREES with the live run"))
     info["checks"] = [{k: c.get(k) for k in ("bag", "outcome", "cost", "agrees")} for c in checks]
+    info["exit_code"] = code
     from weightlift_ros.experiments.run_plots import announce  # a plotting error only warns
 
     announce(folder.path, sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(info))
-    if any(c["agrees"] is False for c in checks):
-        return 1
-    if interrupted.is_set():
-        return 130
-    return int(codes.get("learner", 0) != 0)
+    return code
 
 
 def register(sub: Any) -> None:
