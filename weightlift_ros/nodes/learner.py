@@ -180,7 +180,7 @@ class Learner(Node):
         self.recorder.close()
 
     def trial_noise(self, trial: int) -> SensorNoise:
-        return SensorNoise(self.noise.q_std, self.noise.qd_std, self.noise.seed + trial)
+        return self.noise.of_trial(trial)
 
     # the graph
     def wait_for_graph(self, imitation: bool) -> None:

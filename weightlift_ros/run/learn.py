@@ -31,7 +31,7 @@ def kernel_evaluator(world: World, noise: SensorNoise | None = None) -> Evaluato
     kernel = Kernel(world)
 
     def evaluate(req: TrialRequest) -> TrialResult:
-        n = None if noise is None else SensorNoise(noise.q_std, noise.qd_std, noise.seed + req.trial)
+        n = None if noise is None else noise.of_trial(req.trial)
         return kernel.evaluate(req.program, req.payload, n)[0]
 
     return evaluate
@@ -39,7 +39,7 @@ def kernel_evaluator(world: World, noise: SensorNoise | None = None) -> Evaluato
 
 def python_evaluator(world: World, noise: SensorNoise | None = None) -> Evaluator:
     def evaluate(req: TrialRequest) -> TrialResult:
-        n = None if noise is None else SensorNoise(noise.q_std, noise.qd_std, noise.seed + req.trial)
+        n = None if noise is None else noise.of_trial(req.trial)
         return run_trial(world, req.program, req.payload, n).result
 
     return evaluate

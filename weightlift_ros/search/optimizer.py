@@ -34,6 +34,3 @@ OptimizerFactory = Callable[[FloatArray, SRSSettings, np.random.Generator,
                              tuple[FloatArray, FloatArray]], Optimizer]
 OPTIMIZERS: dict[str, OptimizerFactory] = {"srs": _srs, **evolution.FACTORIES, **scaled.FACTORIES}
 
-
-def register_optimizer(name: str, factory: OptimizerFactory) -> None:
-    OPTIMIZERS[name] = factory

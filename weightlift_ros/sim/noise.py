@@ -21,6 +21,10 @@ class SensorNoise:
     def enabled(self) -> bool:
         return self.q_std > 0.0 or self.qd_std > 0.0
 
+    def of_trial(self, trial: int) -> SensorNoise:
+        """Trial k's noise: the same stds, seed + k (in-process and over the graph alike)."""
+        return SensorNoise(self.q_std, self.qd_std, self.seed + trial)
+
     def validate(self) -> SensorNoise:
         for name, v in (("noise.q_std", self.q_std), ("noise.qd_std", self.qd_std)):
             lo, hi = NOISE_STD_RANGE

@@ -50,13 +50,6 @@ class Plant:
         self.stop_event: str | None = None
         self._noise = NoiseStream(self.noise) if self.noise is not None else None
 
-    def set_world(self, world: World) -> None:
-        self.world = world
-        self._model = world.arm.packed()
-        self._arena = world.arena.packed()
-        self._dt = world.arm.step
-        self.step_ns = world.arm.step_ns
-
     def measured(self) -> tuple[FloatArray, FloatArray]:
         """What the joint encoders report for the current step (a copy)."""
         if self._noise is None:
