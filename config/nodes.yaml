@@ -32,6 +32,7 @@ learner:
     service_timeout: 10.0          # s per service answer
     startup_timeout: 60.0          # s for the driver and controller to come up
     trial_timeout: 60.0            # wall-clock s per trial before it is retried
+    vanished_wait: 30.0            # s for a vanished driver or controller to come back (0: stop at once)
     settle_time: 0.02              # s of recording after stop
     trial_retries: 2
     retry_lost_samples: true

@@ -13,6 +13,7 @@ arguments.
 
 import os
 from collections.abc import Callable
+from typing import Any
 
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, RegisterEventHandler, Shutdown
@@ -23,9 +24,10 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import Action, LaunchContext, LaunchDescription
-from weightlift_ros.model.config import resolve
+from weightlift_ros.model.config import load_parameters, resolve
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.rosio import contract
+from weightlift_ros.rosio.errors import ContractError
 
 PACKAGE = "weightlift_ros"
 RSP_PACKAGE = "robot_state_publisher"
@@ -48,6 +50,15 @@ def _on_exit(name: str, ends_the_launch: bool
     return handler
 
 
+def _params(files: list[str], node: str, namespace: str) -> list[str | dict[str, Any]]:
+    """The parameter files of ``node``: as files in the root namespace; in another, as the values
+    each file gives the node - a file's section ``learner`` names ``/learner`` only, and the node
+    is then ``/arm1/learner``."""
+    if namespace == contract.ROOT:
+        return list(files)
+    return [load_parameters(f, node) for f in files]
+
+
 def _graph(context: LaunchContext) -> list[Action]:
     """The nodes, with the arguments' values checked and the paths made absolute."""
     share = get_package_share_directory(PACKAGE)
@@ -59,18 +70,24 @@ def _graph(context: LaunchContext) -> list[Action]:
         raise ConfigError(f"schedule: {e} (a file name in {share}/config or a path)") from None
     # relative to the folder ros2 launch runs in, as `weightlift graph --out` is
     output_dir = os.path.abspath(LaunchConfiguration("output_dir").perform(context))
-    namespace = LaunchConfiguration("namespace").perform(context)
+    try:
+        namespace = contract.namespace(LaunchConfiguration("namespace").perform(context))
+    except ContractError as e:
+        raise ConfigError(str(e)) from None
     with open(os.path.join(share, "urdf", "weightlifter.urdf")) as f:
         description = f.read()
 
     simulator = Node(package=PACKAGE, executable="simulator", name=contract.DRIVER_NODE,
                      namespace=namespace, output="screen",
-                     parameters=[graph_file, {contract.MODE: mode}])
+                     parameters=[*_params([graph_file], contract.DRIVER_NODE, namespace),
+                                 {contract.MODE: mode}])
     controller = Node(package=PACKAGE, executable="controller", name=contract.CONTROLLER_NODE,
-                      namespace=namespace, output="screen", parameters=[graph_file])
+                      namespace=namespace, output="screen",
+                      parameters=_params([graph_file], contract.CONTROLLER_NODE, namespace))
     learner = Node(package=PACKAGE, executable="learner", name=contract.LEARNER_NODE,
                    namespace=namespace, output="screen",
-                   parameters=[graph_file, schedule_file, {"output_dir": output_dir}])
+                   parameters=[*_params([graph_file, schedule_file], contract.LEARNER_NODE,
+                                        namespace), {"output_dir": output_dir}])
     rsp: list[Action] = []
     if IfCondition(LaunchConfiguration("rsp")).evaluate(context):
         # Checked before any node starts: a Node whose package is missing fails only when it is
@@ -90,8 +107,8 @@ def _graph(context: LaunchContext) -> list[Action]:
                                                    on_exit=_on_exit(name, name == "learner")))
                 for name, action in (("learner", learner), ("simulator", simulator),
                                      ("controller", controller))]
-    return [LogInfo(msg=f"weightlift: mode {mode}, schedule {schedule_file}, "
-                        f"output {output_dir}/run_NNN"),
+    return [LogInfo(msg=f"weightlift: mode {mode}, namespace {namespace}, schedule "
+                        f"{schedule_file}, output {output_dir}/run_NNN"),
             simulator, controller, learner, *rsp, *handlers]
 
 
@@ -110,11 +127,10 @@ def generate_launch_description() -> LaunchDescription:
                                           "ros2 launch runs in; the run goes to run_000/ below "
                                           "it (trials.jsonl, the trial bags) and resumes there"),
         DeclareLaunchArgument("namespace", default_value="",
-                              description="ROS namespace of the nodes. Today the topic and service "
-                                          "names of the contract are absolute, so only the node "
-                                          "names move and the learner finds no driver in a "
-                                          "namespace: leave it empty until the names are "
-                                          "relative"),
+                              description="ROS namespace of the whole graph: its nodes, "
+                                          "topics and services move below /NAME (two graphs "
+                                          "share a ROS domain under two namespaces; empty: the "
+                                          "root)"),
         DeclareLaunchArgument("rsp", default_value="false", choices=["true", "false"],
                               description="also start robot_state_publisher with the arm's URDF "
                                           "(TF of world, link1..3, payload from /joint_states); "

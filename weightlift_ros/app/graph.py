@@ -6,8 +6,11 @@ each process group, a grace period, then SIGKILL), leaves the bags, prints what 
 then checks a few bags with the ``weightlift evaluate`` judgement. Running it again with the same
 ``--out`` and ``--run`` resumes the run where it stopped.
 
-ROS traffic stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``); the domain is
-``$ROS_DOMAIN_ID`` if set, else one derived from the process id.
+ROS traffic stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``). One graph per
+domain and namespace: the domain is ``$ROS_DOMAIN_ID`` if set - refused if a node of the graph
+already runs there in the namespace - else the first domain from one derived from the process id
+on where no node at all is seen. ``--namespace NAME`` moves every node, topic and service below
+``/NAME`` (docs/interfaces.md).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from weightlift_ros.app.args import fail, float_arg, int_arg, noise_arg
 from weightlift_ros.model.config import resolve
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.rosio import contract
+from weightlift_ros.rosio.errors import ContractError
 from weightlift_ros.run.records import RunFolder
 
 MODES = ("lockstep", "realtime")
@@ -40,6 +44,11 @@ DEFAULT_SCHEDULE = "learning_short.yaml"
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
          for exe in ("simulator", "controller", "learner")}
 GRACE = 10.0        # s between SIGINT and SIGKILL
+PROBE_MODULE = "weightlift_ros.nodes.presence"
+PROBE_DOMAINS = 5   # domains looked at together when picking one
+PROBE_WAIT = 1.5    # s of discovery per look (localhost discovery takes well under a second)
+# FastDDS maps domain d to UDP ports 7400 + 250 d + ...: 232 is the highest that fits
+DOMAIN_RANGE = (0, 232)
 
 
 def config_for(mode: str) -> str:
@@ -47,15 +56,71 @@ def config_for(mode: str) -> str:
 
 
 def ros_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The nodes' environment; ``ROS_DOMAIN_ID`` as given (empty: not yet chosen)."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    if not env.get("ROS_DOMAIN_ID"):
-        env["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)
+    env.setdefault("ROS_DOMAIN_ID", "")
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
 
-def overrides_file(folder: Path, name: str, params: dict[str, Any]) -> Path | None:
+def seen_nodes(env: Mapping[str, str], domains: Sequence[int]) -> dict[int, list[tuple[str, str]]]:
+    """(namespace, name) of the nodes seen in each domain, by the presence probe (a process of
+    the node layer: this one has no rclpy)."""
+    r = subprocess.run([sys.executable, "-m", PROBE_MODULE, *map(str, domains),
+                        "--wait", str(PROBE_WAIT)], env=dict(env), capture_output=True,
+                       text=True, timeout=60)
+    if r.returncode != 0:
+        fail(f"could not look at ROS domains {list(domains)}: {r.stderr.strip()[-300:]}")
+    return {int(d): [(s, n) for s, n in v] for d, v in json.loads(r.stdout).items()}
+
+
+def domain_for(env: Mapping[str, str], ns: str) -> int:
+    """The domain to run in: ``ROS_DOMAIN_ID`` if given and no node of the graph runs there in
+    ``ns``; else the first of ``10 + pid % 90`` on where no node at all is seen."""
+    given = env.get("ROS_DOMAIN_ID", "")
+    if given:
+        try:
+            d = int(given)
+        except ValueError:
+            fail(f"ROS_DOMAIN_ID: {given!r} is not an integer in [{DOMAIN_RANGE[0]}, "
+                 f"{DOMAIN_RANGE[1]}]")
+        if not DOMAIN_RANGE[0] <= d <= DOMAIN_RANGE[1]:
+            fail(f"ROS_DOMAIN_ID: {d} is outside [{DOMAIN_RANGE[0]}, {DOMAIN_RANGE[1]}]")
+        ours = [f"{s.rstrip('/')}/{n}" for s, n in seen_nodes(env, [d])[d]
+                if s == ns and n in NODE_NAMES]
+        if ours:
+            fail(f"ROS_DOMAIN_ID={d}, namespace {ns} already has {', '.join(ours)} (another "
+                 f"graph): pick another domain (ROS_DOMAIN_ID=N, or unset it to pick a free one) "
+                 f"or another --namespace")
+        return d
+    start = 10 + os.getpid() % 90
+    for first in range(start, DOMAIN_RANGE[1] - PROBE_DOMAINS, PROBE_DOMAINS):
+        seen = seen_nodes(env, range(first, first + PROBE_DOMAINS))
+        free = [d for d in sorted(seen) if not seen[d]]
+        if free:
+            return free[0]
+    fail(f"no free ROS domain in [{start}, {DOMAIN_RANGE[1]}]: set ROS_DOMAIN_ID and --namespace")
+
+
+def namespaced_file(src: Path, ns: str, folder: Path) -> Path:
+    """``src`` with its node sections named for namespace ``ns`` (``/arm1/learner``): a section
+    named ``learner`` applies to ``/learner`` only, not to ``/arm1/learner``. ``/**`` stays."""
+    if ns == contract.ROOT:
+        return src
+    doc = yaml.safe_load(src.read_text()) or {}
+    if not isinstance(doc, dict):
+        fail(f"{src}: not a ROS parameter file (top level must be a map)")
+    out = {k if k.startswith("/**") else contract.full_node_name(k.strip("/"), ns): v
+           for k, v in doc.items()}
+    folder.mkdir(parents=True, exist_ok=True)
+    f = folder / f"{len(list(folder.iterdir())):02d}_{src.name}"
+    f.write_text(yaml.safe_dump(out, sort_keys=False))
+    return f
+
+
+def overrides_file(folder: Path, name: str, params: dict[str, Any],
+                   ns: str = contract.ROOT) -> Path | None:
     """A parameter file with this command's settings for node ``name``, passed last: a ``-p``
     override counts as ``/**`` and loses against a node's own section in a params file, a later
     params file wins."""
@@ -63,14 +128,18 @@ def overrides_file(folder: Path, name: str, params: dict[str, Any]) -> Path | No
         return None
     folder.mkdir(parents=True, exist_ok=True)
     f = folder / f"{name}.yaml"
-    f.write_text(yaml.safe_dump({NODES[name][1]: {"ros__parameters": params}}, sort_keys=False))
+    f.write_text(yaml.safe_dump({contract.full_node_name(NODES[name][1], ns):
+                                 {"ros__parameters": params}}, sort_keys=False))
     return f
 
 
-def node_argv(name: str, params_files: Sequence[Path | None]) -> list[str]:
+def node_argv(name: str, params_files: Sequence[Path | None], ns: str = contract.ROOT
+              ) -> list[str]:
     module = NODES[name][0]
     argv = [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())",
             "--ros-args"]
+    if ns != contract.ROOT:
+        argv += ["-r", f"__ns:={ns}"]
     for f in params_files:
         if f is not None:
             argv += ["--params-file", str(f)]
@@ -149,6 +218,8 @@ class Graph:
 # Why a graph run ended early, and the exit code of each way it can end (docs/running.md).
 INTERRUPTED, TIMEOUT, NODE_DIED = "interrupted", "timeout", "node died"
 EXIT_DONE, EXIT_FAILED, EXIT_NODE_DIED, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 3, 124, 130
+LEARNER_NODE_VANISHED = 3      # the learner's code for a driver or controller that vanished
+NODE_NAMES = tuple(node for _module, node in NODES.values())
 
 
 def ending(stopped: str | None, learner_code: int | None, finished: bool,
@@ -163,6 +234,8 @@ def ending(stopped: str | None, learner_code: int | None, finished: bool,
         return "stopped at --timeout", EXIT_TIMEOUT
     if stopped == NODE_DIED:
         return "stopped: a node died", EXIT_NODE_DIED
+    if learner_code == LEARNER_NODE_VANISHED:
+        return "stopped: a node vanished", EXIT_NODE_DIED
     if learner_code:
         return f"the learner failed (exit code {learner_code})", EXIT_FAILED
     if disagrees:
@@ -223,7 +296,9 @@ def cmd_graph(args: argparse.Namespace) -> int:
     except ConfigError as e:
         fail(f"--config/--schedule: {e}")
     out = Path(args.out)
+    ns = args.namespace
     env = ros_env()
+    env["ROS_DOMAIN_ID"] = str(domain_for(env, ns))
     graph = Graph(env, quiet=args.quiet)
     folder = RunFolder(out, args.run)
     sim_params: dict[str, Any] = {}
@@ -240,8 +315,10 @@ def cmd_graph(args: argparse.Namespace) -> int:
         learner_params["record"] = False
     tmp = tempfile.TemporaryDirectory(prefix="weightlift_graph_")
     overrides = Path(tmp.name)
-    graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), config {config}, "
-              f"schedule {schedule}, output {folder.path}")
+    config = namespaced_file(config, ns, overrides / "files")
+    schedule = namespaced_file(schedule, ns, overrides / "files")
+    graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), namespace {ns}, "
+              f"config {config}, schedule {schedule}, output {folder.path}")
     interrupted = threading.Event()
     stopped: list[str] = []             # why the run was stopped early, the first reason
 
@@ -258,10 +335,10 @@ def cmd_graph(args: argparse.Namespace) -> int:
     codes: dict[str, int] = {}
     try:
         graph.start("simulator", node_argv("simulator", [
-            config, overrides_file(overrides, "simulator", sim_params)]))
-        graph.start("controller", node_argv("controller", [config]))
+            config, overrides_file(overrides, "simulator", sim_params, ns)], ns))
+        graph.start("controller", node_argv("controller", [config], ns))
         graph.start("learner", node_argv("learner", [
-            config, schedule, overrides_file(overrides, "learner", learner_params)]))
+            config, schedule, overrides_file(overrides, "learner", learner_params, ns)], ns))
         next_progress = time.monotonic() + args.progress
         while graph.alive("learner") and not interrupted.is_set():
             for name in ("simulator", "controller"):
@@ -290,7 +367,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
     wall = time.monotonic() - t0
     info = learned(folder)
     info.update(wall_time=wall, exit_codes=codes, interrupted=interrupted.is_set(),
-                ros_domain_id=int(env["ROS_DOMAIN_ID"]))
+                ros_domain_id=int(env["ROS_DOMAIN_ID"]), namespace=ns)
     checks = check_bags(folder, args.arm, args.check)
     word, code = ending(stopped[0] if stopped else None, codes.get("learner"), info["finished"],
                         any(c["agrees"] is False for c in checks))
@@ -315,6 +392,13 @@ def cmd_graph(args: argparse.Namespace) -> int:
     return code
 
 
+def namespace_arg(text: str) -> str:
+    try:
+        return contract.namespace(text)
+    except ContractError as e:
+        raise argparse.ArgumentTypeError(f"--namespace: {e}") from None
+
+
 def register(sub: Any) -> None:
     from weightlift_ros.model.units import SEED_RANGE
 
@@ -326,6 +410,9 @@ def register(sub: Any) -> None:
                         f"learning.yaml)")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="simulator mode (overrides the config's; picks graph_<mode>.yaml without --config)")
+    p.add_argument("--namespace", type=namespace_arg, default=contract.ROOT, metavar="NAME",
+                   help="ROS namespace of the whole graph (nodes, topics, services: /NAME/...); "
+                        "two graphs share a ROS domain under two namespaces (default: none)")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
     p.add_argument("--run", type=int_arg("--run", 0, 999), default=0,
                    help="run index in [0, 999]: the run folder OUT/run_NNN (default 0)")

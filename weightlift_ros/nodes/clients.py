@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from weightlift_ros.nodes.errors import CallError, Interrupted
+from weightlift_ros.nodes.errors import CallError, Interrupted, NodeVanished
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
@@ -26,12 +26,16 @@ from weightlift_ros.sim.noise import SensorNoise
 
 
 class Caller:
-    """Service calls from a thread that is not the node's executor."""
+    """Service calls from a thread that is not the node's executor. ``vanished`` (if given) names
+    a node of the graph that is gone: a call waiting for an answer then ends at once with
+    :class:`NodeVanished` instead of at its time-out."""
 
-    def __init__(self, node: Node, timeout: float, stop: threading.Event | None = None) -> None:
+    def __init__(self, node: Node, timeout: float, stop: threading.Event | None = None,
+                 vanished: Callable[[], str | None] | None = None) -> None:
         self.node = node
         self.timeout = timeout
         self.stop = stop or threading.Event()
+        self.vanished = vanished or (lambda: None)
 
     def wait(self, future: Any, what: str, timeout: float | None = None,
              interruptible: bool = True) -> Any:
@@ -42,6 +46,8 @@ class Caller:
         while not done.wait(0.05):
             if interruptible and self.stop.is_set():
                 raise Interrupted
+            if (gone := self.vanished()) is not None:
+                raise NodeVanished(f"{what}: {gone}")
             if time.monotonic() > deadline:
                 raise CallError(f"{what}: no answer within {limit:g} s")
         exc = future.exception()
@@ -87,7 +93,7 @@ class DriverClient:
 
     def __init__(self, node: Node, caller: Caller) -> None:
         self.caller = caller
-        self.reset_cli = node.create_client(Trigger, contract.RESET)
+        self.reset_cli = node.create_client(Trigger, contract.relative(contract.RESET))
         self.set_cli = node.create_client(
             SetParameters, contract.parameter_service(contract.DRIVER_NODE, "set_parameters"))
         self.get_cli = node.create_client(
@@ -142,9 +148,9 @@ class ControllerClient:
         self.caller = caller
         self.policy_cli = node.create_client(SetParametersAtomically, contract.parameter_service(
             contract.CONTROLLER_NODE, "set_parameters_atomically"))
-        self.start_cli = node.create_client(Trigger, contract.START_TRIAL)
-        self.imitation_cli = node.create_client(Trigger, contract.START_IMITATION)
-        self.stop_cli = node.create_client(Trigger, contract.STOP)
+        self.start_cli = node.create_client(Trigger, contract.relative(contract.START_TRIAL))
+        self.imitation_cli = node.create_client(Trigger, contract.relative(contract.START_IMITATION))
+        self.stop_cli = node.create_client(Trigger, contract.relative(contract.STOP))
 
     @property
     def services(self) -> list[Any]:

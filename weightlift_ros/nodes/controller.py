@@ -87,9 +87,12 @@ class MotorProgramController(runner.HotNode):
         self.add_post_set_parameters_callback(self._after_set)
 
         self.hot_group = hot.HotCallbackGroup()
-        self.cmd_pub = self.create_publisher(Float64MultiArray, contract.COMMANDS, qos.COMMANDS_QOS)
-        self.start_pub = self.create_publisher(Header, contract.TRIAL_START, qos.TRIAL_START_QOS)
-        self.js_sub = self.create_subscription(JointState, contract.JOINT_STATES, lambda _m: None,
+        self.cmd_pub = self.create_publisher(Float64MultiArray, contract.relative(contract.COMMANDS),
+                                              qos.COMMANDS_QOS)
+        self.start_pub = self.create_publisher(Header, contract.private(contract.TRIAL_START_TOPIC),
+                                                qos.TRIAL_START_QOS)
+        self.js_sub = self.create_subscription(JointState, contract.relative(contract.JOINT_STATES),
+                                               lambda _m: None,
                                                qos.JOINT_STATES_QOS, callback_group=self.hot_group,
                                                raw=True)
         self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group)

@@ -25,3 +25,12 @@ class Unrepeatable(LearnerError):
 
 class ReplayError(RuntimeError):
     """A bag cannot be replayed or verified; the message says why."""
+
+
+class NodeVanished(CallError):
+    """The driver or the controller vanished (its liveliness lapsed): the message names it."""
+
+
+class GraphClash(Unrepeatable):
+    """Another graph (a node with one of our names, a second command publisher) shares this
+    graph's domain and namespace: the message names it and how to pick another."""

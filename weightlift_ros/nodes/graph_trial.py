@@ -1,7 +1,9 @@
 """Trials over the graph, as the learner runs them (docs/running.md, "One trial"): configure and
 reset the driver, set the policy, record and judge live, stop the controller, let the streams
 settle, judge the recording; in lockstep, check that the transport lost nothing, and retry a trial
-that did (or timed out, or lost a service) up to ``trial_retries`` times."""
+that did (or timed out, or lost a service) up to ``trial_retries`` times. Before each trial the
+graph must be the only one in its domain and namespace; a driver or controller that vanishes
+ends the trial at once, and the trial is run again when it is back (``vanished_wait``)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,14 @@ from typing import Any
 
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes.clients import ControllerClient, DriverClient
-from weightlift_ros.nodes.errors import CallError, Interrupted, LearnerError, Unrepeatable
+from weightlift_ros.nodes.errors import (
+    CallError,
+    GraphClash,
+    Interrupted,
+    LearnerError,
+    NodeVanished,
+    Unrepeatable,
+)
 from weightlift_ros.nodes.recorder import Recorder, TrialRecording
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import contract
@@ -42,7 +51,9 @@ class GraphTrial:
 class GraphTrials:
     """Runs trials over the graph through the driver and controller clients and the recorder;
     ``param`` reads the learner's parameters (``trial_timeout``, ``settle_time``,
-    ``trial_retries``, ``retry_lost_samples``) when they are needed."""
+    ``trial_retries``, ``retry_lost_samples``) when they are needed. ``clash`` names another
+    graph in this one's domain and namespace (or None), ``vanished`` a node that is gone, and
+    ``recover(why)`` waits for it to come back (or raises)."""
 
     def __init__(self, world: World, record: tuple[str, ...], driver: DriverClient,
                  controller: ControllerClient, recorder: Recorder, stop_event: Any,
@@ -56,11 +67,18 @@ class GraphTrials:
         self.p = param
         self.logger = logger
         self.mode = contract.UNKNOWN_MODE
+        self.clash: Callable[[], str | None] = lambda: None
+        self.vanished: Callable[[], str | None] = lambda: None
+        self.recover: Callable[[NodeVanished], None] | None = None
 
     def run(self, label: str, payload: float, noise: SensorNoise, program: MotorProgram,
               imitation: bool = False) -> GraphTrial:
         """One trial over the graph, started by ``~/start_trial`` (or ``~/start_imitation``)."""
         t_start = time.monotonic()
+        if (other := self.clash()) is not None:
+            raise GraphClash(f"{label} not started: {other}")
+        if (gone := self.vanished()) is not None:
+            raise NodeVanished(f"{label}: {gone}")
         self.driver.configure(payload, noise)
         t0_reset = self.driver.reset()
         self.controller.set_policy(program)
@@ -73,6 +91,8 @@ class GraphTrials:
             while not rec.decided.wait(0.02):
                 if self.stop_event.is_set():
                     raise Interrupted
+                if (gone := self.vanished()) is not None:
+                    raise NodeVanished(f"{label}: {gone}")
                 if time.monotonic() > deadline:
                     state = "started" if rec.started.is_set() else "no trial_start seen"
                     raise LearnerError(f"{label}: not decided within "
@@ -82,8 +102,12 @@ class GraphTrials:
             try:
                 # Also when interrupted: leave no controller driving the arm.
                 stop = self.controller.stop(interruptible=not self.stop_event.is_set())
+            except NodeVanished:
+                self.recorder.current = None      # the trial is void: its node went away
+                raise
             except (CallError, Interrupted):
                 if not self.stop_event.is_set():
+                    self.recorder.current = None
                     raise
             self._settle(rec, None if stop is None else stop.answered)
             self.recorder.current = None
@@ -133,13 +157,21 @@ class GraphTrials:
     def with_retries(self, label: str, run: Any) -> Any:
         """``run()`` with up to ``trial_retries`` retries of a trial that timed out, lost its
         services or lost messages (on the last try a trial with lost messages is kept as judged,
-        and its record counts the loss)."""
+        and its record counts the loss). A trial ended by a vanished node is run again once
+        ``recover`` saw the node back (not counted as a retry); without ``recover`` it ends the
+        run."""
         tries = self.p("trial_retries") + 1
-        for i in range(tries):
+        i = 0
+        while True:
             try:
                 return run(last=i + 1 >= tries)
+            except NodeVanished as e:
+                if self.recover is None:
+                    raise
+                self.recover(e)
+                self.logger.info(f"repeating {label} from its reset")
             except (LearnerError, CallError) as e:
                 if isinstance(e, Unrepeatable) or i + 1 >= tries:
                     raise
                 self.logger.warning(f"{e}; retrying {label} ({i + 1}/{tries - 1})")
-        raise AssertionError("unreachable")
+                i += 1

@@ -47,10 +47,17 @@ from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.config import nest
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
-from weightlift_ros.nodes import descriptors, qos
+from weightlift_ros.nodes import descriptors, presence, qos, runner
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults, graph_world
-from weightlift_ros.nodes.errors import CallError, Interrupted, LearnerError, Unrepeatable
+from weightlift_ros.nodes.errors import (
+    CallError,
+    GraphClash,
+    Interrupted,
+    LearnerError,
+    NodeVanished,
+    Unrepeatable,
+)
 from weightlift_ros.nodes.graph_trial import GraphTrial, GraphTrials, LostMessages
 from weightlift_ros.nodes.recorder import Recorder, warm_up
 from weightlift_ros.policy.imitation import imitation_switch_times, untimed_program
@@ -66,6 +73,11 @@ from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
 
 IMITATION_MODES = ("graph", "in_process")
+# The learner's exit codes (docs/running.md): 0 done or interrupted, 1 failed, 2 bad parameter,
+# 3 a driver or controller vanished and did not come back within vanished_wait, 4 another graph
+# holds this domain and namespace.
+EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NODE_VANISHED = 1, 2, 3
+EXIT_NOT_ALONE = runner.EXIT_NOT_ALONE
 
 
 # --- parameters -------------------------------------------------------------------------------
@@ -79,6 +91,8 @@ NUMBERS: dict[str, tuple[type, float, float, str]] = {
     "service_timeout": (float, 0.1, 600.0, "s to wait for one service answer"),
     "startup_timeout": (float, 0.1, 3600.0, "s to wait for the driver and controller services"),
     "trial_timeout": (float, 0.1, 3600.0, "wall-clock s a trial may take before it is retried"),
+    "vanished_wait": (float, 0.0, 3600.0, "s to wait for a vanished driver or controller to come "
+                      "back (its trial is then run again); 0: the run stops at once (exit code 3)"),
     "settle_time": (float, 0.0, 5.0, "s of quiet (lockstep) or s (realtime) to record after stop"),
     "seed": (int, *SEED_RANGE, "seed of the search"),
     "run": (int, 0, 999, "run index: output_dir/run_NNN"),
@@ -138,12 +152,19 @@ class Learner(Node):
             raise ConfigError(f"imitation: {self.p('imitation')!r} is not one of "
                               f"{', '.join(IMITATION_MODES)}")
         self.recorder = Recorder(self, self.record)
-        self.trials_pub = self.create_publisher(DiagnosticStatus, contract.TRIALS, qos.TRIALS_QOS)
-        self.caller = Caller(self, self.p("service_timeout"), self.stop_event)
+        self.trials_pub = self.create_publisher(DiagnosticStatus,
+                                                contract.private(contract.TRIALS_TOPIC), qos.TRIALS_QOS)
+        self.liveliness = presence.Liveliness(self)
+        self.caller = Caller(self, self.p("service_timeout"), self.stop_event,
+                             self.liveliness.vanished)
         self.driver = DriverClient(self, self.caller)
         self.controller = ControllerClient(self, self.caller)
         self.trials = GraphTrials(self.world, self.record, self.driver, self.controller,
                                   self.recorder, self.stop_event, self.p, self.get_logger())
+        self.trials.clash = lambda: presence.clash(self)
+        self.trials.vanished = self.liveliness.vanished
+        self.trials.recover = self.recover
+        self._imitation_pending = False
         self.last: GraphTrial | None = None
 
     @property
@@ -206,6 +227,35 @@ class Learner(Node):
             if time.monotonic() > deadline:
                 raise LearnerError(f"no publisher on {', '.join(missing)} within {within:g} s")
             time.sleep(0.05)
+        if (other := presence.clash(self)) is not None:
+            raise GraphClash(f"not starting: {other}")
+
+    def prepare(self) -> None:
+        """Before the first trial (and after a vanished node came back): a controller still armed
+        by a learner that died mid-trial would drive the next trial's first samples - stop it, and
+        let any command in flight arrive before the first reset."""
+        self.controller.stop()
+        time.sleep(max(self.p("settle_time"), 0.05))
+
+    def recover(self, e: NodeVanished) -> None:
+        """After a driver or controller vanished: wait up to ``vanished_wait`` s for it to come
+        back (a driver restarted after an e-stop), then for the graph as at the start; else stop
+        the run with the one line that names it."""
+        log = self.get_logger()
+        limit = self.p("vanished_wait")
+        if limit <= 0:
+            raise e
+        log.error(f"{e}; waiting up to {limit:g} s for it to come back (vanished_wait)")
+        deadline = time.monotonic() + limit
+        while self.liveliness.vanished() is not None:
+            if self.stop_event.is_set():
+                raise Interrupted
+            if time.monotonic() > deadline:
+                raise NodeVanished(f"{e}; not back within {limit:g} s (vanished_wait)")
+            time.sleep(0.1)
+        self.wait_for_graph(imitation=self._imitation_pending)
+        log.info("the graph is back")
+        self.prepare()
 
     # the learning loop's evaluator and on_trial hook
     def evaluate(self, req: TrialRequest) -> TrialResult:
@@ -251,7 +301,8 @@ class Learner(Node):
         return contract.BagInfo(
             run=self.p("run"), trial=trial, payload=payload, phase=phase, mode=self.mode,
             noise_q_std=t.noise.q_std, noise_qd_std=t.noise.qd_std, noise_seed=t.noise.seed,
-            not_before_ns=t.recording.stream.not_before_ns, t0_ns=t.recording.stream.t0_ns)
+            not_before_ns=t.recording.stream.not_before_ns, t0_ns=t.recording.stream.t0_ns,
+            namespace=self.get_namespace())
 
     # the imitation trial
     def imitation_over_graph(self) -> MotorProgram:
@@ -324,12 +375,11 @@ class Learner(Node):
         log.info(f"run {self.p('run')}: driver mode {self.mode}, recording "
                  f"{', '.join(self.record) if self.record else 'nothing'}, "
                  f"output {self.folder.path}")
-        # A controller still armed by a learner that died mid-trial would drive the next trial's
-        # first samples: stop it, and let any command in flight arrive before the first reset.
-        self.controller.stop()
-        time.sleep(max(self.p("settle_time"), 0.05))
+        self.prepare()
         if program is None:
+            self._imitation_pending = True
             program = self.imitation_over_graph()
+            self._imitation_pending = False
         summary = learn_run(
             self.world, self.schedule, self.p("seed"), self.p("run"), self.folder.root,
             evaluator=self.evaluate, program=program, noise=noise,
@@ -368,13 +418,21 @@ def main(args: list[str] | None = None) -> int:
             node.learn()
         except (ConfigError, ValueError, ParameterException) as e:
             print(f"learner: error: {e}", file=sys.stderr)
-            code = 2
+            code = EXIT_BAD_INPUT
     except Interrupted:
         pass
+    except NodeVanished as e:
+        if node is not None:
+            node.get_logger().error(str(e))
+        code = EXIT_NODE_VANISHED
+    except GraphClash as e:
+        if node is not None:
+            node.get_logger().error(str(e))
+        code = EXIT_NOT_ALONE
     except (LearnerError, CallError, BagError) as e:
         if node is not None:
             node.get_logger().error(str(e))
-        code = 1
+        code = EXIT_FAILED
     finally:
         if node is not None and stop.is_set():
             node.get_logger().info("interrupted; finished trials are in "

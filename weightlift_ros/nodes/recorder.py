@@ -106,7 +106,8 @@ class Recorder:
         self.topics = [t for t in sorted(set(contract.JUDGED) | set(record)) if t in _TYPES]
         self._group = hot.HotCallbackGroup()
         self.subs = [node.create_subscription(
-            _TYPES[t], t, _ignore, qos.profile(t, READER_DEPTH if t in _DEEP else None),
+            _TYPES[t], contract.relative(t), _ignore,
+            qos.profile(t, READER_DEPTH if t in _DEEP else None),
             raw=True, callback_group=self._group) for t in self.topics]
         self._hot = hot.HotSubscriptions(node, self.subs, self._group)
         self._closing = threading.Event()
@@ -114,8 +115,8 @@ class Recorder:
         self._thread.start()
 
     def publishers_missing(self, topics: tuple[str, ...]) -> list[str]:
-        return [s.topic_name for s in self.subs
-                if s.topic_name in topics and s.get_publisher_count() == 0]
+        return [s.topic_name for t, s in zip(self.topics, self.subs, strict=True)
+                if t in topics and s.get_publisher_count() == 0]
 
     def _take_loop(self) -> None:
         hot_subs, topics = self._hot, self.topics

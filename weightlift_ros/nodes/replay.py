@@ -82,7 +82,7 @@ class MarkerTrack:
     payload, from the same geometry the simulator draws."""
 
     def __init__(self, node: Node, world: World, payload: float, period_ns: int) -> None:
-        self.pub = node.create_publisher(MarkerArray, contract.MARKERS, qos.MARKERS_QOS)
+        self.pub = node.create_publisher(MarkerArray, contract.relative(contract.MARKERS), qos.MARKERS_QOS)
         self.markers = ArmMarkers(world)
         self.payload = payload
         self.period_ns = period_ns
@@ -118,8 +118,11 @@ def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequ
     (``/arm/markers`` included when ``markers`` draws them)."""
     types = bag.topics
     wanted = [t for t in types if topics is None or t in topics]
-    pubs = {t: node.create_publisher(msg_class(types[t]), t, qos_of(bag, t)) for t in wanted}
-    clock_pub = node.create_publisher(Clock, "/clock", qos.CLOCK_QOS) if clock else None
+    # in the replay node's namespace: a bag names its topics canonically (docs/bags.md)
+    pubs = {t: node.create_publisher(msg_class(types[t]), t.lstrip("/"), qos_of(bag, t))
+            for t in wanted}
+    clock_pub = (node.create_publisher(Clock, contract.relative(contract.CLOCK), qos.CLOCK_QOS)
+                 if clock else None)
     if markers is not None and contract.JOINT_STATES not in types:
         markers = None
     read = [*wanted, contract.JOINT_STATES] if markers and contract.JOINT_STATES not in wanted else wanted
@@ -169,9 +172,10 @@ class Verifier:
         self.node = node
         self.timeout = timeout
         self.samples: queue.Queue[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = queue.Queue()
-        node.create_subscription(JointState, contract.JOINT_STATES, self._on_state,
+        node.create_subscription(JointState, contract.relative(contract.JOINT_STATES), self._on_state,
                                  qos.profile(contract.JOINT_STATES, 10000))
-        self.commands = node.create_publisher(Float64MultiArray, contract.COMMANDS, qos.COMMANDS_QOS)
+        self.commands = node.create_publisher(Float64MultiArray, contract.relative(contract.COMMANDS),
+                                              qos.COMMANDS_QOS)
         self.caller = Caller(node, timeout)
         self.driver = DriverClient(node, self.caller)
 

@@ -20,6 +20,9 @@ from weightlift_ros.nodes.hot import EXECUTOR, HotThread
 
 # --- main helper ----------------------------------------------------------------------------
 N = TypeVar("N", bound=Node)
+# A node's exit codes: 0 after SIGINT/SIGTERM, 1 its hot loop failed, 2 a bad parameter,
+# 4 another graph holds this domain and namespace (docs/running.md).
+EXIT_NOT_ALONE = 4
 
 
 

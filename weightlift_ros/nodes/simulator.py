@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import gc
 import math
+import os
+import signal
 import sys
 import time
 from typing import Any
@@ -39,7 +41,7 @@ from weightlift_ros.model.units import (
     outside,
     range_error,
 )
-from weightlift_ros.nodes import descriptors, hot, qos, runner
+from weightlift_ros.nodes import descriptors, hot, presence, qos, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.markers import ArmMarkers, time_msg
@@ -52,6 +54,9 @@ REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until th
 # realtime: a late loop catches up (the arm moved on under the held command meanwhile, as a real
 # arm would), unless it fell this far behind (a suspended process): then it re-anchors.
 MAX_LAG_NS = 1_000_000_000
+# s after start to look for another graph in this domain and namespace (discovery on localhost
+# takes well under a second; the learner checks again before every trial)
+STARTUP_LOOK = 2.0
 STATS_SIZE = 32768                # step times kept for the rate and jitter figures
 STATS_WINDOW = 16384              # at most this many are read, so the writer never laps the reader
 PRIORITY_RANGE = (0, 98)          # the other threads of the process run one below
@@ -113,15 +118,18 @@ class ArmSimulator(runner.HotNode):
         self._watchdog_ns = round(float(self.get_parameter("watchdog_timeout").value) * 1e9)
 
         self.hot_group = hot.HotCallbackGroup()
-        self.js_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos.JOINT_STATES_QOS)
-        self.clock_pub = self.create_publisher(ClockMsg, contract.CLOCK, qos.CLOCK_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+        self.js_pub = self.create_publisher(JointState, contract.relative(contract.JOINT_STATES),
+                                      qos.JOINT_STATES_QOS)
+        self.clock_pub = self.create_publisher(ClockMsg, contract.relative(contract.CLOCK), qos.CLOCK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.relative(contract.DIAGNOSTICS),
                                               qos.DIAGNOSTICS_QOS)
-        self.marker_pub = self.create_publisher(MarkerArray, contract.MARKERS, qos.MARKERS_QOS)
-        self.description_pub = self.create_publisher(String, contract.ROBOT_DESCRIPTION,
+        self.marker_pub = self.create_publisher(MarkerArray, contract.relative(contract.MARKERS),
+                                                qos.MARKERS_QOS)
+        self.description_pub = self.create_publisher(String, contract.relative(contract.ROBOT_DESCRIPTION),
                                                      qos.ROBOT_DESCRIPTION_QOS)
         self._described: float | None = None    # the payload of the last /robot_description
-        self.cmd_sub = self.create_subscription(Float64MultiArray, contract.COMMANDS, lambda _m: None,
+        self.cmd_sub = self.create_subscription(Float64MultiArray, contract.relative(contract.COMMANDS),
+                                                lambda _m: None,
                                                 qos.COMMANDS_QOS, callback_group=self.hot_group,
                                                 raw=True)
         self.hot = hot.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
@@ -130,6 +138,8 @@ class ArmSimulator(runner.HotNode):
         self.create_timer(1.0, self._publish_status, clock=steady)
         self.marker_timer = self.create_timer(float(self.get_parameter("marker_period").value),
                                               self._publish_markers, clock=steady)
+        # once discovery had time to find a graph already running here: refuse to join it
+        self._alone_timer = self.create_timer(STARTUP_LOOK, self._refuse_if_not_alone, clock=steady)
 
         # Hot-loop state: written by the hot thread only (the executor reads some of it).
         self.sample = cdr.JointStateWriter(self.world.arm.joint_names)
@@ -214,7 +224,20 @@ class ArmSimulator(runner.HotNode):
                 self.marker_timer.timer_period_ns = round(float(p.value) * 1e9)
 
     # --- services -----------------------------------------------------------------------
+    def _refuse_if_not_alone(self) -> None:
+        self._alone_timer.cancel()
+        other = presence.clash(self)
+        if other is not None:
+            self.get_logger().error(f"not starting: {other}")
+            self.loop.exit_code = runner.EXIT_NOT_ALONE
+            os.kill(os.getpid(), signal.SIGTERM)
+
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        other = presence.clash(self)
+        if other is not None:       # two graphs mixed: a trial here would be neither one's
+            res.success = False
+            res.message = f"reset refused: {other}"
+            return res
         try:
             t0 = self.requests.call(self._reset)
         except (TimeoutError, ValueError) as e:

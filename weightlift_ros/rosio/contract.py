@@ -26,14 +26,48 @@ EXECUTABLES = {"simulator": DRIVER_NODE, "controller": CONTROLLER_NODE, "learner
                "replay": REPLAY_NODE}
 
 # --- names ----------------------------------------------------------------------------------------
-# Every topic and service name below is built on ROOT: written from the root today; making the
-# whole graph relative to its namespace is this one line.
+# Every topic and service name below is written as it resolves in the root namespace
+# ("/joint_states"): its canonical name, the one the docs, a trial bag and the tests use. A node
+# creates each one relative to its namespace (``relative(name)``: "joint_states"), so that
+# ``--ros-args -r __ns:=/arm1`` moves the whole graph; ``resolve(name, namespace)`` is the full
+# name on the wire ("/arm1/joint_states"). /clock and /diagnostics move too (docs/interfaces.md).
 ROOT = "/"
+_NAMESPACE = re.compile(r"^(/[A-Za-z][A-Za-z0-9_]*)*$")
 
 
 def node_name(node: str, name: str) -> str:
-    """The full name of ``node``'s private topic or service ``name`` (``~/name`` in that node)."""
+    """The canonical name of ``node``'s private topic or service ``name`` (``~/name`` in that
+    node)."""
     return f"{ROOT}{node}/{name}"
+
+
+def relative(name: str) -> str:
+    """A canonical name as a node creates it: relative to the node's namespace."""
+    if not name.startswith(ROOT):
+        raise ContractError(f"{name!r} is not a canonical name (it starts with {ROOT!r})")
+    return name[len(ROOT):]
+
+
+def namespace(text: str) -> str:
+    """A namespace as ROS writes it ("arm1", "/arm1/" -> "/arm1"; "" and "/" -> "/"), or a
+    one-line ContractError naming the rule."""
+    ns = "/" + text.strip("/") if text.strip("/") else ""
+    if not _NAMESPACE.match(ns):
+        raise ContractError(f"namespace {text!r}: expected names of letters, digits and _ "
+                            f"separated by /, each starting with a letter (e.g. arm1 or /lab/arm1)")
+    return ns or ROOT
+
+
+def resolve(name: str, ns: str = ROOT) -> str:
+    """The full name of canonical ``name`` in namespace ``ns`` (what ``ros2 topic list`` shows)."""
+    ns = namespace(ns)
+    return (ns.rstrip("/") + ROOT + relative(name)) if ns != ROOT else name
+
+
+def full_node_name(node: str, ns: str = ROOT) -> str:
+    """``/ns/node``: how a node is named in messages and by ``ros2 node list``."""
+    ns = namespace(ns)
+    return f"{ns.rstrip('/')}/{node}"
 
 
 JOINT_STATES = f"{ROOT}joint_states"
@@ -42,8 +76,10 @@ CLOCK = f"{ROOT}clock"
 DIAGNOSTICS = f"{ROOT}diagnostics"
 MARKERS = f"{ROOT}arm/markers"
 ROBOT_DESCRIPTION = f"{ROOT}robot_description"
-TRIAL_START = node_name(CONTROLLER_NODE, "trial_start")
-TRIALS = node_name(LEARNER_NODE, "trials")
+TRIAL_START_TOPIC = "trial_start"             # the controller's ~/trial_start
+TRIALS_TOPIC = "trials"                       # the learner's ~/trials
+TRIAL_START = node_name(CONTROLLER_NODE, TRIAL_START_TOPIC)
+TRIALS = node_name(LEARNER_NODE, TRIALS_TOPIC)
 
 # --- frames (REP-103; the mapping from the core's plane: rosio/frames.py) -------------------------
 WORLD_FRAME = "world"
@@ -65,7 +101,16 @@ class TopicSpec:
     reliable: bool
     transient_local: bool
     why: str
+    # The liveliness lease (s) the publisher offers (AUTOMATIC), so that a subscriber learns within
+    # about this long that its writer's process is gone (a SIGKILL sends no goodbye; DDS itself
+    # notices a vanished participant only after its 20 s lease); None: no lease.
+    lease: float | None = None
 
+
+# 2 s: Fast DDS asserts an AUTOMATIC writer's liveliness every 2/3 of its lease, so a process
+# stalled for less than ~0.7 s (a loaded 2-core machine stalls for 100s of ms) is not taken for
+# gone, and a vanished driver or controller is named within about 2 s.
+LIVELINESS_LEASE = 2.0
 
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec(JOINT_STATES, "sensor_msgs/msg/JointState", 1000, True, False,
@@ -85,9 +130,11 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec(ROBOT_DESCRIPTION, "std_msgs/msg/String", 1, True, True,
               "robot_state_publisher's and gz_ros2_control's convention: published once and again "
               "only when the payload changes (at ~/reset), so a viewer or a recorder that joins "
-              "late must still get the newest one"),
+              "late must still get the newest one; its lease tells the learner that the driver "
+              "vanished", LIVELINESS_LEASE),
     TopicSpec(TRIAL_START, "std_msgs/msg/Header", 1, True, True,
-              "tells the judge which sample is t = 0, also to a subscriber that joins late"),
+              "tells the judge which sample is t = 0, also to a subscriber that joins late; its "
+              "lease tells the learner that the controller vanished", LIVELINESS_LEASE),
     TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, True, True,
               "one record per finished trial; a late subscriber gets the last ten"),
 )}
@@ -113,8 +160,9 @@ def private(name: str) -> str:
 
 
 def parameter_service(node: str, service: str) -> str:
-    """A node's standard parameter service (``set_parameters``, ``get_parameters``, ...)."""
-    return node_name(node, service)
+    """A node's standard parameter service (``set_parameters``, ``get_parameters``, ...), relative
+    to the caller's namespace (the caller is in the graph's namespace)."""
+    return relative(node_name(node, service))
 
 
 # What the learner sets on the driver before each reset (a real arm may accept and ignore them).
@@ -222,6 +270,7 @@ class BagInfo:
     noise_seed: int | None = None
     not_before_ns: int | None = None    # the stamp the driver's reset named
     t0_ns: int | None = None
+    namespace: str | None = None        # the graph's; the bag's topic names are canonical
 
     def custom_data(self) -> dict[str, str]:
         return {f"{CUSTOM_PREFIX}{k}": json.dumps(v) for k, v in self.__dict__.items()}

@@ -1,0 +1,151 @@
+"""Who else is in the graph: one graph per ROS domain and namespace, and a vanished node named in
+seconds (docs/interfaces.md, "One graph per domain and namespace"; docs/running.md).
+
+- :func:`clash`: another node with one of the graph's names in this node's namespace, or a second
+  publisher of the commands or the joint states - two graphs mixed, each one's trials off.
+- :class:`Liveliness`: the driver's ``/robot_description`` and the controller's
+  ``/motor_program/trial_start`` publishers offer a liveliness lease
+  (:data:`~weightlift_ros.rosio.contract.LIVELINESS_LEASE`); a reader of each learns within the
+  lease that its writer's process is gone, where the node list keeps a SIGKILLed node for the
+  DDS participant lease (20 s) and a service call only times out.
+- :func:`probe` (``python -m weightlift_ros.nodes.presence``): the nodes seen in some domains, for
+  ``weightlift graph`` to pick a free domain or check the one it is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from collections.abc import Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from std_msgs.msg import Header, String
+
+from weightlift_ros.nodes import qos
+from weightlift_ros.rosio import contract
+
+GRAPH_NODES = (contract.DRIVER_NODE, contract.CONTROLLER_NODE, contract.LEARNER_NODE)
+# the single-writer topics: a second publisher means a second graph (or a stray command source)
+SINGLE_WRITER = {contract.COMMANDS: "command publisher", contract.JOINT_STATES: "joint state publisher"}
+
+
+def how_to_move() -> str:
+    return ("start it in another ROS_DOMAIN_ID or namespace (weightlift graph --namespace NAME, "
+            "ros2 launch ... namespace:=NAME, --ros-args -r __ns:=/NAME)")
+
+
+def clash(node: Node, names: Sequence[str] = GRAPH_NODES) -> str | None:
+    """One line naming what makes this graph not the only one in its domain and namespace - a
+    second node called one of ``names`` there (this node counts itself), or a second publisher of
+    a single-writer topic - or None."""
+    ns = node.get_namespace()
+    domain = node.context.get_domain_id()
+    where = f"ROS_DOMAIN_ID={domain}, namespace {ns}"
+    seen = [n for n, s in node.get_node_names_and_namespaces() if s == ns]
+    for name in names:
+        if seen.count(name) > 1:
+            return (f"{seen.count(name)} nodes named {contract.full_node_name(name, ns)} in "
+                    f"{where}: one graph per domain and namespace; {how_to_move()}")
+    for topic, what in SINGLE_WRITER.items():
+        pubs = node.get_publishers_info_by_topic(contract.resolve(topic, ns))
+        if len(pubs) > 1:
+            who = ", ".join(sorted(contract.full_node_name(p.node_name, p.node_namespace)
+                                   for p in pubs))
+            return (f"{len(pubs)} {what}s on {contract.resolve(topic, ns)} ({who}) in {where}: "
+                    f"one graph per domain and namespace; {how_to_move()}")
+    return None
+
+
+class Liveliness:
+    """The driver's and the controller's liveliness as this node's reader of their leased topics
+    sees it: :meth:`vanished` names a node that was alive and is no longer, :meth:`alive` says
+    whether both are. The callbacks run in the node's executor thread."""
+
+    def __init__(self, node: Node) -> None:
+        ns = node.get_namespace()
+        self._lock = threading.Lock()
+        # node name -> [alive writers, ever alive, when it lapsed (monotonic) or None]
+        self._state: dict[str, list[object]] = {}
+        self._names: dict[str, str] = {}
+        for name, topic, msg in ((contract.DRIVER_NODE, contract.ROBOT_DESCRIPTION, String),
+                                 (contract.CONTROLLER_NODE, contract.TRIAL_START, Header)):
+            self._state[name] = [0, False, None]
+            self._names[name] = contract.full_node_name(name, ns)
+            node.create_subscription(
+                msg, contract.relative(topic), _ignore, qos.profile(topic, lease=True),
+                event_callbacks=SubscriptionEventCallbacks(liveliness=self._changed(name)))
+
+    def _changed(self, name: str):  # type: ignore[no-untyped-def]
+        def on_change(info: QoSLivelinessChangedInfo) -> None:
+            with self._lock:
+                st = self._state[name]
+                st[0] = info.alive_count
+                if info.alive_count > 0:
+                    st[1], st[2] = True, None
+                elif st[1] and st[2] is None:
+                    st[2] = time.monotonic()
+        return on_change
+
+    def vanished(self) -> str | None:
+        """``the driver /ns/arm_simulator vanished (liveliness lost N s ago)`` for the first node
+        that was alive and is gone, else None."""
+        with self._lock:
+            for name, (_alive, _ever, lapsed) in self._state.items():
+                if lapsed is not None:
+                    role = "driver" if name == contract.DRIVER_NODE else "controller"
+                    ago = time.monotonic() - float(lapsed)  # type: ignore[arg-type]
+                    return (f"the {role} {self._names[name]} vanished (its liveliness lapsed "
+                            f"{ago:.1f} s ago: process killed or hung)")
+        return None
+
+    def alive(self) -> bool:
+        with self._lock:
+            return all(int(st[0]) > 0 for st in self._state.values())  # type: ignore[call-overload]
+
+
+def _ignore(_msg: object) -> None:
+    """The liveliness readers' callback: their messages are not needed here."""
+
+
+# --- the probe of weightlift graph ----------------------------------------------------------
+def probe(domains: Sequence[int], wait: float) -> dict[int, list[tuple[str, str]]]:
+    """The (namespace, name) of every node seen within ``wait`` s in each of ``domains``
+    (localhost only, as every process of the project), each domain from a context of its own."""
+    nodes: dict[int, Node] = {}
+    contexts: list[Context] = []
+    try:
+        for d in domains:
+            ctx = Context()
+            rclpy.init(context=ctx, domain_id=d)
+            contexts.append(ctx)
+            nodes[d] = Node("weightlift_probe", context=ctx, start_parameter_services=False,
+                            enable_rosout=False)
+        time.sleep(wait)        # discovery: an existing participant answers a new one's announcements
+        return {d: sorted((s, n) for n, s in node.get_node_names_and_namespaces()
+                          if n != "weightlift_probe") for d, node in nodes.items()}
+    finally:
+        for node in nodes.values():
+            node.destroy_node()
+        for ctx in contexts:
+            rclpy.try_shutdown(context=ctx)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m weightlift_ros.nodes.presence",
+                                 description="print, as JSON, the nodes seen in each domain")
+    ap.add_argument("domains", type=int, nargs="+")
+    ap.add_argument("--wait", type=float, default=1.5, help="s of discovery (default 1.5)")
+    a = ap.parse_args(argv)
+    seen = probe(a.domains, a.wait)
+    print(json.dumps({str(d): [list(x) for x in v] for d, v in seen.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
