@@ -193,3 +193,41 @@ def test_ctrl_c_stops_every_node(launched: subprocess.Popen[bytes], tmp_path: Pa
     log = (tmp_path / "launch.log").read_text()
     assert log.count("process has finished cleanly") == 3, log
     assert "interrupted; finished trials are in" in log
+
+
+def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, str],
+                                              tmp_path: Path) -> None:
+    """``namespace:=arm1``: ``ros2 topic list`` shows every name of the contract below /arm1 and
+    none at the root, and the tiny schedule runs to its end there."""
+    from weightlift_ros.rosio import contract
+
+    schedule = tmp_path / "tiny.yaml"
+    # long enough (16 trials) for `ros2 topic list` (3-5 s) to see the graph still up
+    schedule.write_text(TINY.replace("timing_trials: 2", "timing_trials: 8")
+                        .replace("pd_trials: 2", "pd_trials: 8"))
+    log = open(tmp_path / "launch.log", "wb")
+    p = subprocess.Popen(_in_env(install, [*LAUNCH, "namespace:=arm1", f"schedule:={schedule}",
+                                           "output_dir:=out"]),
+                         cwd=tmp_path, env=_clean_env(ros_env), stdout=log,
+                         stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        trials = tmp_path / "out" / "run_000" / "trials.jsonl"
+        deadline = time.monotonic() + 300
+        while not (trials.is_file() and trials.read_text().strip()) and p.poll() is None:
+            assert time.monotonic() < deadline, "no trial within 300 s"
+            time.sleep(0.2)
+        listed = subprocess.run(_in_env(install, ["ros2", "topic", "list", "--no-daemon"]),
+                                env=_clean_env(ros_env), capture_output=True, text=True,
+                                timeout=120).stdout.split()
+        assert p.wait(timeout=600) == 0, (tmp_path / "launch.log").read_text()
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        log.close()
+    _no_process_left(p.pid)
+    for name in contract.TOPICS:
+        assert contract.resolve(name, "/arm1") in listed, (name, listed)
+        assert name not in listed, (name, listed)
+    assert "/arm1/learner/trials" in listed and "/arm1/clock" in listed
+    assert len((tmp_path / "out" / "run_000" / "trials.jsonl").read_text().splitlines()) == 16

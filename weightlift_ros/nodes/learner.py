@@ -253,6 +253,19 @@ class Learner(Node):
             if time.monotonic() > deadline:
                 raise NodeVanished(f"{e}; not back within {limit:g} s (vanished_wait)")
             time.sleep(0.1)
+        # The killed process's node stays in the node list until its DDS participant lease ends
+        # (20 s): until then it looks like a second graph.
+        said = False
+        while (other := presence.clash(self)) is not None:
+            if self.stop_event.is_set():
+                raise Interrupted
+            if time.monotonic() > deadline:
+                raise GraphClash(f"after {e}: {other}")
+            if not said:
+                log.info("the node is back; waiting for the vanished process to leave the node "
+                         "list (its DDS participant lease)")
+                said = True
+            time.sleep(0.2)
         self.wait_for_graph(imitation=self._imitation_pending)
         log.info("the graph is back")
         self.prepare()

@@ -40,10 +40,11 @@ def how_to_move() -> str:
             "ros2 launch ... namespace:=NAME, --ros-args -r __ns:=/NAME)")
 
 
-def clash(node: Node, names: Sequence[str] = GRAPH_NODES) -> str | None:
+def clash(node: Node, names: Sequence[str] = GRAPH_NODES,
+          topics: Sequence[str] = tuple(SINGLE_WRITER)) -> str | None:
     """One line naming what makes this graph not the only one in its domain and namespace - a
     second node called one of ``names`` there (this node counts itself), or a second publisher of
-    a single-writer topic - or None."""
+    one of the single-writer ``topics`` - or None."""
     ns = node.get_namespace()
     domain = node.context.get_domain_id()
     where = f"ROS_DOMAIN_ID={domain}, namespace {ns}"
@@ -52,7 +53,8 @@ def clash(node: Node, names: Sequence[str] = GRAPH_NODES) -> str | None:
         if seen.count(name) > 1:
             return (f"{seen.count(name)} nodes named {contract.full_node_name(name, ns)} in "
                     f"{where}: one graph per domain and namespace; {how_to_move()}")
-    for topic, what in SINGLE_WRITER.items():
+    for topic in topics:
+        what = SINGLE_WRITER[topic]
         pubs = node.get_publishers_info_by_topic(contract.resolve(topic, ns))
         if len(pubs) > 1:
             who = ", ".join(sorted(contract.full_node_name(p.node_name, p.node_namespace)
@@ -60,6 +62,21 @@ def clash(node: Node, names: Sequence[str] = GRAPH_NODES) -> str | None:
             return (f"{len(pubs)} {what}s on {contract.resolve(topic, ns)} ({who}) in {where}: "
                     f"one graph per domain and namespace; {how_to_move()}")
     return None
+
+
+class AliveWriters:
+    """How many writers of a leased topic are alive, as a reader with that lease sees them (a
+    node's reader counts the node's own writer too): unlike the node list, a killed process
+    leaves this count within the lease."""
+
+    def __init__(self, node: Node, topic: str, msg: type) -> None:
+        self.count = 0
+        node.create_subscription(
+            msg, contract.relative(topic), _ignore, qos.profile(topic, lease=True),
+            event_callbacks=SubscriptionEventCallbacks(liveliness=self._changed))
+
+    def _changed(self, info: QoSLivelinessChangedInfo) -> None:
+        self.count = info.alive_count
 
 
 class Liveliness:

@@ -140,6 +140,7 @@ class ArmSimulator(runner.HotNode):
                                               self._publish_markers, clock=steady)
         # once discovery had time to find a graph already running here: refuse to join it
         self._alone_timer = self.create_timer(STARTUP_LOOK, self._refuse_if_not_alone, clock=steady)
+        self._drivers = presence.AliveWriters(self, contract.ROBOT_DESCRIPTION, String)
 
         # Hot-loop state: written by the hot thread only (the executor reads some of it).
         self.sample = cdr.JointStateWriter(self.world.arm.joint_names)
@@ -226,8 +227,12 @@ class ArmSimulator(runner.HotNode):
     # --- services -----------------------------------------------------------------------
     def _refuse_if_not_alone(self) -> None:
         self._alone_timer.cancel()
-        other = presence.clash(self)
-        if other is not None:
+        # another live driver here: this one does not start (the running one refuses resets
+        # while both are up). A driver whose process was killed stays in the node list for the
+        # DDS participant lease (20 s) - a driver restarted after it must start - so only one
+        # whose /robot_description writer is alive counts (this one's own counts as one).
+        other = presence.clash(self, (contract.DRIVER_NODE,), (contract.JOINT_STATES,))
+        if other is not None and self._drivers.count > 1:
             self.get_logger().error(f"not starting: {other}")
             self.loop.exit_code = runner.EXIT_NOT_ALONE
             os.kill(os.getpid(), signal.SIGTERM)
