@@ -396,7 +396,7 @@ def namespace_arg(text: str) -> str:
     try:
         return contract.namespace(text)
     except ContractError as e:
-        raise argparse.ArgumentTypeError(f"--namespace: {e}") from None
+        raise argparse.ArgumentTypeError(f"--{e}") from None
 
 
 def register(sub: Any) -> None:
