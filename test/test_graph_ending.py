@@ -17,6 +17,8 @@ from weightlift_ros.app import graph
     (graph.INTERRUPTED, 0, False, False, "interrupted", 130),
     (graph.TIMEOUT, 0, False, False, "stopped at --timeout", 124),
     (graph.NODE_DIED, 0, False, False, "stopped: a node died", 3),
+    (None, 3, False, False, "stopped: a node vanished", 3),              # the learner saw it
+    (None, 4, False, False, "the learner failed (exit code 4)", 1),      # another graph
 ])
 def test_each_ending_has_its_own_code(stopped: str | None, learner: int, finished: bool,
                                       disagrees: bool, word: str, code: int) -> None:

@@ -54,7 +54,9 @@ def test_two_namespaced_graphs_share_a_domain_and_equal_their_solo_runs(
     try:
         # A third graph into /arm1 of the same domain, once the first one's nodes are up.
         folder1 = RunFolder(tmp_path / "arm1", 0)
-        wait_for(lambda: len(folder1.records()) >= 1, 300, "a first trial in /arm1")
+        wait_for(lambda: len(folder1.records()) >= 1 or procs["arm1"].poll() is not None, 300,
+                 "a first trial in /arm1")
+        assert procs["arm1"].poll() is None, procs["arm1"].communicate()[0][-4000:]
         third = subprocess.run(graph_argv(schedules["arm1"], tmp_path / "third", "arm1"),
                                env=ros_env, capture_output=True, text=True, timeout=120)
         assert third.returncode == 2, third.stdout[-2000:] + third.stderr[-2000:]
