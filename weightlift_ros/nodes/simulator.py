@@ -225,21 +225,27 @@ class ArmSimulator(runner.HotNode):
                 self.marker_timer.timer_period_ns = round(float(p.value) * 1e9)
 
     # --- services -----------------------------------------------------------------------
+    def _other_driver(self) -> str | None:
+        """Another live driver in this domain and namespace, in one line. A node whose process
+        was killed stays in the node list for the DDS participant lease (20 s) - a driver, or a
+        learner, restarted after it must go on - so only a driver whose /robot_description
+        writer is alive counts (this one's own counts as one); the learner checks the rest."""
+        other = presence.clash(self, (contract.DRIVER_NODE,), (contract.JOINT_STATES,))
+        return other if other is not None and self._drivers.count > 1 else None
+
     def _refuse_if_not_alone(self) -> None:
         self._alone_timer.cancel()
         # another live driver here: this one does not start (the running one refuses resets
-        # while both are up). A driver whose process was killed stays in the node list for the
-        # DDS participant lease (20 s) - a driver restarted after it must start - so only one
-        # whose /robot_description writer is alive counts (this one's own counts as one).
-        other = presence.clash(self, (contract.DRIVER_NODE,), (contract.JOINT_STATES,))
-        if other is not None and self._drivers.count > 1:
+        # while both are up)
+        other = self._other_driver()
+        if other is not None:
             self.get_logger().error(f"not starting: {other}")
             self.loop.exit_code = runner.EXIT_NOT_ALONE
             os.kill(os.getpid(), signal.SIGTERM)
 
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        other = presence.clash(self)
-        if other is not None:       # two graphs mixed: a trial here would be neither one's
+        other = self._other_driver()
+        if other is not None:       # two drivers mixed: a trial here would be neither one's
             res.success = False
             res.message = f"reset refused: {other}"
             return res
