@@ -12,7 +12,9 @@ from weightlift_ros.app import graph
     (None, 0, True, False, "done", 0),
     (None, 0, True, True, "done, but a bag DISAGREES", 1),
     (None, 1, False, False, "the learner failed (exit code 1)", 1),
-    (None, -9, False, False, "the learner failed (exit code -9)", 1),    # SIGKILLed
+    (None, -9, False, False, "stopped: the learner died (killed by SIGKILL)", 3),
+    (None, 2, False, False, "the learner refused its input", 2),
+    (None, 4, False, False, "the learner could not write its output", 4),
     (None, 0, False, False, "stopped before the schedule ended", 1),      # e.g. max_trials
     (graph.INTERRUPTED, 0, False, False, "interrupted", 130),
     (graph.TIMEOUT, 0, False, False, "stopped at --timeout", 124),
@@ -23,3 +25,20 @@ def test_each_ending_has_its_own_code(stopped: str | None, learner: int, finishe
     got_word, got_code = graph.ending(stopped, learner, finished, disagrees)
     assert got_word.startswith(word) and got_code == code
     assert (got_word == "done") == (code == 0)
+
+
+def test_a_dead_node_and_the_learners_reason_are_named() -> None:
+    word, code = graph.ending(graph.NODE_DIED, 0, False, False,
+                              died=f"the simulator died ({graph.exit_status(-9)})")
+    assert (word, code) == ("stopped: the simulator died (killed by SIGKILL)", 3)
+    word, code = graph.ending(None, 4, False, False, why="cannot write the output: disk full")
+    assert word.endswith(": cannot write the output: disk full") and code == 4
+
+
+def test_the_learners_error_line_is_found_in_its_output() -> None:
+    lines = ["[INFO] [1.0] [learner]: run 0 ...",
+             "[ERROR] [1765.2] [learner]: trial 3: not decided within 60 s", "bye"]
+    assert graph.error_line(lines) == "trial 3: not decided within 60 s"
+    assert graph.error_line(["learner: error: cannot write the output: disk full"]) == (
+        "cannot write the output: disk full")
+    assert graph.error_line(["all fine"]) == ""

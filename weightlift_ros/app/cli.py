@@ -36,6 +36,7 @@ from weightlift_ros.model.world import World
 from weightlift_ros.policy.coupling import coupling
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio.errors import BagError
+from weightlift_ros.run.records import is_output_error, output_error
 from weightlift_ros.search.schedule import schedule_file_parameters
 from weightlift_ros.sim.noise import SensorNoise
 
@@ -197,7 +198,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except (ValueError, ConfigError, BagError) as e:
+        # Bad input, exit 2: an argument, a configuration file, or a bag given to the command
+        # that is damaged or incomplete (refused before it is used; docs/running.md).
         fail(str(e))
+    except OSError as e:
+        if not is_output_error(e):
+            fail(f"{e.filename or ''}: {e.strerror or e}")     # e.g. an input file that is missing
+        print(f"weightlift: error: {output_error(e)}", file=sys.stderr)
+        return graph.EXIT_OUTPUT
 
 
 if __name__ == "__main__":

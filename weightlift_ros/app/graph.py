@@ -32,7 +32,7 @@ from weightlift_ros.app.args import fail, float_arg, int_arg, noise_arg
 from weightlift_ros.model.config import resolve
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.rosio import contract
-from weightlift_ros.run.records import RunFolder
+from weightlift_ros.run.records import RunFolder, check_writable, output_error
 
 MODES = ("lockstep", "realtime")
 DEFAULT_SCHEDULE = "learning_short.yaml"
@@ -148,28 +148,58 @@ class Graph:
 
 # Why a graph run ended early, and the exit code of each way it can end (docs/running.md).
 INTERRUPTED, TIMEOUT, NODE_DIED = "interrupted", "timeout", "node died"
-EXIT_DONE, EXIT_FAILED, EXIT_NODE_DIED, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 3, 124, 130
+EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NODE_DIED, EXIT_OUTPUT = 0, 1, 2, 3, 4
+EXIT_TIMEOUT, EXIT_INTERRUPTED = 124, 130
+
+
+def exit_status(code: int) -> str:
+    """A process's exit code in words: ``exit code 1`` or ``killed by SIGKILL``."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
 
 
 def ending(stopped: str | None, learner_code: int | None, finished: bool,
-           disagrees: bool) -> tuple[str, int]:
+           disagrees: bool, died: str = "", why: str = "") -> tuple[str, int]:
     """The last line's first words and the exit code: ``done`` (0) only for a schedule that ended
-    with every checked bag agreeing; Ctrl-C 130, ``--timeout`` 124, a driver or controller that
-    died 3, a failed learner, a disagreeing bag or an unfinished schedule 1 (bad input is 2,
-    before anything starts)."""
+    with every checked bag agreeing; Ctrl-C 130, ``--timeout`` 124, a node that died 3 (``died``
+    says which and how: ``the simulator died (killed by SIGKILL)``), the learner refusing its
+    input 2, its output unwritable (disk full) 4, a failed learner, a disagreeing bag or an
+    unfinished schedule 1. ``why``: the learner's own error line, appended to a failure."""
+    because = f": {why}" if why else ""
     if stopped == INTERRUPTED:
         return "interrupted", EXIT_INTERRUPTED
     if stopped == TIMEOUT:
         return "stopped at --timeout", EXIT_TIMEOUT
     if stopped == NODE_DIED:
-        return "stopped: a node died", EXIT_NODE_DIED
+        return f"stopped: {died or 'a node died'}", EXIT_NODE_DIED
+    if learner_code is not None and learner_code < 0:
+        return f"stopped: the learner died ({exit_status(learner_code)})", EXIT_NODE_DIED
+    if learner_code == EXIT_BAD_INPUT:
+        return f"the learner refused its input{because}", EXIT_BAD_INPUT
+    if learner_code == EXIT_OUTPUT:
+        return f"the learner could not write its output{because}", EXIT_OUTPUT
     if learner_code:
-        return f"the learner failed (exit code {learner_code})", EXIT_FAILED
+        return f"the learner failed ({exit_status(learner_code)}){because}", EXIT_FAILED
     if disagrees:
         return "done, but a bag DISAGREES with the live run", EXIT_FAILED
     if not finished:
         return "stopped before the schedule ended", EXIT_FAILED
     return "done", EXIT_DONE
+
+
+def error_line(lines: Sequence[str]) -> str:
+    """The learner's last error line (its own ``learner: error:`` or a ROS ``[ERROR]`` log), its
+    cause only; empty if it printed none."""
+    for line in reversed(lines):
+        if line.startswith("learner: error: "):
+            return line.removeprefix("learner: error: ")
+        if "[ERROR]" in line:
+            return line.rsplit("]: ", 1)[-1]
+    return ""
 
 
 def progress_line(folder: RunFolder, t0: float) -> str | None:
@@ -223,6 +253,11 @@ def cmd_graph(args: argparse.Namespace) -> int:
     except ConfigError as e:
         fail(f"--config/--schedule: {e}")
     out = Path(args.out)
+    try:
+        check_writable(out)
+    except OSError as e:
+        print(f"weightlift: error: --out: {output_error(e)}", file=sys.stderr)
+        return EXIT_OUTPUT
     env = ros_env()
     graph = Graph(env, quiet=args.quiet)
     folder = RunFolder(out, args.run)
@@ -244,6 +279,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
               f"schedule {schedule}, output {folder.path}")
     interrupted = threading.Event()
     stopped: list[str] = []             # why the run was stopped early, the first reason
+    died = ""                           # the node that died, and how
 
     def stop_for(reason: str) -> None:
         stopped.append(reason)
@@ -265,8 +301,9 @@ def cmd_graph(args: argparse.Namespace) -> int:
         next_progress = time.monotonic() + args.progress
         while graph.alive("learner") and not interrupted.is_set():
             for name in ("simulator", "controller"):
-                if not graph.alive(name):
-                    graph.say(f"graph: {name} exited with code {graph.procs[name].popen.poll()}")
+                if not graph.alive(name) and not stopped:
+                    died = f"the {name} died ({exit_status(graph.procs[name].popen.returncode)})"
+                    graph.say(f"graph: {died}")
                     stop_for(NODE_DIED)
             if args.timeout and time.monotonic() - t0 > args.timeout:
                 graph.say(f"graph: --timeout {args.timeout:g} s reached")
@@ -293,7 +330,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
                 ros_domain_id=int(env["ROS_DOMAIN_ID"]))
     checks = check_bags(folder, args.arm, args.check)
     word, code = ending(stopped[0] if stopped else None, codes.get("learner"), info["finished"],
-                        any(c["agrees"] is False for c in checks))
+                        any(c["agrees"] is False for c in checks), died,
+                        error_line(graph.procs["learner"].lines) if "learner" in graph.procs else "")
     mp = info["max_payload"]
     graph.say(f"graph: {word} after {wall:.1f} s: {info['trials']} trials, max payload "
               f"{'none' if mp is None else f'{mp:g} kg'}"

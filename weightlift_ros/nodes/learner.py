@@ -58,7 +58,7 @@ from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import bag_writer, contract
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.run.learn import Progress, learn_run, run_config
-from weightlift_ros.run.records import RunFolder
+from weightlift_ros.run.records import RunFolder, check_writable, output_error
 from weightlift_ros.search.schedule import PAPER_SCHEDULE, SCHEDULE_PARAMETERS, ShapingSchedule
 from weightlift_ros.search.shaping import TrialRequest
 from weightlift_ros.search.trial_record import TrialRecord
@@ -66,6 +66,8 @@ from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
 
 IMITATION_MODES = ("graph", "in_process")
+# The learner's exit codes, one meaning each (docs/running.md; `weightlift graph` passes them on).
+EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT = 0, 1, 2, 4
 
 
 # --- parameters -------------------------------------------------------------------------------
@@ -311,6 +313,8 @@ class Learner(Node):
     # the run
     def learn(self) -> dict[str, Any]:
         log = self.get_logger()
+        # An output that cannot be written is refused now, not after the imitation trial.
+        check_writable(self.folder.path)
         program = self._initial_program()
         noise = self.noise if self.noise.enabled else None
         config_extra = {"evaluator": "ros_graph"}
@@ -358,7 +362,7 @@ def main(args: list[str] | None = None) -> int:
     node: Learner | None = None
     executor = SingleThreadedExecutor()
     spinner: threading.Thread | None = None
-    code = 0
+    code = EXIT_DONE
     try:
         try:
             node = Learner(stop)
@@ -368,13 +372,23 @@ def main(args: list[str] | None = None) -> int:
             node.learn()
         except (ConfigError, ValueError, ParameterException) as e:
             print(f"learner: error: {e}", file=sys.stderr)
-            code = 2
+            code = EXIT_BAD_INPUT
     except Interrupted:
         pass
     except (LearnerError, CallError, BagError) as e:
         if node is not None:
             node.get_logger().error(str(e))
-        code = 1
+        code = EXIT_FAILED
+    except OSError as e:
+        # Disk full or an unwritable folder: one line, no traceback; what the writer left aside
+        # goes, every finished trial (its record and bag) stays readable.
+        print(f"learner: error: {output_error(e)}", file=sys.stderr, flush=True)
+        if node is not None:
+            try:
+                bag_writer.remove_partials(node.folder.path / "bags")
+            except OSError:
+                pass                    # removed at the next start (before_resume)
+        code = EXIT_OUTPUT
     finally:
         if node is not None and stop.is_set():
             node.get_logger().info("interrupted; finished trials are in "

@@ -9,15 +9,45 @@ most the trial in flight; a torn last line (a crash mid-write) is dropped on rea
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
 from weightlift_ros.search.trial_record import TrialRecord
 
 IMITATION_FILE = "imitation.json"
+
+# Why an output cannot be written, in the user's words; any other errno is named by its strerror.
+_OUTPUT_CAUSES = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded",
+                  errno.EROFS: "read-only file system", errno.EACCES: "permission denied",
+                  errno.EPERM: "permission denied", errno.ENOTDIR: "a path component is a file"}
+
+
+def is_output_error(e: OSError) -> bool:
+    """Whether ``e`` says an output cannot be written (full, read-only, no permission)."""
+    return e.errno in _OUTPUT_CAUSES
+
+
+def output_error(e: OSError) -> str:
+    """One line for an OSError met while writing a run's output: the cause, the file, what to do
+    (docs/faults.md). Disk full and unwritable folders end a run this way, never as a traceback."""
+    cause = _OUTPUT_CAUSES.get(e.errno or 0, e.strerror or type(e).__name__)
+    where = f" ({e.filename})" if e.filename else ""
+    return (f"cannot write the output: {cause}{where}; finished trials are kept - free space or "
+            f"choose another output folder, then run the same command again to resume")
+
+
+def check_writable(folder: str | os.PathLike[str]) -> None:
+    """Create ``folder`` if needed and write a probe file in it; raises OSError if either fails,
+    so an unwritable output is refused before anything starts."""
+    path = Path(folder)
+    path.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=path, prefix=".write_probe_"):
+        pass
 
 
 class RunFolder:

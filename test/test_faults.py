@@ -1,0 +1,368 @@
+"""The fault table (issue 10; docs/faults.md): what the graph and the CLI do when something goes
+wrong, each case run for real and reporting a figure (``FAULT name: figure`` on stdout; run with
+``-s`` to see them; bench/faults.py runs the long cases - SIGKILL of each node at random moments,
+SIGKILL during bag writes - and prints the whole table).
+
+Fast and ROS-free: disk full (a small tmpfs, root only), an unwritable output folder, bad CLI
+input, damaged bags. ROS (``-m ros``): bad commands, bad parameters, the watchdog's held torque,
+the learner node's unwritable output. Slow: disk full under the whole graph.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test.conftest import REPO, Processes
+from test.ros_graph_client import GraphClient
+from weightlift_ros.app.bagtools import evaluate
+from weightlift_ros.app.graph import EXIT_BAD_INPUT, EXIT_OUTPUT
+from weightlift_ros.model.world import World
+from weightlift_ros.rosio import bag_writer, contract
+from weightlift_ros.run.learn import learn_run
+from weightlift_ros.run.records import RunFolder
+from weightlift_ros.search.schedule import ShapingSchedule
+
+WORLD = World.load()
+WEIGHTLIFT = [sys.executable, "-m", "weightlift_ros.app.cli"]
+IS_ROOT = os.geteuid() == 0
+NEEDS_ROOT = pytest.mark.skipif(not IS_ROOT, reason="mounting a small tmpfs needs root "
+                                "(`id -u` is not 0); the disk-full case cannot be made here")
+# One payload, 3 timing + 5 PD trials.
+TINY = """\
+learner:
+  ros__parameters:
+    seed: 3
+    schedule:
+      payload_start: 0.0
+      payload_step: 0.25
+      max_payload: {max_payload}
+      timing_trials: 3
+      pd_trials: 5
+"""
+
+
+def figure(case: str, text: str) -> None:
+    """The case's measured figure, in the table's words (docs/faults.md)."""
+    print(f"FAULT {case}: {text}")
+
+
+@contextlib.contextmanager
+def tmpfs(path: Path, size: str, readonly: bool = False) -> Iterator[Path]:
+    path.mkdir(parents=True, exist_ok=True)
+    opts = f"size={size}" + (",ro" if readonly else "")
+    subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], check=True)
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], check=False)
+
+
+def assert_one_line(stderr: str, *words: str) -> str:
+    """The error is one line (a node's ROS ``[INFO]`` log lines before it are not errors)."""
+    lines = [line for line in stderr.splitlines() if line.strip() and not line.startswith("[INFO]")]
+    assert len(lines) == 1, stderr
+    assert "Traceback" not in stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+# --- the output cannot be written ---------------------------------------------------------------
+@NEEDS_ROOT
+@pytest.mark.slow
+def test_disk_full_ends_learn_in_one_line_and_the_run_resumes_equal(tmp_path: Path) -> None:
+    """`weightlift learn` on a 24 KiB disk: one line and exit 4, every trial on disk readable, and
+    after space is freed the same command finishes with the records of an uninterrupted run."""
+    schedule = tmp_path / "tiny.yaml"
+    schedule.write_text(TINY.format(max_payload=0.25))
+    mnt = tmp_path / "small"
+    argv = [*WEIGHTLIFT, "learn", "--schedule", str(schedule), "--out", str(mnt / "out")]
+    with tmpfs(mnt, "24k"):
+        r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+        assert r.returncode == EXIT_OUTPUT, r.stdout + r.stderr
+        assert_one_line(r.stderr, "cannot write the output: disk full")
+        kept = RunFolder(mnt / "out", 0).records()
+        figure("disk full (weightlift learn)", f"exit {r.returncode} after {len(kept)} trials "
+                                               f"kept on a 24 KiB disk, 1 error line")
+        subprocess.run(["mount", "-o", "remount,size=4m", str(mnt)], check=True)
+        r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+        resumed = RunFolder(mnt / "out", 0).records()
+    ref = learn_run(WORLD, ShapingSchedule.load(str(schedule)), seed=3, run=0, out=tmp_path / "ref")
+    expect = RunFolder(tmp_path / "ref", 0).records()
+    assert ref["trials"] == len(expect) == len(resumed) > len(kept)
+    for a, b in zip(resumed, expect, strict=True):
+        assert (a.trial, a.outcome, a.cost, a.x) == (b.trial, b.outcome, b.cost, b.x)
+    figure("disk full, then resumed", f"{len(resumed)} trials equal to the uninterrupted run")
+
+
+def _not_a_folder(tmp_path: Path) -> Path:
+    """An output path below a regular file: unwritable for root too (ENOTDIR)."""
+    f = tmp_path / "a_file"
+    f.write_text("")
+    return f / "out"
+
+
+@pytest.mark.parametrize("kind", ["below a file", "read-only"])
+def test_an_unwritable_output_folder_is_refused_before_anything_starts(
+        tmp_path: Path, kind: str) -> None:
+    if kind == "read-only" and not IS_ROOT:
+        pytest.skip("a read-only mount needs root (`id -u` is not 0)")
+    with (tmpfs(tmp_path / "ro", "64k", readonly=True) if kind == "read-only"
+          else contextlib.nullcontext(tmp_path)) as base:
+        out = base / "out" if kind == "read-only" else _not_a_folder(tmp_path)
+        env = dict(os.environ, ROS_DOMAIN_ID="199", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        t0 = time.monotonic()
+        r = subprocess.run([*WEIGHTLIFT, "graph", "--out", str(out)], capture_output=True,
+                           text=True, timeout=120, env=env)
+        wall = time.monotonic() - t0
+        assert r.returncode == EXIT_OUTPUT, r.stdout + r.stderr
+        line = assert_one_line(r.stderr, "--out: cannot write the output", str(out.parent.name))
+        assert "started" not in r.stdout                  # no node was started
+        r2 = subprocess.run([*WEIGHTLIFT, "learn", "--out", str(out), "--max-payload", "0"],
+                            capture_output=True, text=True, timeout=120)
+        assert r2.returncode == EXIT_OUTPUT, r2.stdout + r2.stderr
+        assert_one_line(r2.stderr, "cannot write the output")
+    figure(f"unwritable output folder ({kind})", f"`weightlift graph` refused in {wall:.1f} s, "
+                                                 f"exit {r.returncode}, no node started: {line}")
+
+
+# --- bad CLI input ------------------------------------------------------------------------------
+@pytest.mark.parametrize(("argv", "words"), [
+    (["graph", "--run", "1000"], ["--run", "[0, 999]"]),
+    (["graph", "--timeout", "-1"], ["--timeout"]),
+    (["graph", "--mode", "fast"], ["--mode"]),
+    (["graph", "--config", "nope.yaml"], ["nope.yaml"]),
+    (["graph", "--schedule", "nope.yaml"], ["nope.yaml"]),
+    (["graph", "--noise", "0.01,x"], ["--noise"]),
+    (["learn", "--seed", "-1"], ["--seed"]),
+    (["learn", "--max-payload", "nan"], ["--max-payload"]),
+    (["evaluate", "/nonexistent/bag"], ["/nonexistent/bag"]),
+])
+def test_bad_cli_input_is_one_line_and_exit_2(tmp_path: Path, argv: list[str],
+                                              words: list[str]) -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID="199", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    r = subprocess.run([*WEIGHTLIFT, *argv, *(["--out", str(tmp_path / "o")] if argv[0] in
+                                               ("graph", "learn") else [])],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    assert r.returncode == EXIT_BAD_INPUT, r.stdout + r.stderr
+    # argparse prints its usage above the error; the error itself is one line.
+    errors = [ln for ln in r.stderr.splitlines() if "error:" in ln]
+    assert len(errors) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert all(w in errors[0] for w in words), errors[0]
+    assert not (tmp_path / "o").exists()                 # nothing written
+    figure(f"bad CLI input {' '.join(argv)}", f"exit {r.returncode}: {errors[0]}")
+
+
+# --- damaged bags (the bags helper's whole-bag validation) -------------------------------------
+def _a_real_bag(tmp_path: Path) -> Path:
+    from test.test_bag import CUSTOM, synthetic_messages
+    from weightlift_ros.engine.imitation import imitation_program
+
+    msgs, r, _ = synthetic_messages(imitation_program(WORLD), 0.5)
+    assert r.outcome == "goal"
+    return bag_writer.write_bag(tmp_path / "trial_00000", msgs, custom_data=CUSTOM)
+
+
+def _summary_offset(data: bytes) -> int:
+    """The first byte of the summary section (the footer's summary_start)."""
+    import struct
+
+    footer = len(data) - 8 - (1 + 8 + 8 + 8 + 4)      # magic, then the footer record
+    assert data[footer] == 0x02
+    (start,) = struct.unpack_from("<Q", data, footer + 9)
+    assert 0 < start < footer
+    return int(start)
+
+
+@pytest.mark.xfail(strict=True, reason="whole-bag validation (summary CRC, schemas, statistics) is "
+                   "the bags helper's part of issue 10 and has not landed on main")
+def test_a_flipped_byte_in_the_summary_is_refused_by_evaluate(tmp_path: Path) -> None:
+    bag = _a_real_bag(tmp_path)
+    assert evaluate(bag, WORLD.task)["outcome"] == "goal"          # undamaged: read
+    mcap = next(bag.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    at = _summary_offset(bytes(data)) + 20                           # inside the schema's copy
+    data[at] ^= 0x5A
+    mcap.write_bytes(bytes(data))
+    r = subprocess.run([*WEIGHTLIFT, "evaluate", str(bag)], capture_output=True, text=True,
+                       timeout=120)
+    figure("damaged bag (summary byte)", f"evaluate exit {r.returncode}")
+    assert r.returncode == EXIT_BAD_INPUT, r.stdout + r.stderr
+    assert_one_line(r.stderr, "summary")
+
+
+def test_a_damaged_metadata_yaml_is_one_line(tmp_path: Path) -> None:
+    bag = _a_real_bag(tmp_path)
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: [9\n  x: {\n")
+    r = subprocess.run([*WEIGHTLIFT, "evaluate", str(bag)], capture_output=True, text=True,
+                       timeout=120)
+    figure("damaged metadata.yaml", f"evaluate exit {r.returncode}, "
+                                    f"{len(r.stderr.strip().splitlines())} error line(s)")
+    assert r.returncode == EXIT_BAD_INPUT
+    assert_one_line(r.stderr, "metadata.yaml")
+
+
+# --- the nodes (ROS) ----------------------------------------------------------------------------
+def start_sim(processes: Processes, ros_domain: int, *params: str) -> GraphClient:
+    args = [a for p in params for a in ("-p", p)]
+    processes.start_module("simulator", "weightlift_ros.nodes.simulator", "--ros-args", *args)
+    client = GraphClient(ros_domain)
+    client.wait_for(lambda: client.raw(contract.JOINT_STATES), 60, "the first sample")
+    return client
+
+
+def driver_status(client: GraphClient, cond: object, timeout: float = 10.0) -> dict[str, str]:
+    n0 = len(client.statuses())
+    return client.wait_for(lambda: next((s for s in client.statuses()[n0:]
+                                         if cond(s)), None),  # type: ignore[operator]
+                           timeout, "a matching driver status", 0.05)
+
+
+@pytest.mark.ros
+def test_bad_commands_are_rejected_and_counted_and_a_second_publisher_is_seen(
+        processes: Processes, ros_domain: int) -> None:
+    c = start_sim(processes, ros_domain, "mode:=lockstep")
+    second = GraphClient(ros_domain, "second_commander")
+    try:
+        c.reset()
+        bad: list[list[float]] = [[1.0, 2.0], [float("nan"), 0.0, 0.0], [0.0, float("inf"), 0.0],
+                                  [1.0, 2.0, 3.0, 4.0]]
+        for cmd in bad:
+            c.send_command(cmd)
+        c.send_command([1.0, 2.0, 3.0])
+        s = driver_status(c, lambda s: s["rejected_commands"] == str(len(bad))
+                          and s["command_publishers"] == "2")
+        assert s["commands"] == "1"
+        assert processes.procs[0][1].poll() is None                 # alive
+        figure("bad commands (wrong length, NaN, inf)",
+               f"{s['rejected_commands']} of {len(bad) + 1} rejected and counted, the driver "
+               f"alive; {s['command_publishers']} command publishers counted in its status")
+    finally:
+        second.close()
+        c.close()
+
+
+@pytest.mark.ros
+def test_out_of_range_parameters_are_refused_and_the_old_value_kept(
+        processes: Processes, ros_domain: int) -> None:
+    c = start_sim(processes, ros_domain, "mode:=lockstep")
+    processes.start_module("controller", "weightlift_ros.nodes.controller")
+    try:
+        c.wait_for(lambda: c.node.count_publishers(contract.COMMANDS) >= 1, 60, "the controller")
+        cases = [("arm_simulator", "payload_mass", 1e3), ("arm_simulator", "watchdog_timeout", 0.0),
+                 ("arm_simulator", "noise_q_std", -1.0), ("motor_program", "kp", -1.0),
+                 ("motor_program", "torque_limit", 1e6)]
+        before = {(n, p): c.get_params(n, [p])[p] for n, p, _ in cases}
+        refused = 0
+        for node, name, value in cases:
+            [(ok, reason)] = c.set_params(node, {name: value})
+            refused += not ok
+            assert not ok and name in reason, (node, name, reason)
+        after = {(n, p): c.get_params(n, [p])[p] for n, p, _ in cases}
+        assert after == before
+        figure("bad parameters (out of range)",
+               f"{refused} of {len(cases)} refused with the name in the reason, 0 values changed")
+    finally:
+        c.close()
+
+
+@pytest.mark.ros
+def test_the_watchdog_zeroes_a_held_command_at_its_timeout(processes: Processes,
+                                                           ros_domain: int) -> None:
+    """The torque a dead controller leaves is held for the timeout, then zeroed: the held time
+    measured from this process's last command to the first zero-torque sample it receives."""
+    timeout = 0.05
+    c = start_sim(processes, ros_domain, "mode:=realtime", f"watchdog_timeout:={timeout}")
+    try:
+        c.reset()
+        held_ms = []
+        for k in range(3):
+            c.clear()
+            value = [10.0 + k, 0.0, 0.0]
+            for _ in range(20):
+                time.sleep(0.005)
+                c.send_command(value)
+            last_sent = time.monotonic_ns()
+
+            def zeroed(value: list[float] = value) -> int | None:
+                s = c.samples()
+                got = c.raw(contract.JOINT_STATES)
+                i = np.flatnonzero(np.all(s.effort == value, axis=1))
+                if len(i) == 0:
+                    return None
+                z = [j for j in range(int(i[-1]) + 1, len(got)) if not np.any(s.effort[j])]
+                return got[z[0]][0] if z else None
+
+            t_zero = c.wait_for(zeroed, 10, "the watchdog's zero torque", 0.02)
+            held_ms.append((t_zero - last_sent) * 1e-6)
+        # The driver cannot zero before `timeout` after the command reached it, and the
+        # command left this process before that: a lower bound that no load can break.
+        assert min(held_ms) >= timeout * 1e3
+        trips = driver_status(c, lambda s: int(s["watchdog_trips"]) >= 3)["watchdog_trips"]
+        figure("watchdog (controller silent)", f"timeout {timeout * 1e3:g} ms: torque held "
+               f"{', '.join(f'{h:.0f}' for h in held_ms)} ms after the last command, then zero; "
+               f"{trips} trips counted (load {os.getloadavg()[0]:.1f})")
+    finally:
+        c.close()
+
+
+def _learner(ros_env: dict[str, str], tmp_path: Path, output_dir: Path) -> subprocess.CompletedProcess[str]:
+    f = tmp_path / "learner.yaml"
+    f.write_text(f"learner:\n  ros__parameters:\n    output_dir: {output_dir}\n"
+                 f"    startup_timeout: 5.0\n")
+    argv = [sys.executable, "-c", "import sys; from weightlift_ros.nodes.learner import main; "
+            "sys.exit(main())", "--ros-args", "--params-file", str(REPO / "config" /
+                                                                   "graph_lockstep.yaml"),
+            "--params-file", str(f)]
+    return subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.ros
+def test_the_learner_refuses_an_unwritable_output_dir_in_one_line(
+        ros_env: dict[str, str], tmp_path: Path) -> None:
+    out = _not_a_folder(tmp_path)
+    r = _learner(ros_env, tmp_path, out)
+    assert r.returncode == EXIT_OUTPUT, r.stdout + r.stderr
+    assert_one_line(r.stderr, "learner: error: cannot write the output", "a path component is a file")
+    figure("unwritable output_dir (learner node)", f"exit {r.returncode} before waiting for the graph")
+
+
+@NEEDS_ROOT
+@pytest.mark.ros
+@pytest.mark.slow
+def test_disk_full_under_the_graph_ends_in_one_line_and_leaves_no_half_bag(
+        ros_env: dict[str, str], tmp_path: Path) -> None:
+    """The whole graph recording bags onto a 1 MiB disk: `weightlift graph` exits 4 with the
+    learner's one line (no "done"), no `.partial` is left, every trial on disk is readable and
+    `weightlift evaluate` agrees with it."""
+    schedule = tmp_path / "tiny.yaml"
+    schedule.write_text(TINY.format(max_payload=0.0))
+    with tmpfs(tmp_path / "small", "1m") as mnt:
+        out = mnt / "out"
+        r = subprocess.run([*WEIGHTLIFT, "graph", "--schedule", str(schedule), "--out", str(out),
+                            "--check", "0", "--quiet"], capture_output=True, text=True,
+                           timeout=600, env=ros_env, cwd=tmp_path)
+        assert r.returncode == EXIT_OUTPUT, r.stdout[-3000:] + r.stderr[-3000:]
+        assert "Traceback" not in r.stdout + r.stderr
+        ends = [ln for ln in r.stdout.splitlines() if ln.startswith("graph: the learner could not")]
+        assert len(ends) == 1 and "disk full" in ends[0], r.stdout[-3000:]
+        last = ends[0]
+        assert "graph: done" not in r.stdout
+        folder = RunFolder(out, 0)
+        bags = folder.path / "bags"
+        assert not list(bags.glob(".*.partial"))
+        recs = folder.records()
+        for rec in recs:
+            assert evaluate(folder.bag_path(rec.trial), WORLD.task)["agrees"] is True
+    figure("disk full (the graph, recording)", f"exit {r.returncode} after {len(recs)} trials on "
+           f"a 1 MiB disk, each bag agreeing, 0 .partial left: {last[:160]}")
