@@ -66,9 +66,11 @@ def tmpfs(path: Path, size: str, readonly: bool = False) -> Iterator[Path]:
         subprocess.run(["umount", "-l", str(path)], check=False)
 
 
-def assert_one_line(stderr: str, *words: str) -> str:
-    """The error is one line (a node's ROS ``[INFO]`` log lines before it are not errors)."""
-    lines = [line for line in stderr.splitlines() if line.strip() and not line.startswith("[INFO]")]
+def assert_one_line(stderr: str, *words: str, progress: bool = False) -> str:
+    """The error is one line (a node's ROS ``[INFO]`` log lines before it are not errors, nor
+    with ``progress`` `weightlift learn`'s progress lines)."""
+    lines = [line for line in stderr.splitlines() if line.strip() and not line.startswith("[INFO]")
+             and not (progress and line.startswith("run "))]
     assert len(lines) == 1, stderr
     assert "Traceback" not in stderr
     for w in words:
@@ -83,13 +85,13 @@ def test_disk_full_ends_learn_in_one_line_and_the_run_resumes_equal(tmp_path: Pa
     """`weightlift learn` on a 24 KiB disk: one line and exit 4, every trial on disk readable, and
     after space is freed the same command finishes with the records of an uninterrupted run."""
     schedule = tmp_path / "tiny.yaml"
-    schedule.write_text(TINY.format(max_payload=0.25))
+    schedule.write_text(TINY.format(max_payload=0.5))          # 24 trials, ~45 KiB of records
     mnt = tmp_path / "small"
     argv = [*WEIGHTLIFT, "learn", "--schedule", str(schedule), "--out", str(mnt / "out")]
     with tmpfs(mnt, "24k"):
         r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
         assert r.returncode == EXIT_OUTPUT, r.stdout + r.stderr
-        assert_one_line(r.stderr, "cannot write the output: disk full")
+        assert_one_line(r.stderr, "cannot write the output: disk full", progress=True)
         kept = RunFolder(mnt / "out", 0).records()
         figure("disk full (weightlift learn)", f"exit {r.returncode} after {len(kept)} trials "
                                                f"kept on a 24 KiB disk, 1 error line")
