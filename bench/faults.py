@@ -177,8 +177,11 @@ def kill_node(root: Path, schedule: Path, domain: int, node: str) -> dict[str, A
     wait_until(lambda: len(folder.records()) >= 1, 300, "the first trial")
     t_kill = time.monotonic()
     os.killpg(pid, signal.SIGKILL)
+    wait_until(lambda: f"the {node} died" in g.text(), 300, "the graph to name the dead node")
+    named = time.monotonic() - t_kill
     code = g.wait()
-    return {"node": node, "exit_code": code, "surfaced_s": time.monotonic() - t_kill,
+    return {"node": node, "exit_code": code, "named_s": named,
+            "surfaced_s": time.monotonic() - t_kill,
             "line": g.last_graph_line(), "trials": len(folder.records()),
             "half_bags": half_bags(folder)}
 
@@ -196,7 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--kills", type=int, default=3, help="learner SIGKILLs per case")
     ap.add_argument("--seed", type=int, default=10, help="seed of the kill moments")
-    ap.add_argument("--domain", type=int, default=175, help="ROS_DOMAIN_ID of the graphs")
+    ap.add_argument("--domain", type=int, default=117,
+                    help="ROS_DOMAIN_ID of the graphs (outside the tests' 120-231)")
     ap.add_argument("--tests", action="store_true", help="also run test/test_faults.py")
     ap.add_argument("--only", default="random,write,simulator,controller")
     args = ap.parse_args(argv)
@@ -224,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             r = kill_node(root, schedule, args.domain, node)
             rows.append((f"SIGKILL of the {node}",
-                         f"`weightlift graph` ended {r['surfaced_s']:.1f} s later, exit "
+                         f"`weightlift graph` named it {r['named_s']:.1f} s after the kill and "
+                         f"ended {r['surfaced_s']:.1f} s after it (stopping the others, plots), exit "
                          f"{r['exit_code']}, {r['trials']} trials kept, {r['half_bags']} half bags: "
                          f"{r['line'][:120]}"))
             print(rows[-1], flush=True)

@@ -147,7 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hog", type=int, default=2, help="busy processes beside the graph (0: none)")
     ap.add_argument("--pd-trials", type=int, default=9)
     ap.add_argument("--max-payload", type=float, default=0.0)
-    ap.add_argument("--domain", type=int, default=171, help="ROS_DOMAIN_ID of the graphs")
+    ap.add_argument("--domain", type=int, default=118,
+                    help="ROS_DOMAIN_ID of the graphs (outside the tests' 120-231)")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     args = ap.parse_args(argv)
     world = World.load()
