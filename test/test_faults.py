@@ -376,3 +376,24 @@ def test_disk_full_under_the_graph_ends_in_one_line_and_leaves_no_half_bag(
             assert evaluate(folder.bag_path(rec.trial), WORLD.task)["agrees"] is True
     figure("disk full (the graph, recording)", f"exit {r.returncode} after {len(recs)} trials on "
            f"a 1 MiB disk, each bag agreeing, 0 .partial left: {last[:160]}")
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_refused_schedule_ends_the_graph_with_exit_2_and_the_learners_line(
+        ros_env: dict[str, str], tmp_path: Path) -> None:
+    """A schedule the learner refuses (a field out of range): `weightlift graph` passes its one
+    line on and exits 2 (bad input), not 1 and not `done`."""
+    schedule = tmp_path / "bad.yaml"
+    schedule.write_text("learner:\n  ros__parameters:\n    schedule:\n      pd_trials: 0\n")
+    t0 = time.monotonic()
+    r = subprocess.run([*WEIGHTLIFT, "graph", "--schedule", str(schedule), "--out",
+                        str(tmp_path / "out"), "--check", "0", "--quiet"], capture_output=True,
+                       text=True, timeout=600, env=ros_env, cwd=tmp_path)
+    wall = time.monotonic() - t0
+    assert r.returncode == EXIT_BAD_INPUT, r.stdout[-3000:] + r.stderr[-2000:]
+    ends = [ln for ln in r.stdout.splitlines() if ln.startswith("graph: the learner refused")]
+    assert len(ends) == 1 and "schedule.pd_trials" in ends[0], r.stdout[-3000:]
+    assert "graph: done" not in r.stdout and "Traceback" not in r.stdout + r.stderr
+    figure("a schedule the learner refuses", f"`weightlift graph` exit {r.returncode} after "
+           f"{wall:.0f} s: {ends[0][:140]}")
