@@ -169,12 +169,14 @@ def kill_learner_and_resume(root: Path, schedule: Path, domain: int, kills: int,
             "partial_seen": partial_seen}
 
 
-def kill_node(root: Path, schedule: Path, domain: int, node: str) -> dict[str, Any]:
+def kill_node(root: Path, schedule: Path, domain: int, node: str,
+              rng: random.Random) -> dict[str, Any]:
     out = root / f"out_kill_{node}"
     g = GraphRun(out, schedule, domain, root / f"graph_kill_{node}.log")
     pid = g.pid(node)
     folder = RunFolder(out, 0)
     wait_until(lambda: len(folder.records()) >= 1, 300, "the first trial")
+    time.sleep(rng.uniform(0.0, 2.0))           # a random moment of the trials that follow
     t_kill = time.monotonic()
     os.killpg(pid, signal.SIGKILL)
     wait_until(lambda: f"the {node} died" in g.text(), 300, "the graph to name the dead node")
@@ -226,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         for node in ("simulator", "controller"):
             if node not in only:
                 continue
-            r = kill_node(root, schedule, args.domain, node)
+            r = kill_node(root, schedule, args.domain, node, rng)
             rows.append((f"SIGKILL of the {node}",
                          f"`weightlift graph` named it {r['named_s']:.1f} s after the kill and "
                          f"ended {r['surfaced_s']:.1f} s after it (stopping the others, plots), exit "
