@@ -58,7 +58,7 @@ from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import bag_writer, contract
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.run.learn import Progress, learn_run, run_config
-from weightlift_ros.run.records import RunFolder, check_writable, output_error
+from weightlift_ros.run.records import RunFolder, check_writable, is_output_error, output_error
 from weightlift_ros.search.schedule import PAPER_SCHEDULE, SCHEDULE_PARAMETERS, ShapingSchedule
 from weightlift_ros.search.shaping import TrialRequest
 from weightlift_ros.search.trial_record import TrialRecord
@@ -381,7 +381,10 @@ def main(args: list[str] | None = None) -> int:
         code = EXIT_FAILED
     except OSError as e:
         # Disk full or an unwritable folder: one line, no traceback; what the writer left aside
-        # goes, every finished trial (its record and bag) stays readable.
+        # goes, every finished trial (its record and bag) stays readable. Any other OSError is
+        # unexpected and keeps its traceback.
+        if not is_output_error(e):
+            raise
         print(f"learner: error: {output_error(e)}", file=sys.stderr, flush=True)
         if node is not None:
             try:
