@@ -166,3 +166,15 @@ def test_optimizers(tmp_path: Path) -> None:
     for s in summary.values():
         assert 0.0 <= float(s["max_payload_mean_kg"]) <= 0.5
         assert s["final_effort_Nms"] == "" or 100 < float(s["final_effort_Nms"]) < 500
+
+
+def test_existing_results_are_not_overwritten_unasked(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "bounds.json").write_text("{}")
+    with pytest.raises(SystemExit) as e:
+        main(["experiment", "bounds", "--out", str(tmp_path), *TINY])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "already holds bounds's results" in err and "--overwrite" in err
+    assert (tmp_path / "bounds.json").read_text() == "{}"
+    experiment("bounds", tmp_path, "--overwrite")

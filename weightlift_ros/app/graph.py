@@ -35,6 +35,7 @@ from weightlift_ros.rosio import contract
 from weightlift_ros.run.records import RunFolder
 
 MODES = ("lockstep", "realtime")
+RUN_RANGE = (0, 999)
 DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
@@ -172,6 +173,26 @@ def ending(stopped: str | None, learner_code: int | None, finished: bool,
     return "done", EXIT_DONE
 
 
+def pick_run(out: Path, schedule_file: str, seed: int | None) -> tuple[int, list[int]]:
+    """The run index when ``--run`` is not given, and the indices it passed over: the first
+    OUT/run_NNN that is free or holds a run of this schedule and seed (which the learner then
+    resumes). A folder of another schedule or seed would be refused by the learner, so the
+    README's short and full rows can run one after the other into the same ``--out``."""
+    from weightlift_ros.search.schedule import ShapingSchedule, schedule_file_parameters
+
+    wanted = json.loads(json.dumps(ShapingSchedule.load(schedule_file).as_dict()))
+    if seed is None:
+        seed = int(schedule_file_parameters(schedule_file)["seed"])
+    skipped: list[int] = []
+    for run in range(RUN_RANGE[1] + 1):
+        saved = RunFolder(out, run).saved_config()
+        if saved is None or (saved.get("schedule") == wanted and saved.get("seed") == seed):
+            return run, skipped
+        skipped.append(run)
+    raise ConfigError(f"--run: every run folder {out}/run_000 ... run_{RUN_RANGE[1]:03d} holds "
+                      f"another run; choose another --out")
+
+
 def progress_line(folder: RunFolder, t0: float) -> str | None:
     recs = folder.records()
     if not recs:
@@ -223,9 +244,19 @@ def cmd_graph(args: argparse.Namespace) -> int:
     except ConfigError as e:
         fail(f"--config/--schedule: {e}")
     out = Path(args.out)
+    skipped: list[int] = []
+    if args.run is None:
+        try:
+            args.run, skipped = pick_run(out, str(schedule), args.seed)
+        except ConfigError as e:
+            fail(str(e) if str(e).startswith("--run") else f"--schedule: {e}")
     env = ros_env()
     graph = Graph(env, quiet=args.quiet)
     folder = RunFolder(out, args.run)
+    if skipped:
+        graph.say(f"graph: {', '.join(str(RunFolder(out, r).path) for r in skipped)} "
+                  f"{'holds a run' if len(skipped) == 1 else 'hold runs'} of another schedule or "
+                  f"seed; this run is {folder.path} (--run N picks a folder)")
     sim_params: dict[str, Any] = {}
     if mode is not None:
         sim_params["mode"] = mode
@@ -327,8 +358,9 @@ def register(sub: Any) -> None:
     p.add_argument("--mode", choices=MODES, default=None,
                    help="simulator mode (overrides the config's; picks graph_<mode>.yaml without --config)")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
-    p.add_argument("--run", type=int_arg("--run", 0, 999), default=0,
-                   help="run index in [0, 999]: the run folder OUT/run_NNN (default 0)")
+    p.add_argument("--run", type=int_arg("--run", *RUN_RANGE), default=None,
+                   help="run index in [0, 999]: the run folder OUT/run_NNN (default: the first "
+                        "that is free or holds this schedule's and seed's run, which resumes)")
     p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None,
                    help="seed of the search (default: the schedule file's seed)")
     p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",

@@ -8,11 +8,13 @@ import argparse
 import importlib
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 from weightlift_ros.app.args import (
     add_backend_args,
     add_world_args,
+    fail,
     float_arg,
     int_arg,
     schedule_from,
@@ -59,7 +61,11 @@ def register(subparsers: Any) -> None:
         add_world_args(e)
         e.add_argument("--runs", type=int_arg("--runs", 1, 100000), default=50,
                        help="learning runs per condition (default 50, the paper's)")
-        e.add_argument("--out", default=f"results/{name}", help="output folder")
+        e.add_argument("--out", default=f"results/{name}",
+                       help=f"output folder (default: results/{name}, the committed results: a "
+                            f"folder that holds them already is refused without --overwrite)")
+        e.add_argument("--overwrite", action="store_true",
+                       help="replace the results the output folder holds")
         e.add_argument("--workers", type=int_arg("--workers", 1, 64), default=default_workers(),
                        help="processes running runs in parallel (results do not depend on it)")
         add_backend_args(e)
@@ -82,6 +88,11 @@ def _module(name: str) -> str:
 def _run(args: argparse.Namespace) -> int:
     from weightlift_ros.run.parallel import using_backend
 
+    manifest_file = Path(args.out) / f"{args.experiment}.json"
+    if manifest_file.exists() and not args.overwrite:
+        # results/NAME is in git: a long sweep must not replace it unasked
+        fail(f"--out: {args.out} already holds {args.experiment}'s results ({manifest_file}); "
+             f"give --out DIR for a new folder, or --overwrite to replace them")
     schedule = schedule_from(args)
     world = world_from(args)
     mod = importlib.import_module(f"{__name__}.{args.experiment_module}")
