@@ -38,3 +38,9 @@ learner:
     max_trials: 0                  # 0: no limit
     arm_file: arm.yaml
     arena_file: arena.yaml
+view:
+  ros__parameters:
+    port: 8765                     # the Foxglove WebSocket server, on 127.0.0.1 only (0: any free)
+    rate_hz: 50.0                  # joint states and scene updates per second of sample time
+    arm_file: arm.yaml
+    arena_file: arena.yaml

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from weightlift_ros import __version__, experiments
-from weightlift_ros.app import bagtools, description, graph
+from weightlift_ros.app import bagtools, description, graph, view
 from weightlift_ros.app.args import (
     JSON_HELP,
     Parser,
@@ -187,7 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_learn)
 
     for register in (bagtools.register, graph.register, experiments.register,
-                     calibration.register, run_plots.register, description.register):
+                     calibration.register, run_plots.register, description.register,
+                     view.register):
         register(sub)
     return ap
 

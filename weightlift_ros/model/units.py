@@ -43,3 +43,7 @@ def seconds(ns: int) -> float:
 
 # The standard deviations anything accepts (rad for q, rad/s for qd).
 NOISE_STD_RANGE = (0.0, 1.0)
+# The live view (weightlift view): its WebSocket port (0: any free one) and the joint states it
+# sends per second of sample time; the defaults are config/nodes.yaml's (section view).
+VIEW_PORT_RANGE = (0, 65535)
+VIEW_RATE_RANGE = (1.0, 1000.0)

@@ -15,11 +15,18 @@ from visualization_msgs.msg import Marker, MarkerArray
 from weightlift_ros.model.world import World
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.frames import to_world
-from weightlift_ros.rosio.urdf import LINK_RGBA, PAYLOAD_RGBA, payload_diameter
+from weightlift_ros.rosio.urdf import (
+    ARENA_DEPTH,
+    ARENA_RGBA,
+    GOAL_RGBA,
+    GOAL_WIDTH,
+    LINK_RGBA,
+    PAYLOAD_RGBA,
+    payload_diameter,
+)
 from weightlift_ros.sim.geometry import joint_points
 
 FRAME = contract.WORLD_FRAME
-ARENA_DEPTH = 0.05      # m: the obstacles' drawn thickness across the arm's plane
 
 
 def time_msg(stamp_ns: int) -> Time:
@@ -40,8 +47,8 @@ class ArmMarkers:
         payload.color.r, payload.color.g, payload.color.b, payload.color.a = PAYLOAD_RGBA
         payload.pose.orientation.w = 1.0
         goal = Marker(ns="goal", id=2, type=Marker.LINE_STRIP, action=Marker.ADD)
-        goal.scale.x = 0.02
-        goal.color.g, goal.color.a = 0.8, 0.5
+        goal.scale.x = GOAL_WIDTH
+        goal.color.r, goal.color.g, goal.color.b, goal.color.a = GOAL_RGBA
         goal.points = self.points(np.array(world.task.goal))
         self._arm, self._payload = arm, payload
         self.array = MarkerArray(markers=[arm, payload, goal])
@@ -52,7 +59,7 @@ class ArmMarkers:
             m.pose.orientation.w = 1.0
             # the rectangle's sides in world; the axis across the plane gets the drawn depth
             m.scale.x, m.scale.y, m.scale.z = (s or ARENA_DEPTH for s in to_world(x1 - x0, y1 - y0))
-            m.color.r, m.color.g, m.color.b, m.color.a = 0.5, 0.5, 0.5, 0.8
+            m.color.r, m.color.g, m.color.b, m.color.a = ARENA_RGBA
             self.array.markers.append(m)
         for m in self.array.markers:
             m.header.frame_id = FRAME

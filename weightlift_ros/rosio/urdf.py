@@ -36,6 +36,10 @@ from weightlift_ros.sim.geometry import joint_points
 VELOCITY_LIMIT = 1000.0           # rad/s: "none" (module docstring)
 LINK_RGBA = (0.2, 0.4, 0.9, 1.0)  # the markers' colours (nodes/markers.py)
 PAYLOAD_RGBA = (0.9, 0.5, 0.1, 1.0)
+ARENA_DEPTH = 0.05                # m: the obstacles' drawn thickness across the arm's plane
+ARENA_RGBA = (0.5, 0.5, 0.5, 0.8)
+GOAL_RGBA = (0.0, 0.8, 0.0, 0.5)  # the goal posture's line, GOAL_WIDTH m wide
+GOAL_WIDTH = 0.02
 
 
 def payload_diameter(payload: float) -> float:

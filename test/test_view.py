@@ -1,0 +1,198 @@
+"""The live view for Foxglove (``weightlift view``): a WebSocket client on loopback that speaks the
+Foxglove protocol (test/foxglove_client.py, no Foxglove code) subscribes to what a real view
+serves - of a trial bag played back, and of a real lockstep graph - and decodes it: the scene's
+arm is the core's geometry of the very samples sent, the joint states are decimated to 50 Hz of
+sample time, and the learner's trial records arrive whole."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from test.conftest import Processes
+from test.foxglove_client import SUBPROTOCOLS, Received, collect, connect_when_up
+from test.test_bag import CUSTOM, synthetic_messages
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.model.world import World
+from weightlift_ros.rosio import bag_writer, contract
+from weightlift_ros.rosio.foxglove_scene import SCENE
+from weightlift_ros.rosio.frames import to_world
+from weightlift_ros.rosio.urdf import payload_diameter
+from weightlift_ros.sim.geometry import joint_points
+
+REPO = Path(__file__).resolve().parent.parent
+WORLD = World.load()
+PERIOD_NS = 20_000_000          # config/nodes.yaml: view.rate_hz 50
+JS, TRIALS = contract.JOINT_STATES, contract.TRIALS
+
+
+def stamp(msg: dict[str, Any]) -> int:
+    t = msg["timestamp"]
+    return int(t["sec"]) * 1_000_000_000 + int(t["nsec"])
+
+
+def arm_points(scene: dict[str, Any]) -> list[tuple[float, float, float]]:
+    arm = next(e for e in scene["entities"] if e["id"] == "arm")
+    return [(p.get("x", 0.0), p.get("y", 0.0), p.get("z", 0.0)) for p in arm["lines"][0]["points"]]
+
+
+def expected_points(q: list[float]) -> list[tuple[float, float, float]]:
+    x1, y1, x2, y2, x3, y3 = joint_points(WORLD.arm.packed(), np.array(q))
+    return [to_world(x, y) for x, y in ((0.0, 0.0), (x1, y1), (x2, y2), (x3, y3))]
+
+
+def check_channels(got: Received) -> None:
+    assert got.subprotocol in SUBPROTOCOLS
+    assert got.server_info is not None and got.server_info["name"] == "weightlift_ros"
+    assert got.channels[SCENE]["encoding"] == "protobuf"
+    assert got.channels[SCENE]["schemaName"] == "foxglove.SceneUpdate"
+    assert got.channels[JS]["encoding"] == "json" and got.channels[TRIALS]["encoding"] == "json"
+
+
+def check_scene_follows_samples(got: Received) -> None:
+    """Each scene update draws the sample sent with the same log time, with the arena."""
+    samples = {t: m for t, m in got.messages[JS]}
+    scenes = got.messages[SCENE]
+    assert scenes
+    for t, scene in scenes:
+        q = samples[t]["position"]
+        assert np.allclose(arm_points(scene), expected_points(q), rtol=0, atol=1e-12)
+    arena = next(e for e in scenes[-1][1]["entities"] if e["id"] == "arena")
+    assert len(arena["cubes"]) == len(WORLD.arena.rects)
+    assert [t["text"] for t in arena["texts"]] == list(WORLD.arena.names)
+    assert all(e["frame_id"] == contract.WORLD_FRAME for e in scenes[-1][1]["entities"])
+
+
+def check_decimated(stamps: list[int]) -> None:
+    assert stamps == sorted(stamps)
+    assert all(b - a >= PERIOD_NS for a, b in itertools.pairwise(stamps))
+
+
+# --- a bag played back (no ROS) -----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any, Any]:
+    msgs, r, tr = synthetic_messages(imitation_program(WORLD), 0.5)
+    assert r.outcome == "goal"
+    path = bag_writer.write_bag(tmp_path_factory.mktemp("view") / "trial_00000", msgs,
+                                custom_data=CUSTOM)
+    return path, r, tr
+
+
+def test_a_bag_played_to_a_foxglove_client(bag: tuple[Path, Any, Any]) -> None:
+    path, result, tr = bag
+    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(REPO))
+    p = subprocess.Popen([sys.executable, "-m", "weightlift_ros.app.cli", "view", str(path),
+                          "--port", "0", "--speed", "4"], env=env, cwd=REPO,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        assert p.stdout is not None
+        first = p.stdout.readline()
+        m = re.search(r"serving (ws://127\.0\.0\.1:\d+) \(open Foxglove", first)
+        assert m, first
+        got = collect(m.group(1), lambda g: bool(g.messages.get(TRIALS)), within=120)
+    finally:
+        os.killpg(p.pid, signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    assert p.returncode == 0, out
+    check_channels(got)
+    # the bag's samples at 1 ms from T0, decimated to 50 Hz of sample time: every 20th, exactly
+    n = len(tr.t)
+    js = got.messages[JS]
+    assert len(js) == (n - 1) // 20 + 1
+    t0 = stamp(js[0][1])
+    for k, (log_time, msg) in enumerate(js):
+        assert stamp(msg) == log_time == t0 + k * PERIOD_NS
+        assert msg["name"] == list(WORLD.arm.joint_names)
+        assert msg["position"] == tr.q[20 * k].tolist()
+        assert msg["velocity"] == tr.qd[20 * k].tolist()
+    check_decimated([stamp(m) for _, m in js])
+    check_scene_follows_samples(got)
+    ball = next(e for e in got.messages[SCENE][-1][1]["entities"] if e["id"] == "arm")["spheres"][0]
+    assert math.isclose(ball["size"]["x"], payload_diameter(0.5), rel_tol=0, abs_tol=1e-12)
+    (_, record), = got.messages[TRIALS]
+    assert record["outcome"] == "goal" and record["cost"] == result.cost and record["payload"] == 0.5
+
+
+def test_the_view_refuses_a_port_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
+    from weightlift_ros.app.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["view", "x", "--port", "70000"])
+    assert e.value.code == 2
+    assert "--port" in capsys.readouterr().err
+
+
+# --- the live graph ------------------------------------------------------------------------------
+@pytest.mark.ros
+def test_a_live_lockstep_graph_seen_by_a_foxglove_client(processes: Processes,
+                                                          ros_domain: int) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from test.ros_graph_client import GraphClient, run_graph_trial
+    from weightlift_ros.nodes import qos
+    from weightlift_ros.nodes.learner import trial_status
+    from weightlift_ros.search.trial_record import TrialRecord
+
+    processes.start_module("simulator", "weightlift_ros.nodes.simulator", "--ros-args",
+                           "-p", "mode:=lockstep")
+    processes.start_module("controller", "weightlift_ros.nodes.controller")
+    processes.start("view", [sys.executable, "-m", "weightlift_ros.app.cli", "view", "--port",
+                             "0"])
+    client = GraphClient(ros_domain)
+    try:
+        url = client.wait_for(lambda: (m := re.search(r"serving (ws://127\.0\.0\.1:\d+)",
+                                                      processes.log("view"))) and m.group(1),
+                              60, "the view's address")
+        done = threading.Event()
+        box: list[Received] = []
+
+        def watch() -> None:
+            box.append(connect_when_up(url, lambda g: done.is_set() and bool(g.messages.get(TRIALS)),
+                                       within=240))
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        client.wait_for(lambda: processes.log("view").count("\n") >= 1, 30, "the view's log")
+        time.sleep(1.0)     # the client subscribes; only what comes after is asked of it
+        client.wait_for(lambda: client.statuses(), 30, "a driver status")
+        result, stream = run_graph_trial(client, WORLD.task, 0.5)
+        # a driver status (1 Hz) names the payload, then the learner's record of this trial
+        n_status = len(client.statuses())
+        client.wait_for(lambda: len(client.statuses()) > n_status, 30, "a status after the trial")
+        record = TrialRecord.of(0, 0, 0.5, "timing", 0, 0.1, result, result.cost,
+                                imitation_program(WORLD).timing_vector(), imitation_program(WORLD))
+        pub = client.node.create_publisher(DiagnosticStatus, contract.TRIALS, qos.TRIALS_QOS)
+        done.set()          # before the record: its frame may be the last one the view sends
+        pub.publish(trial_status(record))
+        watcher.join(240)
+        assert box, "the Foxglove client got nothing"
+        got = box[0]
+    finally:
+        client.close()
+    check_channels(got)
+    js = got.messages[JS]
+    check_decimated([stamp(m) for _, m in js])
+    # the trial's samples, as the view sent them, are the graph's own
+    recorded = {s: q for s, q in zip(stream.stamps, stream.q, strict=True)}
+    in_trial = [(stamp(m), m["position"]) for _, m in js if stamp(m) in recorded]
+    assert len(in_trial) >= len(stream.stamps) // 40     # the client may drop some
+    for s, q in in_trial:
+        assert q == recorded[s].tolist()
+    check_scene_follows_samples(got)
+    ball = next(e for e in got.messages[SCENE][-1][1]["entities"] if e["id"] == "arm")["spheres"][0]
+    assert math.isclose(ball["size"]["x"], payload_diameter(0.5), rel_tol=0, abs_tol=1e-12)
+    records = [m for _, m in got.messages[TRIALS]]
+    assert records[-1]["cost"] == result.cost and records[-1]["outcome"] == result.outcome

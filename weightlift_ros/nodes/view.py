@@ -1,0 +1,88 @@
+"""The live view of a running graph (node ``view``): subscribes the contract's topics and serves
+them to Foxglove over its WebSocket protocol (:mod:`weightlift_ros.rosio.foxglove_scene`, which
+does the translation without rclpy) on 127.0.0.1:``port``.
+
+- ``/joint_states``, raw, best effort with a shallow queue: the view may drop samples (it sends
+  ``rate_hz`` of them a second anyway) but must never make the driver repair or wait for it;
+- ``/diagnostics``: the driver status's ``payload_mass``, for the payload drawn at the tip;
+- ``/learner/trials``, reliable and transient local: every trial record, the last ten also when
+  the view starts after the learner.
+
+``weightlift view`` starts it (``--port``, ``--rate``); ``python -m weightlift_ros.nodes.view
+--ros-args -p port:=8765`` too.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import VIEW_PORT_RANGE, VIEW_RATE_RANGE
+from weightlift_ros.nodes import descriptors, qos, runner
+from weightlift_ros.nodes.defaults import Defaults, graph_world
+from weightlift_ros.nodes.errors import StartupError
+from weightlift_ros.rosio import contract
+from weightlift_ros.rosio.foxglove_scene import View
+from weightlift_ros.rosio.typestore import stamp_ns
+
+NODE = "view"
+SAMPLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+class ViewNode(Node):
+    def __init__(self) -> None:
+        super().__init__(NODE)
+        d = Defaults(NODE)         # config/nodes.yaml
+        self.declare_parameter("port", int(d["port"]), descriptors.int_descriptor(
+            "Foxglove WebSocket port on 127.0.0.1 (0: any free port)", *VIEW_PORT_RANGE, read_only=True))
+        self.declare_parameter("rate_hz", float(d["rate_hz"]), descriptors.float_descriptor(
+            "joint states and scene updates per second of sample time", *VIEW_RATE_RANGE,
+            read_only=True))
+        for name in ("arm_file", "arena_file"):
+            self.declare_parameter(name, str(d[name]), descriptors.string_descriptor(
+                "the world drawn", read_only=True))
+        p = self.get_parameter
+        try:
+            world = graph_world(p("arm_file").value, p("arena_file").value)
+            self.view = View(world, p("port").value, p("rate_hz").value)
+        except (ConfigError, RuntimeError) as e:
+            # RuntimeError: the SDK could not bind the port (taken)
+            raise StartupError(f"view: {e}") from None
+        self.create_subscription(JointState, contract.JOINT_STATES, self._sample, SAMPLE_QOS,
+                                 raw=True)
+        self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._diagnostics,
+                                 qos.DIAGNOSTICS_QOS)
+        self.create_subscription(DiagnosticStatus, contract.TRIALS, self._trial, qos.TRIALS_QOS)
+        # the tests and the user read this line: where to point Foxglove
+        print(f"view: serving {self.view.url} (open Foxglove, connect to "
+              f"ws://localhost:{self.view.port})", flush=True)
+
+    def _sample(self, data: bytes) -> None:
+        self.view.joint_state(data)
+
+    def _diagnostics(self, msg: DiagnosticArray) -> None:
+        for s in msg.status:
+            if s.name == contract.DRIVER_STATUS:
+                kv = {v.key: v.value for v in s.values}
+                if contract.PAYLOAD_MASS in kv:
+                    self.view.payload = float(kv[contract.PAYLOAD_MASS])
+
+    def _trial(self, msg: DiagnosticStatus) -> None:
+        stamp = self.view.decimator.last or stamp_ns(self.get_clock().now().to_msg())
+        self.view.trial_status({v.key: v.value for v in msg.values}, stamp)
+
+    def close(self) -> None:
+        self.view.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return runner.run_node(ViewNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
