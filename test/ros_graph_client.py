@@ -208,8 +208,8 @@ class GraphClient:
         return out
 
     def events(self) -> list[tuple[int, str]]:
-        return [(int(d["stamp_ns"]), d["event"]) for d in self.statuses(contract.DRIVER_EVENT)
-                if d.get("event")]
+        """The judge's rule: every status with a non-empty ``event`` key, whatever its name."""
+        return [e for m in self.diagnostics() for e in contract.events_in(m.status)]
 
     def commands(self) -> list[np.ndarray]:
         return [cdr.read_command(b).copy() for _, b in self.raw(contract.COMMANDS)]

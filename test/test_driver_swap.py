@@ -101,7 +101,7 @@ def driver_main() -> int:
                 d = DiagnosticArray()
                 d.header.stamp.sec, d.header.stamp.nanosec = divmod(self.stamp, 1_000_000_000)
                 d.status = [DiagnosticStatus(
-                    level=DiagnosticStatus.ERROR, name="arm_simulator: event",
+                    level=DiagnosticStatus.ERROR, name="arm_simulator: protective stop",
                     message="protective stop: joint_limit",
                     values=[KeyValue(key="event", value="joint_limit"),
                             KeyValue(key="stamp_ns", value=str(self.stamp))])]

@@ -9,6 +9,7 @@ import math
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -242,7 +243,7 @@ def test_realtime_holds_the_command_and_the_watchdog_zeroes_a_stale_one(realtime
         time.sleep(0.005)
     c.wait_for(lambda: applied([1.5, 0.0, 0.0]), 2, "the held command", 0.05)
     c.wait_for(lambda: np.array_equal(newest(c)[3], [0.0, 0.0, 0.0]), 2, "the watchdog's zero torque")
-    trips = c.wait_for(lambda: [s for s in c.statuses(contract.DRIVER_EVENT)
+    trips = c.wait_for(lambda: [s for s in c.statuses(contract.WATCHDOG_STATUS)
                                 if s["_message"].startswith("watchdog")], 2, "the watchdog event")
     assert trips[0]["watchdog_trips"] == "1" and trips[0]["_level"] == "1"
     # Zero-order hold: between commands 20 ms apart (< 50 ms timeout) the torque never drops.
@@ -283,6 +284,10 @@ def test_a_joint_limit_latches_a_protective_stop_until_reset(realtime: GraphClie
     assert np.any(before == 50.0) and np.all((before == 50.0) | (before == 0.0))
     status = status_with(c, lambda s: s["protective_stop"] == "joint_limit")
     assert status["_level"] == "2" and status["_message"] == "protective stop: joint_limit"
+    # the stop's own stable status, from the same array: ERROR while latched, counted
+    latched = [s for s in c.statuses(contract.PROTECTIVE_STOP_STATUS) if "event" not in s][-1]
+    assert latched["_level"] == "2" and latched["protective_stop"] == "joint_limit"
+    assert latched["protective_stops"] == "1"
     # After the reset a command is applied again. A gentle one: the full push would reach the limit
     # a second time while this process waits up to a second for the next 1 Hz status under load.
     c.reset()
@@ -291,3 +296,38 @@ def test_a_joint_limit_latches_a_protective_stop_until_reset(realtime: GraphClie
     pushed_until(lambda: np.array_equal(newest(c)[3], push), 2)
     assert status_with(c, lambda s: True)["protective_stop"] == ""
     assert c.events() == []
+
+
+def _level(s: Any) -> int:
+    return s.level[0] if isinstance(s.level, bytes) else int(s.level)
+
+
+def test_statuses_have_stable_names_and_levels_for_the_aggregator(realtime: GraphClient) -> None:
+    """Once a second all four named statuses, none with an ``event`` key; an event goes out at
+    once under its part's name with the level that part then has in the periodic status."""
+    c = realtime
+    c.reset()
+    for _ in range(5):                              # a few commands, then silence: a trip
+        c.send_command([1.5, 0.0, 0.0])
+        time.sleep(0.005)
+    c.wait_for(lambda: [s for s in c.statuses(contract.WATCHDOG_STATUS)
+                        if s["_message"].startswith("watchdog")], 3, "the watchdog event")
+    n0 = len(c.diagnostics())
+    periodic = c.wait_for(lambda: (a := [m for m in c.diagnostics()[n0:] if len(m.status) == 4])
+                          and len(a) >= 2 and a, 10, "two status arrays after the trip", 0.05)
+    for m in periodic:
+        assert [s.name for s in m.status] == list(contract.DRIVER_STATUSES)
+        assert all(s.hardware_id == contract.DRIVER_NODE for s in m.status)
+        assert not contract.events_in(m.status)     # events are read once, from their own status
+    parts = {s.name: s for s in periodic[-1].status}
+    wd = {v.key: v.value for v in parts[contract.WATCHDOG_STATUS].values}
+    assert _level(parts[contract.WATCHDOG_STATUS]) == 1 and wd["watchdog_active"] == "true"
+    assert wd["watchdog_trips"] == "1"
+    assert _level(parts[contract.PROTECTIVE_STOP_STATUS]) == 0
+    assert parts[contract.PROTECTIVE_STOP_STATUS].message == "clear"
+    rs = {v.key: v.value for v in parts[contract.RESET_STATUS].values}
+    assert int(rs["resets"]) >= 1 and _level(parts[contract.RESET_STATUS]) == 0
+    # every array that is not the periodic one is one event under a stable name
+    events = [m.status for m in c.diagnostics() if len(m.status) != 4]
+    assert events and all(len(st) == 1 and st[0].name in contract.DRIVER_STATUSES for st in events)
+    assert {st[0].name for st in events} >= {contract.RESET_STATUS, contract.WATCHDOG_STATUS}

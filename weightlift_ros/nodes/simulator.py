@@ -143,6 +143,8 @@ class ArmSimulator(runner.HotNode):
         self.last_publish = 0
         self.watchdog_tripped = False
         self.watchdog_trips = 0
+        self.protective_stops = 0           # since the node started, as watchdog_trips
+        self.resets = 0
         self.rejected = 0
         self.commands = 0
         self.late_ticks = 0
@@ -244,7 +246,9 @@ class ArmSimulator(runner.HotNode):
         self.awaiting_first = self.mode == "lockstep"
         self._write_sample()
         self._publish_sample()
-        self._event(DiagnosticStatus.OK, "reset", {"t0_ns": self.epoch_ns})
+        self.resets += 1
+        self._event(contract.RESET_STATUS, DiagnosticStatus.OK, "reset",
+                    {"t0_ns": self.epoch_ns, "resets": self.resets})
         return self.epoch_ns
 
     def _describe(self) -> None:
@@ -272,8 +276,11 @@ class ArmSimulator(runner.HotNode):
         self._write_sample()
         if event is not None:
             # Before the sample it refers to, so that a live judge has it in time.
-            self._event(DiagnosticStatus.ERROR, f"protective stop: {event}",
-                        contract.event_values(event, self.stamp_ns))
+            self.protective_stops += 1
+            self._event(contract.PROTECTIVE_STOP_STATUS, DiagnosticStatus.ERROR,
+                        f"protective stop: {event}",
+                        {**contract.event_values(event, self.stamp_ns),
+                         "protective_stops": self.protective_stops})
             self.get_logger().warn(f"protective stop: {event} at stamp {self.stamp_ns} "
                                    f"(latched until ~/reset)")
         self._publish_sample()
@@ -335,7 +342,7 @@ class ArmSimulator(runner.HotNode):
                 if not self.watchdog_tripped:
                     self.watchdog_tripped = True
                     self.watchdog_trips += 1
-                    self._event(DiagnosticStatus.WARN,
+                    self._event(contract.WATCHDOG_STATUS, DiagnosticStatus.WARN,
                                 f"watchdog: no command for {self._watchdog_ns * 1e-9:g} s, "
                                 f"torque zeroed", {"watchdog_trips": self.watchdog_trips,
                                                    "stamp_ns": self.stamp_ns + dt})
@@ -351,11 +358,16 @@ class ArmSimulator(runner.HotNode):
                 deadline = time.monotonic_ns() + dt
 
     # --- diagnostics and markers (executor thread) --------------------------------------
-    def _event(self, level: int, message: str, values: dict[str, Any]) -> None:
+    def _status(self, name: str, level: int, message: str,
+                values: dict[str, Any]) -> DiagnosticStatus:
+        return DiagnosticStatus(level=level, name=name, message=message,
+                                hardware_id=contract.DRIVER_NODE, values=_kv(values))
+
+    def _event(self, name: str, level: int, message: str, values: dict[str, Any]) -> None:
+        """A part's status at once, when it changes (``name``: one of contract.DRIVER_STATUSES)."""
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)
-        msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_EVENT, message=message,
-                                       hardware_id=contract.DRIVER_NODE, values=_kv(values))]
+        msg.status = [self._status(name, level, message, values)]
         self.diag_pub.publish(msg)
 
     def _period_stats(self) -> tuple[float, float, float]:
@@ -386,15 +398,32 @@ class ArmSimulator(runner.HotNode):
             "watchdog_timeout_s": self._watchdog_ns * 1e-9,
             "rejected_commands": self.rejected, "commands": self.commands,
             "protective_stop": plant.stop_event or "", "steps": plant.k,
-            "t0_ns": self.epoch_ns, "stamp_ns": self.stamp_ns, "payload_mass": plant.payload,
+            "t0_ns": self.epoch_ns, "stamp_ns": self.stamp_ns, contract.PAYLOAD_MASS: plant.payload,
             "late_ticks": self.late_ticks, "overruns": self.overruns,
             "rt_priority": self.loop.rt_priority,
             "command_publishers": self.cmd_sub.get_publisher_count(),
         }
+        stop = plant.stop_event
+        realtime = self.mode == "realtime"
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)
-        msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_STATUS, message=message,
-                                       hardware_id=contract.DRIVER_NODE, values=_kv(values))]
+        msg.status = [
+            self._status(contract.DRIVER_STATUS, level, message, values),
+            # no "event" key here: a judge reads each event once, from the status sent with it
+            self._status(contract.PROTECTIVE_STOP_STATUS,
+                         DiagnosticStatus.ERROR if stop else DiagnosticStatus.OK,
+                         f"protective stop: {stop}" if stop else "clear",
+                         {"protective_stop": stop or "", "protective_stops": self.protective_stops}),
+            self._status(contract.WATCHDOG_STATUS,
+                         DiagnosticStatus.WARN if self.watchdog_tripped else DiagnosticStatus.OK,
+                         "torque zeroed" if self.watchdog_tripped else
+                         "commands fresh" if realtime else "none in lockstep",
+                         {"watchdog_active": self.watchdog_tripped,
+                          "watchdog_trips": self.watchdog_trips,
+                          "watchdog_timeout_s": self._watchdog_ns * 1e-9}),
+            self._status(contract.RESET_STATUS, DiagnosticStatus.OK,
+                         f"{self.resets} resets", {"resets": self.resets, "t0_ns": self.epoch_ns}),
+        ]
         self.diag_pub.publish(msg)
 
     def _publish_markers(self) -> None:

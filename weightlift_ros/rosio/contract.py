@@ -128,14 +128,25 @@ MODES = ("realtime", "lockstep")
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------
-DRIVER_STATUS = f"{DRIVER_NODE}: driver"
-DRIVER_EVENT = f"{DRIVER_NODE}: event"
+# Every status the driver publishes has one of these stable names, "<driver node>: <part>", and is
+# published once a second (diagnostic_aggregator groups them by the prefix and would show a name
+# that stops coming as stale); each also goes out at once when its part changes (an event), with
+# the level the part now has. A name's level means one thing: ERROR on "protective stop" exactly
+# while a stop is latched, WARN on "watchdog" exactly while zero torque is held.
+DIAGNOSTICS_PREFIX = f"{DRIVER_NODE}: "
+DRIVER_STATUS = f"{DIAGNOSTICS_PREFIX}driver"
+PROTECTIVE_STOP_STATUS = f"{DIAGNOSTICS_PREFIX}protective stop"
+WATCHDOG_STATUS = f"{DIAGNOSTICS_PREFIX}watchdog"
+RESET_STATUS = f"{DIAGNOSTICS_PREFIX}reset"
+DRIVER_STATUSES = (DRIVER_STATUS, PROTECTIVE_STOP_STATUS, WATCHDOG_STATUS, RESET_STATUS)
 EVENT = "event"
 EVENT_STAMP = "stamp_ns"
 
 
 def event_values(event: str, stamp_ns: int) -> dict[str, str]:
-    """The key/values of a protective-stop event status: what a judge reads."""
+    """The key/values of a protective-stop event status: what a judge reads. Only the status sent
+    at the event carries them; the once-a-second one names the latched stop under another key, so
+    that an event is read once, at its own stamp."""
     return {EVENT: event, EVENT_STAMP: str(stamp_ns)}
 
 
