@@ -57,8 +57,8 @@ async def _collect(url: str, enough: Callable[[Received], bool], within: float) 
         while time.monotonic() < deadline and not enough(got):
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=max(0.05, deadline - time.monotonic()))
-            except TimeoutError:
-                break
+            except (TimeoutError, websockets.ConnectionClosed):
+                break           # no more frames in time, or the server closed
             if isinstance(frame, str):
                 msg = json.loads(frame)
                 if msg["op"] == "serverInfo":

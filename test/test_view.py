@@ -196,3 +196,50 @@ def test_a_live_lockstep_graph_seen_by_a_foxglove_client(processes: Processes,
     assert math.isclose(ball["size"]["x"], payload_diameter(0.5), rel_tol=0, abs_tol=1e-12)
     records = [m for _, m in got.messages[TRIALS]]
     assert records[-1]["cost"] == result.cost and records[-1]["outcome"] == result.outcome
+
+
+@pytest.mark.ros
+@pytest.mark.slow           # a whole (tiny) learning run: 1-4 min
+def test_weightlift_graph_with_view_serves_the_learners_records(ros_env: dict[str, str],
+                                                                 tmp_path: Path) -> None:
+    from test.test_learner_graph import TINY
+    from test.test_learner_graph import TRIALS as N_TRIALS
+    from weightlift_ros.run.records import RunFolder
+
+    schedule = tmp_path / "tiny.yaml"
+    schedule.write_text(TINY)
+    out = tmp_path / "bags"
+    log = tmp_path / "graph.log"
+    argv = [sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--schedule", str(schedule),
+            "--out", str(out), "--view", "--view-port", "0", "--check", "1"]
+    with open(log, "wb") as f:
+        # this checkout's package, whatever the folder the graph runs in
+        p = subprocess.Popen(argv, env=dict(ros_env, PYTHONPATH=str(REPO)), stdout=f,
+                             stderr=subprocess.STDOUT, cwd=tmp_path, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (m := re.search(r"serving (ws://127\.0\.0\.1:\d+)", log.read_text())):
+            assert time.monotonic() < deadline and p.poll() is None, log.read_text()[-3000:]
+            time.sleep(0.2)
+        last = N_TRIALS - 1
+        got = connect_when_up(m.group(1), lambda g: any(r["trial"] == last for _, r in
+                                                        g.messages.get(TRIALS, [])), within=400)
+        code = p.wait(120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    text = log.read_text()
+    assert code == 0, text[-3000:]
+    assert "graph: live view: open Foxglove, connect to ws://localhost:0" in text
+    check_channels(got)
+    check_decimated([stamp(m) for _, m in got.messages[JS]])
+    check_scene_follows_samples(got)
+    # the records the view served are the learner's own, as its trials.jsonl has them
+    records = {r.trial: r for r in RunFolder(out, 0).records()}
+    served = [r for _, r in got.messages[TRIALS]]
+    assert served and served[-1]["trial"] == last
+    for r in served:
+        mine = records[r["trial"]]
+        assert (r["outcome"], r["cost"], r["payload"], r["x"]) == (mine.outcome, mine.cost,
+                                                                  mine.payload, mine.x)

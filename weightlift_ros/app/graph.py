@@ -29,7 +29,7 @@ from typing import IO, Any
 import yaml
 
 from weightlift_ros.app.args import fail, float_arg, int_arg, noise_arg
-from weightlift_ros.model.config import resolve
+from weightlift_ros.model.config import load_parameters, resolve
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.rosio import contract
 from weightlift_ros.run.records import RunFolder
@@ -40,6 +40,7 @@ DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
          for exe in ("simulator", "controller", "learner")}
+NODES["view"] = ("weightlift_ros.nodes.view", "view")      # with --view: Foxglove's live view
 GRACE = 10.0        # s between SIGINT and SIGKILL
 
 
@@ -293,6 +294,12 @@ def cmd_graph(args: argparse.Namespace) -> int:
         graph.start("controller", node_argv("controller", [config]))
         graph.start("learner", node_argv("learner", [
             config, schedule, overrides_file(overrides, "learner", learner_params)]))
+        if args.view:
+            graph.start("view", node_argv("view", [overrides_file(
+                overrides, "view", {} if args.view_port is None else {"port": args.view_port})]))
+            port = (args.view_port if args.view_port is not None
+                    else load_parameters("nodes.yaml", "view")["port"])
+            graph.say(f"graph: live view: open Foxglove, connect to ws://localhost:{port}")
         next_progress = time.monotonic() + args.progress
         while graph.alive("learner") and not interrupted.is_set():
             for name in ("simulator", "controller"):
@@ -347,7 +354,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any) -> None:
-    from weightlift_ros.model.units import SEED_RANGE
+    from weightlift_ros.model.units import SEED_RANGE, VIEW_PORT_RANGE
 
     p = sub.add_parser("graph", help="run the simulator, controller and learner nodes as a graph")
     p.add_argument("--config", default=None,
@@ -375,6 +382,10 @@ def register(sub: Any) -> None:
                    help="s between progress lines")
     p.add_argument("--timeout", type=float_arg("--timeout", 0.0, 1e6), default=0.0,
                    help="stop after this many s (0: never)")
+    p.add_argument("--view", action="store_true",
+                   help="also start the live view for Foxglove (weightlift view) on 127.0.0.1")
+    p.add_argument("--view-port", type=int_arg("--view-port", *VIEW_PORT_RANGE), default=None,
+                   help="its WebSocket port (default: config/nodes.yaml's, 8765)")
     p.add_argument("--quiet", action="store_true", help="do not show the nodes' output")
     p.add_argument("--json", action="store_true", help="print the result as JSON at the end")
     p.set_defaults(func=cmd_graph)

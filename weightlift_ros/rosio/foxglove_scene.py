@@ -56,7 +56,7 @@ from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import World
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.bag_reader import Bag
-from weightlift_ros.rosio.cdr import JointStateReader
+from weightlift_ros.rosio.cdr import JointStateReader, read_header_stamp
 from weightlift_ros.rosio.frames import to_world
 from weightlift_ros.rosio.typestore import decode
 from weightlift_ros.rosio.urdf import (
@@ -121,10 +121,14 @@ class Decimator:
         self.period_ns = round(1e9 / rate_hz)
         self.last: int | None = None
 
-    def take(self, stamp_ns: int) -> bool:
+    def due(self, stamp_ns: int) -> bool:
+        """Whether a sample stamped ``stamp_ns`` would be let through."""
         last = self.last
         # a stamp that went back is a new stream (a bag played again): start over
-        if last is not None and last <= stamp_ns < last + self.period_ns:
+        return last is None or not last <= stamp_ns < last + self.period_ns
+
+    def take(self, stamp_ns: int) -> bool:
+        if not self.due(stamp_ns):
             return False
         self.last = stamp_ns
         return True
@@ -226,7 +230,10 @@ class View:
         return True
 
     def joint_state(self, data: bytes) -> bool:
-        """A serialized sensor_msgs/JointState (the names may come in any order)."""
+        """A serialized sensor_msgs/JointState (the names may come in any order); only the stamp
+        is read of a sample the decimation drops (49 of 50 at 1 kHz)."""
+        if not self.decimator.due(read_header_stamp(data)):
+            return False
         stamp, q, qd, effort = self._reader.sample(data)
         return self.sample(stamp, q, qd, effort)
 
