@@ -135,6 +135,17 @@ def test_the_view_refuses_a_port_out_of_range(capsys: pytest.CaptureFixture[str]
     assert "--port" in capsys.readouterr().err
 
 
+def test_the_view_refuses_a_missing_bag_before_serving(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from weightlift_ros.app.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["view", str(tmp_path / "nope"), "--port", "0"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nope" in err[0] and "metadata.yaml" in err[0]
+
+
 # --- the live graph ------------------------------------------------------------------------------
 @pytest.mark.ros
 def test_a_live_lockstep_graph_seen_by_a_foxglove_client(processes: Processes,

@@ -38,7 +38,10 @@ def cmd_view(args: argparse.Namespace) -> int:
             return node.wait()
     from weightlift_ros.model.world import World
     from weightlift_ros.rosio import foxglove_scene as fs
+    from weightlift_ros.rosio.bag_reader import Bag
 
+    for b in args.bags:         # a bad path is refused now, not when a viewer connects
+        Bag.open(b)
     p = {**load_parameters("nodes.yaml", NODE), **given}
     world = World.load(p["arm_file"], p["arena_file"])
     stop = threading.Event()
