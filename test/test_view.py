@@ -199,7 +199,9 @@ def test_a_live_lockstep_graph_seen_by_a_foxglove_client(processes: Processes,
     # the trial's samples, as the view sent them, are the graph's own
     recorded = {s: q for s, q in zip(stream.stamps, stream.q, strict=True)}
     in_trial = [(stamp(m), m["position"]) for _, m in js if stamp(m) in recorded]
-    assert len(in_trial) >= len(stream.stamps) // 40     # the client may drop some
+    # ~140 could be sent (2.8 s at 50 Hz); the view takes samples best effort and drops what a
+    # loaded machine cannot deliver in time, so only "many" is asked, not a count
+    assert len(in_trial) >= 10
     for s, q in in_trial:
         assert q == recorded[s].tolist()
     check_scene_follows_samples(got)
