@@ -107,8 +107,10 @@ def driver_diagnostics(bag: Path) -> tuple[list[int], list[int]]:
     for m in bag_reader.Bag.open(bag).messages([contract.DIAGNOSTICS]):
         for s in deserialize_message(m.data, DiagnosticArray).status:
             kv = {v.key: v.value for v in s.values}
-            if s.name == contract.DRIVER_EVENT and s.message.startswith("watchdog"):
-                trips.append(int(kv["stamp_ns"]))
+            # a trip's event: the watchdog part's status sent at once, with its stamp
+            if (s.name == contract.WATCHDOG_STATUS and s.message.startswith("watchdog")
+                    and contract.EVENT_STAMP in kv):
+                trips.append(int(kv[contract.EVENT_STAMP]))
             elif s.name == contract.DRIVER_STATUS and "late_ticks" in kv:
                 late.append(int(kv["late_ticks"]))
     return trips, late
