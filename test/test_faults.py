@@ -378,22 +378,43 @@ def test_disk_full_under_the_graph_ends_in_one_line_and_leaves_no_half_bag(
            f"a 1 MiB disk, each bag agreeing, 0 .partial left: {last[:160]}")
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_a_refused_schedule_ends_the_graph_with_exit_2_and_the_learners_line(
-        ros_env: dict[str, str], tmp_path: Path) -> None:
-    """A schedule the learner refuses (a field out of range): `weightlift graph` passes its one
-    line on and exits 2 (bad input), not 1 and not `done`."""
+def test_a_refused_schedule_is_refused_before_any_node_starts(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     schedule = tmp_path / "bad.yaml"
     schedule.write_text("learner:\n  ros__parameters:\n    schedule:\n      pd_trials: 0\n")
+    with pytest.raises(SystemExit) as e:
+        cli_main(["graph", "--schedule", str(schedule), "--out", str(tmp_path / "out")])
+    r = capsys.readouterr()
+    assert e.value.code == EXIT_BAD_INPUT
+    line = assert_one_line(r.err, "schedule.pd_trials", "[1, ")
+    assert "started" not in r.out
+    figure("a schedule out of range", f"`weightlift graph` exit {e.value.code}, no node started: "
+                                      f"{line}")
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_parameter_the_learner_refuses_ends_the_graph_with_exit_2_and_its_line(
+        ros_env: dict[str, str], tmp_path: Path) -> None:
+    """A learner parameter that only the learner checks (``record``, in a --config file):
+    `weightlift graph` passes the learner's one line on and exits 2 (bad input), not 1 and not
+    `done`."""
+    import yaml
+
+    config = yaml.safe_load((REPO / "config" / "graph_lockstep.yaml").read_text())
+    config.setdefault("learner", {}).setdefault("ros__parameters", {})["record"] = ["/nope"]
+    config_file = tmp_path / "graph.yaml"
+    config_file.write_text(yaml.safe_dump(config))
+    schedule = tmp_path / "tiny.yaml"
+    schedule.write_text(TINY.format(max_payload=0.0))
     t0 = time.monotonic()
-    r = subprocess.run([*WEIGHTLIFT, "graph", "--schedule", str(schedule), "--out",
-                        str(tmp_path / "out"), "--check", "0", "--quiet"], capture_output=True,
-                       text=True, timeout=600, env=ros_env, cwd=tmp_path)
+    r = subprocess.run([*WEIGHTLIFT, "graph", "--config", str(config_file), "--schedule",
+                        str(schedule), "--out", str(tmp_path / "out"), "--check", "0", "--quiet"],
+                       capture_output=True, text=True, timeout=600, env=ros_env, cwd=tmp_path)
     wall = time.monotonic() - t0
     assert r.returncode == EXIT_BAD_INPUT, r.stdout[-3000:] + r.stderr[-2000:]
     ends = [ln for ln in r.stdout.splitlines() if ln.startswith("graph: the learner refused")]
-    assert len(ends) == 1 and "schedule.pd_trials" in ends[0], r.stdout[-3000:]
+    assert len(ends) == 1 and "record" in ends[0] and "/nope" in ends[0], r.stdout[-3000:]
     assert "graph: done" not in r.stdout and "Traceback" not in r.stdout + r.stderr
-    figure("a schedule the learner refuses", f"`weightlift graph` exit {r.returncode} after "
+    figure("a learner parameter refused", f"`weightlift graph` exit {r.returncode} after "
            f"{wall:.0f} s: {ends[0][:140]}")
