@@ -11,7 +11,17 @@ process, which takes every sample through its own rcl wait set (so its own overh
 wait set (the default) and on its public-rclpy fallback (``WEIGHTLIFT_RCLPY_PUBLIC=1`` in the node
 processes, :mod:`weightlift_ros.nodes.hot`), and reports the ratio of the two from the same run.
 
-Targets: realtime mean rate within 1 % of 1 kHz and p99 period < 2 ms; lockstep >= 3x real time.
+``--load-graphs N`` (issue 10, "Lockstep loses nothing") runs N whole lockstep sessions at once,
+``weightlift graph --config graph_lockstep.yaml`` each in a ROS domain of its own, beside a CPU hog
+of ``--hog`` busy processes, and reports per graph the trials, the messages lost in transport, the
+retries, the us per step over whole trials (resets and service calls included) and whether every
+record equals the in-process run of the same schedule and seed (which a solo lockstep graph
+equals, test/test_learner_graph.py):
+
+    nice -n 10 .venv/bin/python bench/bench_ros.py --load-graphs 2 --hog 2
+
+Targets: realtime mean rate within 1 % of 1 kHz and p99 period < 2 ms; lockstep >= 3x real time;
+under load 0 lost messages and records equal to the in-process run.
 """
 
 from __future__ import annotations
@@ -235,6 +245,75 @@ def report(mode: str, path: str, r: dict[str, Any], seconds: float, learner: boo
               f"{r['real_time_factor']:.2f}x real time -> target {'met' if ok else 'NOT met'}")
 
 
+def _hog(n: int) -> list[subprocess.Popen[bytes]]:
+    """``n`` busy processes at the graphs' niceness: the machine's cores taken by something else."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            for _ in range(n)]
+
+
+def _same_records(graph_folder: Path, ref_folder: Path) -> tuple[int, int]:
+    """(records compared, records differing) between a graph run and the in-process run: outcome,
+    cost, steps and search point, exactly."""
+    from weightlift_ros.run.records import RunFolder
+
+    a, b = RunFolder(graph_folder, 0).records(), RunFolder(ref_folder, 0).records()
+    differ = sum(1 for x, y in zip(a, b, strict=False)
+                 if (x.outcome, x.cost, x.steps, list(x.x)) != (y.outcome, y.cost, y.steps, list(y.x)))
+    return min(len(a), len(b)), differ + abs(len(a) - len(b))
+
+
+def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path) -> None:
+    """``n`` lockstep sessions in parallel beside ``hogs`` busy processes (module docstring)."""
+    import json
+
+    from weightlift_ros.model.world import World
+    from weightlift_ros.run.learn import learn_run
+    from weightlift_ros.search.schedule import ShapingSchedule
+
+    print(f"load: {n} lockstep graphs + {hogs} busy processes; uptime before: "
+          f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    hog = _hog(hogs)
+    procs = []
+    t0 = time.monotonic()
+    try:
+        for i in range(n):
+            env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                       ROS_DOMAIN_ID=str(domain + i), PYTHONUNBUFFERED="1")
+            out = open(logdir / f"graph{i}.log", "wb")
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--config",
+                 "graph_lockstep.yaml", "--schedule", schedule, "--out", str(logdir / f"g{i}"),
+                 "--progress", "60"], env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
+                start_new_session=True))
+        codes = [p.wait() for p in procs]
+    finally:
+        _stop(procs)
+        for h in hog:
+            h.kill()
+            h.wait()
+    wall = time.monotonic() - t0
+    print(f"load: done in {wall:.0f} s; uptime after: "
+          f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    seed = json.loads((logdir / "g0" / "run_000" / "config.json").read_text())["seed"]
+    learn_run(World.load(), ShapingSchedule.load(schedule), seed=seed, out=logdir / "in_process")
+    for i, code in enumerate(codes):
+        log = (logdir / f"graph{i}.log").read_text(errors="replace")
+        recs = [json.loads(line) for line in
+                (logdir / f"g{i}" / "run_000" / "trials.jsonl").read_text().splitlines()]
+        lost = sum(r.get("lost_messages") or 0 for r in recs)
+        steps = sum(r["samples"] for r in recs)
+        trial_wall = sum(r["wall_time"] for r in recs)
+        sim = sum(r["samples"] for r in recs) * World.load().arm.dt_ns * 1e-9
+        compared, differ = _same_records(logdir / f"g{i}" / "run_000", logdir / "in_process" / "run_000")
+        best = min(r["cost"] for r in recs if r["payload"] == max(q["payload"] for q in recs))
+        print(f"graph {i} (domain {domain + i}): exit {code}, {len(recs)} trials, lost messages "
+              f"{lost}, retries {log.count('retrying')}, lossy trials recorded "
+              f"{sum(1 for r in recs if r.get('lost_messages'))}, {trial_wall / steps * 1e6:.0f} "
+              f"us per step over whole trials ({sim / trial_wall:.2f}x real time), heaviest "
+              f"{max(r['payload'] for r in recs):g} kg best {best:.3f}, records equal to "
+              f"in-process {compared - differ}/{compared}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="measuring window per mode (s)")
@@ -246,7 +325,19 @@ def main() -> None:
     ap.add_argument("--paths", default="private",
                     help="comma list: private (rcl wait set), public (WEIGHTLIFT_RCLPY_PUBLIC=1)")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "40")))
+    ap.add_argument("--load-graphs", type=int, default=0,
+                    help="run this many whole lockstep sessions at once instead (domains --domain, "
+                         "--domain + 1, ...)")
+    ap.add_argument("--hog", type=int, default=2, help="busy processes beside --load-graphs")
+    ap.add_argument("--schedule", default="learning_short.yaml", help="schedule of --load-graphs")
     args = ap.parse_args()
+    if args.load_graphs:
+        if not 1 <= args.load_graphs <= 8 or not 0 <= args.hog <= 8:
+            sys.exit("error: --load-graphs must be in [1, 8] and --hog in [0, 8]")
+        logdir = Path(tempfile.mkdtemp(prefix="bench_ros_load_"))
+        print(f"logs and runs in {logdir}")
+        load_graphs(args.load_graphs, args.hog, args.domain, args.schedule, logdir)
+        return
     if not 0 < args.seconds <= 600:
         sys.exit("error: --seconds must be in (0, 600]")
     paths = args.paths.split(",")

@@ -1,14 +1,15 @@
 """Trials over the graph, as the learner runs them (docs/running.md, "One trial"): configure and
 reset the driver, set the policy, record and judge live, stop the controller, let the streams
 settle, judge the recording; in lockstep, check that the transport lost nothing, and retry a trial
-that did (or timed out, or lost a service) up to ``trial_retries`` times."""
+that did (or timed out, or lost a service) up to ``trial_retries`` times. A lockstep trial with a
+lost message is never kept: after the retries the run fails."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes.clients import ControllerClient, DriverClient
@@ -19,13 +20,11 @@ from weightlift_ros.rosio import contract
 from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
 
+T = TypeVar("T")
+
 
 class LostMessages(LearnerError):
-    """The transport lost messages of a lockstep trial; the trial as judged is kept for the last try."""
-
-    def __init__(self, msg: str, trial: GraphTrial) -> None:
-        super().__init__(msg)
-        self.trial = trial
+    """The transport lost messages of a lockstep trial: the trial is run again, never recorded."""
 
 
 @dataclass
@@ -100,13 +99,13 @@ class GraphTrials:
             lost_commands = abs(samples - 1 - rec.commands)
         rec.missing = lost_samples + lost_commands
         done = GraphTrial(result, rec, stop, noise, time.monotonic() - t_start)
-        if rec.missing and self.mode == "lockstep" and self.p("retry_lost_samples"):
-            # The transport lost messages (a reliable writer repairs only from its history of
-            # 1000): a lockstep trial is deterministic, so run it again rather than judge a
-            # stream with a hole in it.
+        if rec.missing and self.mode == "lockstep":
+            # Flow control (contract.FLOW_WINDOW) makes this a recorder that stayed silent past
+            # the driver's timeout: a lockstep trial is deterministic, so it is run again rather
+            # than judged with a hole in it (a lost goal sample or event would change the search).
             raise LostMessages(f"{label}: messages lost in transport ({lost_samples} samples, "
                                f"{lost_commands} commands: {samples} samples and {rec.commands} "
-                               f"commands recorded)", done)
+                               f"commands recorded)")
         return done
 
     def _settle(self, rec: TrialRecording, answered: int | None) -> None:
@@ -130,16 +129,23 @@ class GraphTrials:
                 return
             time.sleep(min(settle, 0.005) or 0.001)
 
-    def with_retries(self, label: str, run: Any) -> Any:
+    def with_retries(self, label: str, run: Callable[[], T]) -> T:
         """``run()`` with up to ``trial_retries`` retries of a trial that timed out, lost its
-        services or lost messages (on the last try a trial with lost messages is kept as judged,
-        and its record counts the loss)."""
+        services or lost messages (only while ``retry_lost_samples``); a lockstep trial that lost
+        messages in its last try ends the run."""
         tries = self.p("trial_retries") + 1
         for i in range(tries):
             try:
-                return run(last=i + 1 >= tries)
+                return run()
             except (LearnerError, CallError) as e:
-                if isinstance(e, Unrepeatable) or i + 1 >= tries:
+                lost = isinstance(e, LostMessages)
+                final = i + 1 >= tries or (lost and not self.p("retry_lost_samples"))
+                if lost and final:
+                    raise LearnerError(
+                        f"{e}, {i + 1} of {i + 1} tries; a lockstep trial is recorded only "
+                        f"whole, so the run stops (trial_retries, retry_lost_samples; see "
+                        f"docs/running.md, \"Lost messages\")") from None
+                if isinstance(e, Unrepeatable) or final:
                     raise
                 self.logger.warning(f"{e}; retrying {label} ({i + 1}/{tries - 1})")
         raise AssertionError("unreachable")

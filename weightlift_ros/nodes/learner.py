@@ -51,7 +51,7 @@ from weightlift_ros.nodes import descriptors, qos
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults, graph_world
 from weightlift_ros.nodes.errors import CallError, Interrupted, LearnerError, Unrepeatable
-from weightlift_ros.nodes.graph_trial import GraphTrial, GraphTrials, LostMessages
+from weightlift_ros.nodes.graph_trial import GraphTrial, GraphTrials
 from weightlift_ros.nodes.recorder import Recorder, warm_up
 from weightlift_ros.policy.imitation import imitation_switch_times, untimed_program
 from weightlift_ros.policy.motor_program import MotorProgram
@@ -209,14 +209,9 @@ class Learner(Node):
 
     # the learning loop's evaluator and on_trial hook
     def evaluate(self, req: TrialRequest) -> TrialResult:
-        def run(last: bool) -> GraphTrial:
-            try:
-                return self.trials.run(f"trial {req.trial}", req.payload, self.trial_noise(req.trial),
-                                  req.program)
-            except LostMessages as e:
-                if last:
-                    return e.trial
-                raise
+        def run() -> GraphTrial:
+            return self.trials.run(f"trial {req.trial}", req.payload, self.trial_noise(req.trial),
+                                   req.program)
 
         self.last = self.trials.with_retries(f"trial {req.trial}", run)
         return self.last.result
@@ -262,13 +257,8 @@ class Learner(Node):
         untimed = untimed_program(self.world)
         stages = untimed.n_controllers
 
-        def run(last: bool) -> tuple[GraphTrial, list[float]]:
-            try:
-                t = self.trials.run("the imitation trial", 0.0, SensorNoise(), untimed, imitation=True)
-            except LostMessages as e:
-                if not last:
-                    raise
-                t = e.trial                 # judged as recorded
+        def run() -> tuple[GraphTrial, list[float]]:
+            t = self.trials.run("the imitation trial", 0.0, SensorNoise(), untimed, imitation=True)
             if t.stop is None or t.stop.switch_times is None:
                 raise Unrepeatable("imitation: the controller's stop answer names no switch times")
             times = imitation_switch_times(t.stop.switch_times, stages, t.result)

@@ -1,7 +1,13 @@
 """The learner's recorder: the graph's streams taken by a thread of its own from an rcl wait set
 (outside the executor - an executor callback costs more than a lockstep step, docs/running.md), and
 one trial's recording - its raw messages for the bag, the :class:`TrialStream` they make and its
-live judgement."""
+live judgement.
+
+Lockstep flow control: every ``contract.RECORDED_EVERY`` steps the recorder says on
+``contract.RECORDED_THROUGH`` through which sample it has taken every sample and command; the
+lockstep driver never runs more than ``contract.FLOW_WINDOW`` steps ahead of that, so a message
+the recorder has not taken yet is always still in its writer's history (1000) and a reliable
+repair finds it - the recorder cannot miss one however long it is held up."""
 
 from __future__ import annotations
 
@@ -59,6 +65,7 @@ class TrialRecording:
         self.topics = topics
         self.messages: list[tuple[str, int, bytes]] = []
         self.stream = TrialStream(not_before_ns=not_before_ns, dt_ns=dt_ns, task=task)
+        self.dt_ns = dt_ns
         self.clock_ns = not_before_ns       # the newest sample stamp seen: the sim clock
         self.decided = threading.Event()
         self.started = threading.Event()
@@ -83,6 +90,11 @@ class TrialRecording:
                 self.started.set()
             if s.live is not None:
                 self.decided.set()
+
+    def recorded_through(self) -> int:
+        """Steps since the reset through which every sample and command was taken: sample k is
+        published after command k - 1, so sample ``m`` and the ``m`` commands before it."""
+        return min((self.clock_ns - self.stream.not_before_ns) // self.dt_ns, self.commands)
 
     def samples_since_start(self) -> int:
         t0 = self.stream.t0_ns
@@ -109,6 +121,10 @@ class Recorder:
             _TYPES[t], t, _ignore, qos.profile(t, READER_DEPTH if t in _DEEP else None),
             raw=True, callback_group=self._group) for t in self.topics]
         self._hot = hot.HotSubscriptions(node, self.subs, self._group)
+        self._ack_pub = node.create_publisher(Header, contract.RECORDED_THROUGH,
+                                              qos.profile(contract.RECORDED_THROUGH))
+        self._ack = Header()
+        self._acked: tuple[TrialRecording | None, int] = (None, 0)
         self._closing = threading.Event()
         self._thread = threading.Thread(target=self._take_loop, name="learner-streams", daemon=True)
         self._thread.start()
@@ -130,6 +146,21 @@ class Recorder:
                         rec.add(topic, data)
                     except Exception as e:  # noqa: BLE001 - a malformed message: say so, go on
                         self.node.get_logger().error(f"{topic}: {e}", throttle_duration_sec=5.0)
+            self._acknowledge(self.current)
+
+    def _acknowledge(self, rec: TrialRecording | None) -> None:
+        """Tell the lockstep driver how far this trial is recorded, every RECORDED_EVERY steps
+        (an acknowledgement per step would cost the learner more than the step itself)."""
+        if rec is None:
+            return
+        through = rec.recorded_through()
+        acked_rec, acked = self._acked
+        if acked_rec is rec and through - acked < contract.RECORDED_EVERY:
+            return
+        self._acked = (rec, through)
+        stamp = rec.stream.not_before_ns + through * rec.dt_ns
+        self._ack.stamp.sec, self._ack.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        self._ack_pub.publish(self._ack)
 
     def close(self) -> None:
         self._closing.set()

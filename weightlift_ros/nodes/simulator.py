@@ -6,7 +6,10 @@ and publishes ``/joint_states`` and ``/clock``. Services, parameters, the 1 Hz s
 markers run on the executor; a reset is handed to the hot loop, which performs it between steps.
 
 - ``mode: lockstep``: publish sample k, step once per command received, publish k+1. After a reset
-  sample 0 is published again every 5 ms until the first command arrives.
+  sample 0 is published again every 5 ms until the first command arrives. While a learner's
+  recorder acknowledges on ``/learner/recorded``, a command that would put sample k+1 more than
+  ``contract.FLOW_WINDOW`` steps ahead of it is held until the recorder catches up (at most
+  ``RECORDER_TIMEOUT_NS``), so the recorder loses nothing however slow it is for a while.
 - ``mode: realtime``: steps at 1 kHz against absolute wall-clock deadlines (late ticks are caught
   up and counted), holding the newest valid command; a command older than ``watchdog_timeout``
   is replaced by zero torque.
@@ -27,7 +30,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray, Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -49,6 +52,9 @@ from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
+# lockstep: a recorder that acknowledged nothing for this long is given up on for the trial (a
+# learner killed mid-trial must not stop the graph); the trial then shows its losses and is retried
+RECORDER_TIMEOUT_NS = 5_000_000_000
 # realtime: a late loop catches up (the arm moved on under the held command meanwhile, as a real
 # arm would), unless it fell this far behind (a suspended process): then it re-anchors.
 MAX_LAG_NS = 1_000_000_000
@@ -124,7 +130,13 @@ class ArmSimulator(runner.HotNode):
         self.cmd_sub = self.create_subscription(Float64MultiArray, contract.COMMANDS, lambda _m: None,
                                                 qos.COMMANDS_QOS, callback_group=self.hot_group,
                                                 raw=True)
-        self.hot = hot.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
+        hot_subs = [self.cmd_sub]
+        if self.mode == "lockstep":
+            self.recorded_sub = self.create_subscription(
+                Header, contract.RECORDED_THROUGH, lambda _m: None,
+                qos.profile(contract.RECORDED_THROUGH), callback_group=self.hot_group, raw=True)
+            hot_subs.append(self.recorded_sub)
+        self.hot = hot.HotSubscriptions(self, hot_subs, self.hot_group)
         self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_status, clock=steady)
@@ -148,6 +160,13 @@ class ArmSimulator(runner.HotNode):
         self.late_ticks = 0
         self.overruns = 0
         self.step_times = np.zeros(STATS_SIZE, dtype=np.int64)
+        # lockstep flow control (hot thread)
+        self.flow = False                   # a recorder acknowledges this trial
+        self.recorded_ns = 0                # the newest stamp it acknowledged
+        self.held: bytes | None = None      # a command held until the recorder catches up
+        self.held_since = 0
+        self.recorder_waits = 0
+        self.recorder_timeouts = 0
         self.n_steps = 0                    # steps since the node started (indexes step_times)
         self._stats_from = 0
         self._stats_time = time.monotonic_ns()
@@ -242,6 +261,10 @@ class ArmSimulator(runner.HotNode):
         self.epoch_ns = self.stamp_ns + self.dt_ns if self._published else 0
         self._published = True
         self.awaiting_first = self.mode == "lockstep"
+        if self.mode == "lockstep":
+            self.held = None
+            self.recorded_ns = self.epoch_ns
+            self.flow = self.recorded_sub.get_publisher_count() > 0
         self._write_sample()
         self._publish_sample()
         self._event(DiagnosticStatus.OK, "reset", {"t0_ns": self.epoch_ns})
@@ -307,7 +330,16 @@ class ArmSimulator(runner.HotNode):
         while not stop.is_set():
             hot.wait(REPUBLISH_NS if self.awaiting_first else 200_000_000)
             self.requests.run_pending()
-            while (b := hot.take(0)) is not None:
+            while (a := hot.take(1)) is not None:
+                try:
+                    self.recorded_ns = max(self.recorded_ns, cdr.read_header_stamp(a))
+                except errors.CdrError:
+                    pass            # not an acknowledgement: the timeout still bounds the wait
+            while (b := self.held if self.held is not None else hot.take(0)) is not None:
+                if self.flow and self._ahead_of_recorder():
+                    self.held = b       # the wait set wakes on the recorder's next message
+                    break
+                self.held = None
                 # Every command answers the newest sample, valid or not: a rejected one holds
                 # the last valid command for this step.
                 self._take_command(b)
@@ -315,6 +347,25 @@ class ArmSimulator(runner.HotNode):
                 self._step(self.cmd)
             if self.awaiting_first and time.monotonic_ns() - self.last_publish >= REPUBLISH_NS:
                 self._publish_sample()
+
+    def _ahead_of_recorder(self) -> bool:
+        """Whether the next sample would be more than FLOW_WINDOW steps ahead of what the recorder
+        took; a recorder silent for RECORDER_TIMEOUT_NS is given up on for this trial."""
+        ahead = self.plant.k + 1 - (self.recorded_ns - self.epoch_ns) // self.dt_ns
+        if ahead <= contract.FLOW_WINDOW:
+            return False
+        now = time.monotonic_ns()
+        if self.held is None:
+            self.held_since = now
+            self.recorder_waits += 1
+            return True
+        if now - self.held_since < RECORDER_TIMEOUT_NS:
+            return True
+        self.flow = False
+        self.recorder_timeouts += 1
+        self.get_logger().warn(f"lockstep: the learner's recorder acknowledged nothing for "
+                               f"{RECORDER_TIMEOUT_NS * 1e-9:g} s; not waiting for it this trial")
+        return False
 
     def _realtime_loop(self) -> None:
         hot, stop, dt = self.hot, self.loop.stop, self.dt_ns
@@ -390,6 +441,7 @@ class ArmSimulator(runner.HotNode):
             "late_ticks": self.late_ticks, "overruns": self.overruns,
             "rt_priority": self.loop.rt_priority,
             "command_publishers": self.cmd_sub.get_publisher_count(),
+            "recorder_waits": self.recorder_waits, "recorder_timeouts": self.recorder_timeouts,
         }
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)

@@ -44,6 +44,13 @@ MARKERS = f"{ROOT}arm/markers"
 ROBOT_DESCRIPTION = f"{ROOT}robot_description"
 TRIAL_START = node_name(CONTROLLER_NODE, "trial_start")
 TRIALS = node_name(LEARNER_NODE, "trials")
+RECORDED_THROUGH = node_name(LEARNER_NODE, "recorded")
+# Lockstep flow control (docs/ros_performance.md): the driver holds a command while the sample it
+# would publish is more than this many steps ahead of what the learner's recorder acknowledged on
+# RECORDED_THROUGH; the recorder acknowledges every RECORDED_EVERY steps. Below the writers' history
+# (1000), so what the recorder has not taken is always still there to repair a loss from.
+FLOW_WINDOW = 500
+RECORDED_EVERY = 100
 
 # --- frames (REP-103; the mapping from the core's plane: rosio/frames.py) -------------------------
 WORLD_FRAME = "world"
@@ -70,12 +77,14 @@ class TopicSpec:
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec(JOINT_STATES, "sensor_msgs/msg/JointState", 1000, True, False,
               "every sample is judged and recorded, and lockstep needs each one delivered; "
-              "keep-last (not keep-all) so that a stalled reader can never block the driver, 1000 "
-              "deep (1 s) so that a recorder falling behind lockstep for a moment loses nothing"),
+              "keep-last (not keep-all) so that a stalled reader can never block the driver (in "
+              "lockstep it waits, bounded, for the learner's recorder only: RECORDED_THROUGH), "
+              "1000 deep (1 s) so that a sample not yet acknowledged is still there to repair"),
     TopicSpec(COMMANDS, "std_msgs/msg/Float64MultiArray", 1000, True, False,
               "ros2_control's forward command controller convention; lockstep counts commands; "
               "the writer keeps 1000 so that a second reader (the learner's recorder) that stalls "
-              "is repaired from the history - a reliable writer repairs only from what it holds"),
+              "is repaired from the history - a reliable writer repairs only from what it holds; "
+              "in lockstep the driver keeps the graph within FLOW_WINDOW steps of the recorder"),
     TopicSpec(CLOCK, "rosgraph_msgs/msg/Clock", 1, False, False,
               "like ros2 bag play and Gazebo: only the newest time matters"),
     TopicSpec(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", 100, True, False,
@@ -90,6 +99,9 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
               "tells the judge which sample is t = 0, also to a subscriber that joins late"),
     TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, True, True,
               "one record per finished trial; a late subscriber gets the last ten"),
+    TopicSpec(RECORDED_THROUGH, "std_msgs/msg/Header", 1, True, False,
+              "lockstep flow control: the stamp through which the recorder has taken every sample "
+              "and command of the trial; only the newest matters, and it must arrive"),
 )}
 # What a trial bag holds by default, and what judging a trial needs of it.
 RECORDED = (JOINT_STATES, COMMANDS, DIAGNOSTICS, TRIAL_START, TRIALS)
