@@ -262,8 +262,10 @@ def _same_records(graph_folder: Path, ref_folder: Path) -> tuple[int, int]:
     return min(len(a), len(b)), differ + abs(len(a) - len(b))
 
 
-def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path) -> None:
-    """``n`` lockstep sessions in parallel beside ``hogs`` busy processes (module docstring)."""
+def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path,
+                code: list[Path]) -> None:
+    """``n`` lockstep sessions in parallel beside ``hogs`` busy processes (module docstring);
+    graph i runs the checkout ``code[i % len(code)]`` (an A/B of two versions under one load)."""
     import json
 
     from weightlift_ros.model.world import World
@@ -277,13 +279,14 @@ def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path) -> 
     t0 = time.monotonic()
     try:
         for i in range(n):
+            tree = code[i % len(code)]
             env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                       ROS_DOMAIN_ID=str(domain + i), PYTHONUNBUFFERED="1")
+                       ROS_DOMAIN_ID=str(domain + i), PYTHONUNBUFFERED="1", PYTHONPATH=str(tree))
             out = open(logdir / f"graph{i}.log", "wb")
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--config",
                  "graph_lockstep.yaml", "--schedule", schedule, "--out", str(logdir / f"g{i}"),
-                 "--progress", "60"], env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
+                 "--progress", "60"], env=env, cwd=tree, stdout=out, stderr=subprocess.STDOUT,
                 start_new_session=True))
         codes = [p.wait() for p in procs]
     finally:
@@ -296,7 +299,7 @@ def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path) -> 
           f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     seed = json.loads((logdir / "g0" / "run_000" / "config.json").read_text())["seed"]
     learn_run(World.load(), ShapingSchedule.load(schedule), seed=seed, out=logdir / "in_process")
-    for i, code in enumerate(codes):
+    for i, rc in enumerate(codes):
         log = (logdir / f"graph{i}.log").read_text(errors="replace")
         recs = [json.loads(line) for line in
                 (logdir / f"g{i}" / "run_000" / "trials.jsonl").read_text().splitlines()]
@@ -305,8 +308,10 @@ def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path) -> 
         trial_wall = sum(r["wall_time"] for r in recs)
         sim = sum(r["samples"] for r in recs) * World.load().arm.dt_ns * 1e-9
         compared, differ = _same_records(logdir / f"g{i}" / "run_000", logdir / "in_process" / "run_000")
-        best = min(r["cost"] for r in recs if r["payload"] == max(q["payload"] for q in recs))
-        print(f"graph {i} (domain {domain + i}): exit {code}, {len(recs)} trials, lost messages "
+        summary = logdir / f"g{i}" / "run_000" / "summary.json"
+        best = json.loads(summary.read_text())["best_cost"] if summary.exists() else float("nan")
+        print(f"graph {i} (domain {domain + i}, {code[i % len(code)]}): exit {rc}, {len(recs)} "
+              f"trials, lost messages "
               f"{lost}, retries {log.count('retrying')}, lossy trials recorded "
               f"{sum(1 for r in recs if r.get('lost_messages'))}, {trial_wall / steps * 1e6:.0f} "
               f"us per step over whole trials ({sim / trial_wall:.2f}x real time), heaviest "
@@ -330,13 +335,19 @@ def main() -> None:
                          "--domain + 1, ...)")
     ap.add_argument("--hog", type=int, default=2, help="busy processes beside --load-graphs")
     ap.add_argument("--schedule", default="learning_short.yaml", help="schedule of --load-graphs")
+    ap.add_argument("--code", default=str(REPO),
+                    help="comma list of checkouts the --load-graphs graphs run in turn (an A/B of "
+                         "two versions under the same load; default this one)")
     args = ap.parse_args()
     if args.load_graphs:
         if not 1 <= args.load_graphs <= 8 or not 0 <= args.hog <= 8:
             sys.exit("error: --load-graphs must be in [1, 8] and --hog in [0, 8]")
         logdir = Path(tempfile.mkdtemp(prefix="bench_ros_load_"))
         print(f"logs and runs in {logdir}")
-        load_graphs(args.load_graphs, args.hog, args.domain, args.schedule, logdir)
+        code = [Path(c).resolve() for c in args.code.split(",")]
+        if missing := [str(c) for c in code if not (c / "weightlift_ros").is_dir()]:
+            sys.exit(f"error: --code: no weightlift_ros package in {', '.join(missing)}")
+        load_graphs(args.load_graphs, args.hog, args.domain, args.schedule, logdir, code)
         return
     if not 0 < args.seconds <= 600:
         sys.exit("error: --seconds must be in (0, 600]")

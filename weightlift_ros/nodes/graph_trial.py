@@ -84,7 +84,7 @@ class GraphTrials:
             except (CallError, Interrupted):
                 if not self.stop_event.is_set():
                     raise
-            self._settle(rec, None if stop is None else stop.answered)
+            settled = self._settle(rec, None if stop is None else stop.answered)
             self.recorder.current = None
         with rec.lock:
             result = rec.stream.judge(self.world.task)
@@ -103,31 +103,34 @@ class GraphTrials:
             # Flow control (contract.FLOW_WINDOW) makes this a recorder that stayed silent past
             # the driver's timeout: a lockstep trial is deterministic, so it is run again rather
             # than judged with a hole in it (a lost goal sample or event would change the search).
+            answered = "?" if stop is None else stop.answered
             raise LostMessages(f"{label}: messages lost in transport ({lost_samples} samples, "
                                f"{lost_commands} commands: {samples} samples and {rec.commands} "
-                               f"commands recorded)")
+                               f"commands recorded, {answered} answered, "
+                               f"{'settled' if settled else 'not settled'})")
         return done
 
-    def _settle(self, rec: TrialRecording, answered: int | None) -> None:
+    def _settle(self, rec: TrialRecording, answered: int | None) -> bool:
         """Keep recording after stop until what was sent before it has arrived. In lockstep the
         controller's stop answer says how many samples it answered: wait for that many commands
         and the sample after the last one, then for ``settle_time`` of quiet (late events). With a
-        driver that streams on (realtime), record ``settle_time`` more."""
+        driver that streams on (realtime), record ``settle_time`` more. False: it gave up."""
         settle = self.p("settle_time")
         t_stop = time.monotonic()
         if self.mode != "lockstep":
             time.sleep(settle)
-            return
+            return True
         limit = t_stop + max(5.0, 20 * settle)
         while not self.stop_event.is_set():
             now = time.monotonic()
             if now > limit:
-                return
+                return False
             complete = answered is None or (
                 rec.commands >= answered and rec.samples_since_start() >= answered + 1)
             if complete and now - rec.last_add >= settle:
-                return
+                return True
             time.sleep(min(settle, 0.005) or 0.001)
+        return False
 
     def with_retries(self, label: str, run: Callable[[], T]) -> T:
         """``run()`` with up to ``trial_retries`` retries of a trial that timed out, lost its

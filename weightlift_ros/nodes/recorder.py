@@ -93,8 +93,10 @@ class TrialRecording:
 
     def recorded_through(self) -> int:
         """Steps since the reset through which every sample and command was taken: sample k is
-        published after command k - 1, so sample ``m`` and the ``m`` commands before it."""
-        return min((self.clock_ns - self.stream.not_before_ns) // self.dt_ns, self.commands)
+        published after command k - 1, so sample ``m`` and the ``m`` commands before it (the
+        samples alone when the commands are not recorded, hence not taken)."""
+        sample = (self.clock_ns - self.stream.not_before_ns) // self.dt_ns
+        return min(sample, self.commands) if contract.COMMANDS in self.topics else sample
 
     def samples_since_start(self) -> int:
         t0 = self.stream.t0_ns
