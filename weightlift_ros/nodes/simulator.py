@@ -332,9 +332,12 @@ class ArmSimulator(runner.HotNode):
             self.requests.run_pending()
             while (a := hot.take(1)) is not None:
                 try:
-                    self.recorded_ns = max(self.recorded_ns, cdr.read_header_stamp(a))
+                    through = cdr.read_header_stamp(a)
                 except errors.CdrError:
-                    pass            # not an acknowledgement: the timeout still bounds the wait
+                    continue        # not an acknowledgement: the timeout still bounds the wait
+                if through > self.recorded_ns:
+                    self.recorded_ns = through
+                    self.held_since = time.monotonic_ns()   # the recorder is alive
             while (b := self.held if self.held is not None else hot.take(0)) is not None:
                 if self.flow and self._ahead_of_recorder():
                     self.held = b       # the wait set wakes on the recorder's next message
@@ -350,7 +353,8 @@ class ArmSimulator(runner.HotNode):
 
     def _ahead_of_recorder(self) -> bool:
         """Whether the next sample would be more than FLOW_WINDOW steps ahead of what the recorder
-        took; a recorder silent for RECORDER_TIMEOUT_NS is given up on for this trial."""
+        took; a recorder that acknowledged nothing new for RECORDER_TIMEOUT_NS while a command was
+        held is given up on for this trial."""
         ahead = self.plant.k + 1 - (self.recorded_ns - self.epoch_ns) // self.dt_ns
         if ahead <= contract.FLOW_WINDOW:
             return False
