@@ -307,7 +307,7 @@ def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path,
         steps = sum(r["samples"] for r in recs)
         trial_wall = sum(r["wall_time"] for r in recs)
         sim = sum(r["samples"] for r in recs) * World.load().arm.dt_ns * 1e-9
-        compared, differ = _same_records(logdir / f"g{i}" / "run_000", logdir / "in_process" / "run_000")
+        compared, differ = _same_records(logdir / f"g{i}", logdir / "in_process")
         summary = logdir / f"g{i}" / "run_000" / "summary.json"
         best = json.loads(summary.read_text())["best_cost"] if summary.exists() else float("nan")
         print(f"graph {i} (domain {domain + i}, {code[i % len(code)]}): exit {rc}, {len(recs)} "

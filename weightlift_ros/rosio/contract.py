@@ -48,9 +48,12 @@ RECORDED_THROUGH = node_name(LEARNER_NODE, "recorded")
 # Lockstep flow control (docs/ros_performance.md): the driver holds a command while the sample it
 # would publish is more than this many steps ahead of what the learner's recorder acknowledged on
 # RECORDED_THROUGH; the recorder acknowledges every RECORDED_EVERY steps. Below the writers' history
-# (1000), so what the recorder has not taken is always still there to repair a loss from.
-FLOW_WINDOW = 500
-RECORDED_EVERY = 100
+# (1000), so what the recorder has not taken is always still there to repair a loss from, and
+# (a sample and a command per step) below the 512 messages a Fast DDS shared-memory port queues,
+# so that the recorder's port never overflows: a dropped last message of a trial is repaired only
+# at the writer's next periodic heartbeat, seconds later (measured: 500 steps let that happen).
+FLOW_WINDOW = 200
+RECORDED_EVERY = 50
 
 # --- frames (REP-103; the mapping from the core's plane: rosio/frames.py) -------------------------
 WORLD_FRAME = "world"
