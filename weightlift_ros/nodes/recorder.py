@@ -32,6 +32,7 @@ from weightlift_ros.sim.judge import TrialJudge, judge_stream
 # can) never overwrites a sample or command before the recorder took it. A reader's depth does
 # not affect QoS compatibility with the writer's.
 READER_DEPTH = 20000
+REACK_S = 0.05          # s between repeated acknowledgements of an unchanged recording
 _TYPES = {contract.JOINT_STATES: JointState, contract.COMMANDS: Float64MultiArray,
           contract.DIAGNOSTICS: DiagnosticArray, contract.TRIAL_START: Header}
 _DEEP = (contract.JOINT_STATES, contract.COMMANDS, contract.DIAGNOSTICS)
@@ -127,6 +128,7 @@ class Recorder:
                                               qos.profile(contract.RECORDED_THROUGH))
         self._ack = Header()
         self._acked: tuple[TrialRecording | None, int] = (None, 0)
+        self._acked_at = 0.0
         self._closing = threading.Event()
         self._thread = threading.Thread(target=self._take_loop, name="learner-streams", daemon=True)
         self._thread.start()
@@ -138,7 +140,7 @@ class Recorder:
     def _take_loop(self) -> None:
         hot_subs, topics = self._hot, self.topics
         while not self._closing.is_set():
-            hot_subs.wait(100_000_000)
+            hot_subs.wait(round(REACK_S * 1e9))
             for i, topic in enumerate(topics):
                 while (data := hot_subs.take(i)) is not None:
                     rec = self.current
@@ -152,14 +154,18 @@ class Recorder:
 
     def _acknowledge(self, rec: TrialRecording | None) -> None:
         """Tell the lockstep driver how far this trial is recorded, every RECORDED_EVERY steps
-        (an acknowledgement per step would cost the learner more than the step itself)."""
+        (an acknowledgement per step would cost the learner more than the step itself), and again
+        every REACK_S: a dropped acknowledgement that would release a held command is otherwise
+        repaired only at the writer's periodic heartbeat, seconds later (seen under load)."""
         if rec is None:
             return
         through = rec.recorded_through()
         acked_rec, acked = self._acked
-        if acked_rec is rec and through - acked < contract.RECORDED_EVERY:
+        now = time.monotonic()
+        if (acked_rec is rec and through - acked < contract.RECORDED_EVERY
+                and now - self._acked_at < REACK_S):
             return
-        self._acked = (rec, through)
+        self._acked, self._acked_at = (rec, through), now
         stamp = rec.stream.not_before_ns + through * rec.dt_ns
         self._ack.stamp.sec, self._ack.stamp.nanosec = divmod(stamp, 1_000_000_000)
         self._ack_pub.publish(self._ack)
