@@ -112,7 +112,7 @@ def test_a_second_controller_or_simulator_is_refused(processes: Processes, tmp_p
     learner = processes.start("learner", node_cmd(
         "weightlift_ros.nodes.learner", "--params-file", cfg, "--params-file", str(schedule),
         "--params-file", str(mine)))
-    assert learner.wait(300) == 4, processes.log("learner")
+    assert learner.wait(300) == 5, processes.log("learner")
     lines = [ln for ln in processes.log("learner").splitlines() if "ERROR" in ln]
     assert len(lines) == 1, processes.log("learner")
     assert (f"not starting: 2 nodes named /motor_program in ROS_DOMAIN_ID="
@@ -122,6 +122,6 @@ def test_a_second_controller_or_simulator_is_refused(processes: Processes, tmp_p
     # A second simulator sees the first one and does not start.
     sim2 = processes.start("simulator2", node_cmd("weightlift_ros.nodes.simulator",
                                                   "--params-file", cfg))
-    assert sim2.wait(60) == 4, processes.log("simulator2")
+    assert sim2.wait(60) == 5, processes.log("simulator2")
     assert "not starting: 2 nodes named /arm_simulator" in processes.log("simulator2")
     assert sim.poll() is None           # the first one goes on

@@ -32,17 +32,19 @@ from typing import IO, Any
 import yaml
 
 from weightlift_ros.app.args import fail, float_arg, int_arg, noise_arg
-from weightlift_ros.model.config import resolve
+from weightlift_ros.model.config import load_parameters, resolve
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
-from weightlift_ros.run.records import RunFolder
+from weightlift_ros.run.records import RunFolder, check_writable, output_error
 
 MODES = ("lockstep", "realtime")
+RUN_RANGE = (0, 999)
 DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
          for exe in ("simulator", "controller", "learner")}
+NODES["view"] = ("weightlift_ros.nodes.view", "view")      # with --view: Foxglove's live view
 GRACE = 10.0        # s between SIGINT and SIGKILL
 PROBE_MODULE = "weightlift_ros.nodes.presence"
 PROBE_DOMAINS = 5   # domains looked at together when picking one
@@ -217,32 +219,85 @@ class Graph:
 
 # Why a graph run ended early, and the exit code of each way it can end (docs/running.md).
 INTERRUPTED, TIMEOUT, NODE_DIED = "interrupted", "timeout", "node died"
-EXIT_DONE, EXIT_FAILED, EXIT_NODE_DIED, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 3, 124, 130
+EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NODE_DIED, EXIT_OUTPUT = 0, 1, 2, 3, 4
+EXIT_TIMEOUT, EXIT_INTERRUPTED = 124, 130
+
+
+def exit_status(code: int) -> str:
+    """A process's exit code in words: ``exit code 1`` or ``killed by SIGKILL``."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
 LEARNER_NODE_VANISHED = 3      # the learner's code for a driver or controller that vanished
-NODE_NAMES = tuple(node for _module, node in NODES.values())
+LEARNER_NOT_ALONE = 5          # ... for another graph in its domain and namespace
+NODE_NAMES = tuple(contract.EXECUTABLES[exe] for exe in ("simulator", "controller", "learner"))
 
 
 def ending(stopped: str | None, learner_code: int | None, finished: bool,
-           disagrees: bool) -> tuple[str, int]:
+           disagrees: bool, died: str = "", why: str = "") -> tuple[str, int]:
     """The last line's first words and the exit code: ``done`` (0) only for a schedule that ended
-    with every checked bag agreeing; Ctrl-C 130, ``--timeout`` 124, a driver or controller that
-    died 3, a failed learner, a disagreeing bag or an unfinished schedule 1 (bad input is 2,
-    before anything starts)."""
+    with every checked bag agreeing; Ctrl-C 130, ``--timeout`` 124, a node that died 3 (``died``
+    says which and how: ``the simulator died (killed by SIGKILL)``), the learner refusing its
+    input 2, its output unwritable (disk full) 4, a failed learner, a disagreeing bag or an
+    unfinished schedule 1. ``why``: the learner's own error line, appended to a failure."""
+    because = f": {why}" if why else ""
     if stopped == INTERRUPTED:
         return "interrupted", EXIT_INTERRUPTED
     if stopped == TIMEOUT:
         return "stopped at --timeout", EXIT_TIMEOUT
     if stopped == NODE_DIED:
-        return "stopped: a node died", EXIT_NODE_DIED
+        return f"stopped: {died or 'a node died'}", EXIT_NODE_DIED
+    if learner_code is not None and learner_code < 0:
+        return f"stopped: the learner died ({exit_status(learner_code)})", EXIT_NODE_DIED
+    if learner_code == EXIT_BAD_INPUT:
+        return f"the learner refused its input{because}", EXIT_BAD_INPUT
+    if learner_code == EXIT_OUTPUT:
+        return f"the learner could not write its output{because}", EXIT_OUTPUT
     if learner_code == LEARNER_NODE_VANISHED:
-        return "stopped: a node vanished", EXIT_NODE_DIED
+        return f"stopped: a node vanished{because}", EXIT_NODE_DIED
+    if learner_code == LEARNER_NOT_ALONE:
+        return f"the learner found another graph here{because}", EXIT_BAD_INPUT
     if learner_code:
-        return f"the learner failed (exit code {learner_code})", EXIT_FAILED
+        return f"the learner failed ({exit_status(learner_code)}){because}", EXIT_FAILED
     if disagrees:
         return "done, but a bag DISAGREES with the live run", EXIT_FAILED
     if not finished:
         return "stopped before the schedule ended", EXIT_FAILED
     return "done", EXIT_DONE
+
+
+def error_line(lines: Sequence[str]) -> str:
+    """The learner's last error line (its own ``learner: error:`` or a ROS ``[ERROR]`` log), its
+    cause only; empty if it printed none."""
+    for line in reversed(lines):
+        if line.startswith("learner: error: "):
+            return line.removeprefix("learner: error: ")
+        if "[ERROR]" in line:
+            return line.rsplit("]: ", 1)[-1]
+    return ""
+
+
+def pick_run(out: Path, schedule_file: str, seed: int | None) -> tuple[int, list[int]]:
+    """The run index when ``--run`` is not given, and the indices it passed over: the first
+    OUT/run_NNN that is free or holds a run of this schedule and seed (which the learner then
+    resumes). A folder of another schedule or seed would be refused by the learner, so the
+    README's short and full rows can run one after the other into the same ``--out``."""
+    from weightlift_ros.search.schedule import ShapingSchedule, schedule_file_parameters
+
+    wanted = json.loads(json.dumps(ShapingSchedule.load(schedule_file).as_dict()))
+    if seed is None:
+        seed = int(schedule_file_parameters(schedule_file)["seed"])
+    skipped: list[int] = []
+    for run in range(RUN_RANGE[1] + 1):
+        saved = RunFolder(out, run).saved_config()
+        if saved is None or (saved.get("schedule") == wanted and saved.get("seed") == seed):
+            return run, skipped
+        skipped.append(run)
+    raise ConfigError(f"--run: every run folder {out}/run_000 ... run_{RUN_RANGE[1]:03d} holds "
+                      f"another run; choose another --out")
 
 
 def progress_line(folder: RunFolder, t0: float) -> str | None:
@@ -297,10 +352,25 @@ def cmd_graph(args: argparse.Namespace) -> int:
         fail(f"--config/--schedule: {e}")
     out = Path(args.out)
     ns = args.namespace
+    try:
+        check_writable(out)
+    except OSError as e:
+        print(f"weightlift: error: --out: {output_error(e)}", file=sys.stderr)
+        return EXIT_OUTPUT
+    skipped: list[int] = []
+    if args.run is None:
+        try:
+            args.run, skipped = pick_run(out, str(schedule), args.seed)
+        except ConfigError as e:
+            fail(str(e) if str(e).startswith("--run") else f"--schedule: {e}")
     env = ros_env()
     env["ROS_DOMAIN_ID"] = str(domain_for(env, ns))
     graph = Graph(env, quiet=args.quiet)
     folder = RunFolder(out, args.run)
+    if skipped:
+        graph.say(f"graph: {', '.join(str(RunFolder(out, r).path) for r in skipped)} "
+                  f"{'holds a run' if len(skipped) == 1 else 'hold runs'} of another schedule or "
+                  f"seed; this run is {folder.path} (--run N picks a folder)")
     sim_params: dict[str, Any] = {}
     if mode is not None:
         sim_params["mode"] = mode
@@ -321,6 +391,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
               f"config {config}, schedule {schedule}, output {folder.path}")
     interrupted = threading.Event()
     stopped: list[str] = []             # why the run was stopped early, the first reason
+    died = ""                           # the node that died, and how
 
     def stop_for(reason: str) -> None:
         stopped.append(reason)
@@ -339,11 +410,19 @@ def cmd_graph(args: argparse.Namespace) -> int:
         graph.start("controller", node_argv("controller", [config], ns))
         graph.start("learner", node_argv("learner", [
             config, schedule, overrides_file(overrides, "learner", learner_params, ns)], ns))
+        if args.view:
+            graph.start("view", node_argv("view", [overrides_file(
+                overrides, "view", {} if args.view_port is None else {"port": args.view_port},
+                ns)], ns))
+            port = (args.view_port if args.view_port is not None
+                    else load_parameters("nodes.yaml", "view")["port"])
+            graph.say(f"graph: live view: open Foxglove, connect to ws://localhost:{port}")
         next_progress = time.monotonic() + args.progress
         while graph.alive("learner") and not interrupted.is_set():
             for name in ("simulator", "controller"):
-                if not graph.alive(name):
-                    graph.say(f"graph: {name} exited with code {graph.procs[name].popen.poll()}")
+                if not graph.alive(name) and not stopped:
+                    died = f"the {name} died ({exit_status(graph.procs[name].popen.returncode)})"
+                    graph.say(f"graph: {died}")
                     stop_for(NODE_DIED)
             if args.timeout and time.monotonic() - t0 > args.timeout:
                 graph.say(f"graph: --timeout {args.timeout:g} s reached")
@@ -370,7 +449,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
                 ros_domain_id=int(env["ROS_DOMAIN_ID"]), namespace=ns)
     checks = check_bags(folder, args.arm, args.check)
     word, code = ending(stopped[0] if stopped else None, codes.get("learner"), info["finished"],
-                        any(c["agrees"] is False for c in checks))
+                        any(c["agrees"] is False for c in checks), died,
+                        error_line(graph.procs["learner"].lines) if "learner" in graph.procs else "")
     mp = info["max_payload"]
     graph.say(f"graph: {word} after {wall:.1f} s: {info['trials']} trials, max payload "
               f"{'none' if mp is None else f'{mp:g} kg'}"
@@ -400,7 +480,7 @@ def namespace_arg(text: str) -> str:
 
 
 def register(sub: Any) -> None:
-    from weightlift_ros.model.units import SEED_RANGE
+    from weightlift_ros.model.units import SEED_RANGE, VIEW_PORT_RANGE
 
     p = sub.add_parser("graph", help="run the simulator, controller and learner nodes as a graph")
     p.add_argument("--config", default=None,
@@ -414,8 +494,9 @@ def register(sub: Any) -> None:
                    help="ROS namespace of the whole graph (nodes, topics, services: /NAME/...); "
                         "two graphs share a ROS domain under two namespaces (default: none)")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
-    p.add_argument("--run", type=int_arg("--run", 0, 999), default=0,
-                   help="run index in [0, 999]: the run folder OUT/run_NNN (default 0)")
+    p.add_argument("--run", type=int_arg("--run", *RUN_RANGE), default=None,
+                   help="run index in [0, 999]: the run folder OUT/run_NNN (default: the first "
+                        "that is free or holds this schedule's and seed's run, which resumes)")
     p.add_argument("--seed", type=int_arg("--seed", *SEED_RANGE), default=None,
                    help="seed of the search (default: the schedule file's seed)")
     p.add_argument("--noise", type=noise_arg, default=None, metavar="Q_STD[,QD_STD]",
@@ -430,6 +511,10 @@ def register(sub: Any) -> None:
                    help="s between progress lines")
     p.add_argument("--timeout", type=float_arg("--timeout", 0.0, 1e6), default=0.0,
                    help="stop after this many s (0: never)")
+    p.add_argument("--view", action="store_true",
+                   help="also start the live view for Foxglove (weightlift view) on 127.0.0.1")
+    p.add_argument("--view-port", type=int_arg("--view-port", *VIEW_PORT_RANGE), default=None,
+                   help="its WebSocket port (default: config/nodes.yaml's, 8765)")
     p.add_argument("--quiet", action="store_true", help="do not show the nodes' output")
     p.add_argument("--json", action="store_true", help="print the result as JSON at the end")
     p.set_defaults(func=cmd_graph)

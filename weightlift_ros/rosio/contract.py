@@ -80,6 +80,16 @@ TRIAL_START_TOPIC = "trial_start"             # the controller's ~/trial_start
 TRIALS_TOPIC = "trials"                       # the learner's ~/trials
 TRIAL_START = node_name(CONTROLLER_NODE, TRIAL_START_TOPIC)
 TRIALS = node_name(LEARNER_NODE, TRIALS_TOPIC)
+RECORDED_THROUGH = node_name(LEARNER_NODE, "recorded")
+# Lockstep flow control (docs/ros_performance.md): the driver holds a command while the sample it
+# would publish is more than this many steps ahead of what the learner's recorder acknowledged on
+# RECORDED_THROUGH; the recorder acknowledges every RECORDED_EVERY steps. Below the writers' history
+# (1000), so what the recorder has not taken is always still there to repair a loss from, and
+# (a sample and a command per step) below the 512 messages a Fast DDS shared-memory port queues,
+# so that the recorder's port never overflows: a dropped last message of a trial is repaired only
+# at the writer's next periodic heartbeat, seconds later (measured: 500 steps let that happen).
+FLOW_WINDOW = 200
+RECORDED_EVERY = 50
 
 # --- frames (REP-103; the mapping from the core's plane: rosio/frames.py) -------------------------
 WORLD_FRAME = "world"
@@ -115,12 +125,14 @@ LIVELINESS_LEASE = 2.0
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
     TopicSpec(JOINT_STATES, "sensor_msgs/msg/JointState", 1000, True, False,
               "every sample is judged and recorded, and lockstep needs each one delivered; "
-              "keep-last (not keep-all) so that a stalled reader can never block the driver, 1000 "
-              "deep (1 s) so that a recorder falling behind lockstep for a moment loses nothing"),
+              "keep-last (not keep-all) so that a stalled reader can never block the driver (in "
+              "lockstep it waits, bounded, for the learner's recorder only: RECORDED_THROUGH), "
+              "1000 deep (1 s) so that a sample not yet acknowledged is still there to repair"),
     TopicSpec(COMMANDS, "std_msgs/msg/Float64MultiArray", 1000, True, False,
               "ros2_control's forward command controller convention; lockstep counts commands; "
               "the writer keeps 1000 so that a second reader (the learner's recorder) that stalls "
-              "is repaired from the history - a reliable writer repairs only from what it holds"),
+              "is repaired from the history - a reliable writer repairs only from what it holds; "
+              "in lockstep the driver keeps the graph within FLOW_WINDOW steps of the recorder"),
     TopicSpec(CLOCK, "rosgraph_msgs/msg/Clock", 1, False, False,
               "like ros2 bag play and Gazebo: only the newest time matters"),
     TopicSpec(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", 100, True, False,
@@ -137,6 +149,9 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
               "lease tells the learner that the controller vanished", LIVELINESS_LEASE),
     TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, True, True,
               "one record per finished trial; a late subscriber gets the last ten"),
+    TopicSpec(RECORDED_THROUGH, "std_msgs/msg/Header", 1, True, False,
+              "lockstep flow control: the stamp through which the recorder has taken every sample "
+              "and command of the trial; only the newest matters, and it must arrive"),
 )}
 # What a trial bag holds by default, and what judging a trial needs of it.
 RECORDED = (JOINT_STATES, COMMANDS, DIAGNOSTICS, TRIAL_START, TRIALS)
@@ -176,14 +191,25 @@ MODES = ("realtime", "lockstep")
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------
-DRIVER_STATUS = f"{DRIVER_NODE}: driver"
-DRIVER_EVENT = f"{DRIVER_NODE}: event"
+# Every status the driver publishes has one of these stable names, "<driver node>: <part>", and is
+# published once a second (diagnostic_aggregator groups them by the prefix and would show a name
+# that stops coming as stale); each also goes out at once when its part changes (an event), with
+# the level the part now has. A name's level means one thing: ERROR on "protective stop" exactly
+# while a stop is latched, WARN on "watchdog" exactly while zero torque is held.
+DIAGNOSTICS_PREFIX = f"{DRIVER_NODE}: "
+DRIVER_STATUS = f"{DIAGNOSTICS_PREFIX}driver"
+PROTECTIVE_STOP_STATUS = f"{DIAGNOSTICS_PREFIX}protective stop"
+WATCHDOG_STATUS = f"{DIAGNOSTICS_PREFIX}watchdog"
+RESET_STATUS = f"{DIAGNOSTICS_PREFIX}reset"
+DRIVER_STATUSES = (DRIVER_STATUS, PROTECTIVE_STOP_STATUS, WATCHDOG_STATUS, RESET_STATUS)
 EVENT = "event"
 EVENT_STAMP = "stamp_ns"
 
 
 def event_values(event: str, stamp_ns: int) -> dict[str, str]:
-    """The key/values of a protective-stop event status: what a judge reads."""
+    """The key/values of a protective-stop event status: what a judge reads. Only the status sent
+    at the event carries them; the once-a-second one names the latched stop under another key, so
+    that an event is read once, at its own stamp."""
     return {EVENT: event, EVENT_STAMP: str(stamp_ns)}
 
 
