@@ -48,7 +48,7 @@ NODES["view"] = ("weightlift_ros.nodes.view", "view")      # with --view: Foxglo
 GRACE = 10.0        # s between SIGINT and SIGKILL
 PROBE_MODULE = "weightlift_ros.nodes.presence"
 PROBE_DOMAINS = 5   # domains looked at together when picking one
-PROBE_WAIT = 1.5    # s of discovery per look (localhost discovery takes well under a second)
+PROBE_WAIT = 2.0    # s of discovery per look, longer while the node list still grows
 # FastDDS maps domain d to UDP ports 7400 + 250 d + ...: 232 is the highest that fits
 DOMAIN_RANGE = (0, 232)
 
@@ -352,6 +352,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
         fail(f"--config/--schedule: {e}")
     out = Path(args.out)
     ns = args.namespace
+    env = ros_env()
+    env["ROS_DOMAIN_ID"] = str(domain_for(env, ns))     # before anything is made or started
     try:
         check_writable(out)
     except OSError as e:
@@ -363,8 +365,6 @@ def cmd_graph(args: argparse.Namespace) -> int:
             args.run, skipped = pick_run(out, str(schedule), args.seed)
         except ConfigError as e:
             fail(str(e) if str(e).startswith("--run") else f"--schedule: {e}")
-    env = ros_env()
-    env["ROS_DOMAIN_ID"] = str(domain_for(env, ns))
     graph = Graph(env, quiet=args.quiet)
     folder = RunFolder(out, args.run)
     if skipped:

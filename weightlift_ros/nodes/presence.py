@@ -57,8 +57,8 @@ def clash(node: Node, names: Sequence[str] = GRAPH_NODES,
         what = SINGLE_WRITER[topic]
         pubs = node.get_publishers_info_by_topic(contract.resolve(topic, ns))
         if len(pubs) > 1:
-            who = ", ".join(sorted(contract.full_node_name(p.node_name, p.node_namespace)
-                                   for p in pubs))
+            # as the graph reports them (a vanished process's may be _NODE_NAMESPACE_UNKNOWN_)
+            who = ", ".join(sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs))
             return (f"{len(pubs)} {what}s on {contract.resolve(topic, ns)} ({who}) in {where}: "
                     f"one graph per domain and namespace; {how_to_move()}")
     return None
@@ -143,9 +143,21 @@ def probe(domains: Sequence[int], wait: float) -> dict[int, list[tuple[str, str]
             contexts.append(ctx)
             nodes[d] = Node("weightlift_probe", context=ctx, start_parameter_services=False,
                             enable_rosout=False)
-        time.sleep(wait)        # discovery: an existing participant answers a new one's announcements
-        return {d: sorted((s, n) for n, s in node.get_node_names_and_namespaces()
-                          if n != "weightlift_probe") for d, node in nodes.items()}
+        def seen() -> dict[int, list[tuple[str, str]]]:
+            return {d: sorted((s, n) for n, s in node.get_node_names_and_namespaces()
+                              if n != "weightlift_probe") for d, node in nodes.items()}
+
+        # discovery: the existing participants answer a new one's announcements; on a loaded
+        # machine late - so look on while the list still grows (at most 3 * wait in all)
+        time.sleep(wait)
+        last, end = seen(), time.monotonic() + 2 * wait
+        while time.monotonic() < end:
+            time.sleep(1.0)
+            now = seen()
+            if now == last:
+                break
+            last = now
+        return last
     finally:
         for node in nodes.values():
             node.destroy_node()
