@@ -34,12 +34,13 @@
   <!-- rosdep has no key for mcap itself: this one pip-installs mcap-ros2-support, which
        requires mcap (and mcap requires zstandard, which has no key either) -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- mujoco_driver -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
   <!-- cma (the optimizer "cmaes", search/evolution.py) has no rosdep key: pip install cma
        (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>python3-mujoco-pip</test_depend>
   <test_depend>pinocchio</test_depend>
   <test_depend>python3-yourdfpy-pip</test_depend>
 

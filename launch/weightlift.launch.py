@@ -1,6 +1,6 @@
 """The weightlifter graph for a ROS 2 Jazzy install:
 
-    ros2 launch weightlift_ros weightlift.launch.py [mode:=lockstep|realtime]
+    ros2 launch weightlift_ros weightlift.launch.py [mode:=lockstep|realtime] [driver:=core|mujoco]
         [schedule:=learning_short.yaml] [output_dir:=bags] [namespace:=] [rsp:=false]
 
 The same three nodes and parameter files as ``weightlift graph``: ``config/graph_<mode>.yaml`` for
@@ -28,6 +28,8 @@ from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.rosio import contract
 
 PACKAGE = "weightlift_ros"
+# driver:= -> the executable that drives the arm (as `weightlift graph --driver`)
+DRIVERS = {"core": "simulator", "mujoco": "mujoco_driver"}
 RSP_PACKAGE = "robot_state_publisher"
 
 
@@ -52,6 +54,7 @@ def _graph(context: LaunchContext) -> list[Action]:
     """The nodes, with the arguments' values checked and the paths made absolute."""
     share = get_package_share_directory(PACKAGE)
     mode = LaunchConfiguration("mode").perform(context)       # one of its choices
+    driver = DRIVERS[LaunchConfiguration("driver").perform(context)]
     graph_file = str(resolve(os.path.join(share, "config", f"graph_{mode}.yaml")))
     try:
         schedule_file = str(resolve(LaunchConfiguration("schedule").perform(context)).resolve())
@@ -63,7 +66,7 @@ def _graph(context: LaunchContext) -> list[Action]:
     with open(os.path.join(share, "urdf", "weightlifter.urdf")) as f:
         description = f.read()
 
-    simulator = Node(package=PACKAGE, executable="simulator", name=contract.DRIVER_NODE,
+    simulator = Node(package=PACKAGE, executable=driver, name=contract.DRIVER_NODE,
                      namespace=namespace, output="screen",
                      parameters=[graph_file, {contract.MODE: mode}])
     controller = Node(package=PACKAGE, executable="controller", name=contract.CONTROLLER_NODE,
@@ -90,7 +93,7 @@ def _graph(context: LaunchContext) -> list[Action]:
                                                    on_exit=_on_exit(name, name == "learner")))
                 for name, action in (("learner", learner), ("simulator", simulator),
                                      ("controller", controller))]
-    return [LogInfo(msg=f"weightlift: mode {mode}, schedule {schedule_file}, "
+    return [LogInfo(msg=f"weightlift: {driver} in mode {mode}, schedule {schedule_file}, "
                         f"output {output_dir}/run_NNN"),
             simulator, controller, learner, *rsp, *handlers]
 
@@ -101,6 +104,9 @@ def generate_launch_description() -> LaunchDescription:
                               description="the simulator's mode: lockstep (one step per command, "
                                           "as fast as the graph runs, deterministic) or realtime "
                                           "(wall-clock 1 kHz)"),
+        DeclareLaunchArgument("driver", default_value="core", choices=list(DRIVERS),
+                              description="the arm driver: core (the simulator) or mujoco "
+                                          "(mujoco_driver: the same node on MuJoCo's physics)"),
         DeclareLaunchArgument("schedule", default_value="learning_short.yaml",
                               description="the learner's schedule file: a name in the package's "
                                           "config/ or a path; it overrides config/learning.yaml "

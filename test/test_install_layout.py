@@ -21,7 +21,7 @@ pytestmark = [pytest.mark.slow]   # processes, pools or a build: not in make tes
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "weightlift_ros"
-EXECUTABLES = ("simulator", "controller", "learner", "replay")
+EXECUTABLES = ("simulator", "mujoco_driver", "controller", "learner", "replay")
 NODE_NAMES = {"simulator": "arm_simulator", "controller": "motor_program", "learner": "learner"}
 COLCON = Path(sys.executable).parent / "colcon"
 
@@ -151,14 +151,21 @@ def test_launch_file_names_what_is_installed(install: Path, tmp_path: Path) -> N
     # besides ours, only the optional robot_state_publisher (launch argument rsp)
     assert [c["package"] for c in every if c["package"] != PACKAGE] == ["robot_state_publisher"]
     calls = [c for c in every if c["package"] == PACKAGE]
-    assert {c["executable"] for c in calls} == set(NODE_NAMES)
+    # the driver's executable is the launch argument driver:='s entry of DRIVERS
+    drivers = next(ast.literal_eval(st.value) for st in ast.parse(launch.read_text()).body
+                   if isinstance(st, ast.Assign) and getattr(st.targets[0], "id", "") == "DRIVERS")
+    assert drivers == {"core": "simulator", "mujoco": "mujoco_driver"}
+    driver_calls = [c for c in calls if c["executable"] is None]
+    assert [c["name"] for c in driver_calls] == [contract.DRIVER_NODE]
+    assert {c["executable"] for c in calls} - {None} == set(NODE_NAMES) - {"simulator"}
     for c in calls:
         assert c["package"] == "weightlift_ros"
-        assert c["name"] == NODE_NAMES[str(c["executable"])]
-        assert (install / PACKAGE / "lib" / PACKAGE / str(c["executable"])).is_file()
+        for exe in drivers.values() if c["executable"] is None else [str(c["executable"])]:
+            assert c["name"] == contract.EXECUTABLES[exe]
+            assert (install / PACKAGE / "lib" / PACKAGE / exe).is_file()
     text = launch.read_text()
     assert "get_package_share_directory" in text and "LaunchDescription" in text
-    for arg in ("mode", "schedule", "output_dir", "namespace", "rsp"):
+    for arg in ("mode", "driver", "schedule", "output_dir", "namespace", "rsp"):
         assert f'DeclareLaunchArgument("{arg}"' in text
     # The files its defaults resolve to are installed, and name the nodes it starts.
     for mode in ("lockstep", "realtime"):

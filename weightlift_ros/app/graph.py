@@ -38,7 +38,9 @@ MODES = ("lockstep", "realtime")
 DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
-         for exe in ("simulator", "controller", "learner")}
+         for exe in ("simulator", "mujoco_driver", "controller", "learner")}
+# --driver: the executable that drives the arm (the core's physics, or MuJoCo's)
+DRIVERS = {"core": "simulator", "mujoco": "mujoco_driver"}
 GRACE = 10.0        # s between SIGINT and SIGKILL
 
 
@@ -240,7 +242,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
         learner_params["record"] = False
     tmp = tempfile.TemporaryDirectory(prefix="weightlift_graph_")
     overrides = Path(tmp.name)
-    graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), config {config}, "
+    graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), driver "
+              f"{DRIVERS[args.driver]}, config {config}, "
               f"schedule {schedule}, output {folder.path}")
     interrupted = threading.Event()
     stopped: list[str] = []             # why the run was stopped early, the first reason
@@ -257,7 +260,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     codes: dict[str, int] = {}
     try:
-        graph.start("simulator", node_argv("simulator", [
+        graph.start("simulator", node_argv(DRIVERS[args.driver], [
             config, overrides_file(overrides, "simulator", sim_params)]))
         graph.start("controller", node_argv("controller", [config]))
         graph.start("learner", node_argv("learner", [
@@ -326,6 +329,9 @@ def register(sub: Any) -> None:
                         f"learning.yaml)")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="simulator mode (overrides the config's; picks graph_<mode>.yaml without --config)")
+    p.add_argument("--driver", choices=list(DRIVERS), default="core",
+                   help="the arm driver: core (the simulator) or mujoco (mujoco_driver, the same "
+                        "node on MuJoCo's physics); default core")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
     p.add_argument("--run", type=int_arg("--run", 0, 999), default=0,
                    help="run index in [0, 999]: the run folder OUT/run_NNN (default 0)")

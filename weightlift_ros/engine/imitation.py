@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from weightlift_ros.engine.trial import Trial, run_trial
+from weightlift_ros.engine.trial import PlantFactory, Trial, run_trial
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.imitation import ImitationPolicy
 from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.sim.plant import Plant
 
 
 @dataclass(frozen=True)
@@ -22,16 +23,18 @@ class Imitation:
         return self.trial.result.success and len(self.switch_times) == self.stages
 
 
-def imitate(world: World, via_points: FloatArray | None = None, record: bool = False) -> Imitation:
+def imitate(world: World, via_points: FloatArray | None = None, record: bool = False,
+            plant_factory: PlantFactory = Plant) -> Imitation:
     """Run the imitation trial with no payload."""
     policy = ImitationPolicy.for_world(world, via_points)
-    trial = run_trial(world, policy, 0.0, record=record)
+    trial = run_trial(world, policy, 0.0, record=record, plant_factory=plant_factory)
     return Imitation(policy.switch_times_of(trial.result), trial, len(policy.targets))
 
 
-def imitation_program(world: World, via_points: FloatArray | None = None) -> MotorProgram:
+def imitation_program(world: World, via_points: FloatArray | None = None,
+                      plant_factory: PlantFactory = Plant) -> MotorProgram:
     """The motor program before learning: the imitation trial's switching times, W = I."""
-    im = imitate(world, via_points)
+    im = imitate(world, via_points, plant_factory=plant_factory)
     if not im.complete:
         raise RuntimeError(
             f"the imitation trial did not converge at every controller (outcome "

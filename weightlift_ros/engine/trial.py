@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -35,9 +36,13 @@ class Trial:
     trajectory: Trajectory | None = None
 
 
+# Builds the arm a trial runs on: the core's Plant, or another with its interface (mjsim).
+PlantFactory = Callable[[World, float, SensorNoise | None], Plant]
+
+
 def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise | None = None,
-              record: bool = False) -> Trial:
-    plant = Plant(world, payload, noise)
+              record: bool = False, plant_factory: PlantFactory = Plant) -> Trial:
+    plant = plant_factory(world, payload, noise)
     judge = TrialJudge(world.task, 0)
     dt_ns = plant.step_ns           # dt / arm.substeps
     tau = np.zeros(3)

@@ -31,6 +31,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from weightlift_ros.engine.trial import PlantFactory
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import (
     DERIVED_SEED_RANGE,
@@ -83,6 +84,9 @@ def _kv(values: dict[str, Any]) -> list[KeyValue]:
 
 
 class ArmSimulator(runner.HotNode):
+    # The arm it drives: the core's Plant; nodes/mujoco_driver.py's subclass puts MuJoCo's here.
+    plant_factory: PlantFactory = Plant
+
     def __init__(self) -> None:
         super().__init__(contract.DRIVER_NODE)
         try:
@@ -165,8 +169,8 @@ class ArmSimulator(runner.HotNode):
                         if self.mode == "realtime" else 0)
         gc.freeze()     # what exists now lives as long as the node: no collector passes over it
         self.get_logger().info(
-            f"{self.mode} driver up: dt {self.dt_ns} ns, payload {self.plant.payload} kg, "
-            f"arena {list(self.world.arena.names)}")
+            f"{self.mode} driver up ({self.plant.physics} physics): dt {self.dt_ns} ns, payload "
+            f"{self.plant.payload} kg, arena {list(self.world.arena.names)}")
 
     # --- parameters ---------------------------------------------------------------------
     def _declare_others(self, d: Defaults) -> None:
@@ -189,8 +193,8 @@ class ArmSimulator(runner.HotNode):
         noise = SensorNoise(float(self.get_parameter(contract.NOISE_Q_STD).value),
                             float(self.get_parameter(contract.NOISE_QD_STD).value),
                             int(self.get_parameter(contract.NOISE_SEED).value))
-        return Plant(self.world, float(self.get_parameter(contract.PAYLOAD_MASS).value),
-                     noise.validate())
+        return self.plant_factory(self.world, float(self.get_parameter(contract.PAYLOAD_MASS).value),
+                                  noise.validate())
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -380,7 +384,8 @@ class ArmSimulator(runner.HotNode):
                    "watchdog: torque zeroed" if self.watchdog_tripped else
                    "waiting for the first command" if self.awaiting_first else "running")
         values = {
-            "mode": self.mode, "achieved_rate_hz": rate, "period_mean_ms": mean,
+            "mode": self.mode, "physics": plant.physics, "achieved_rate_hz": rate,
+            "period_mean_ms": mean,
             "period_p99_ms": p99, "real_time_factor": rate * self.dt_ns * 1e-9,
             "watchdog_trips": self.watchdog_trips, "watchdog_active": self.watchdog_tripped,
             "watchdog_timeout_s": self._watchdog_ns * 1e-9,

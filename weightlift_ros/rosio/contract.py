@@ -22,8 +22,9 @@ CONTROLLER_NODE = "motor_program"
 LEARNER_NODE = "learner"
 REPLAY_NODE = "replay"
 # executable (setup.py console script) -> the node it starts
-EXECUTABLES = {"simulator": DRIVER_NODE, "controller": CONTROLLER_NODE, "learner": LEARNER_NODE,
-               "replay": REPLAY_NODE}
+# (both drivers start the one driver node: the rest of the graph finds either under its name)
+EXECUTABLES = {"simulator": DRIVER_NODE, "mujoco_driver": DRIVER_NODE,
+               "controller": CONTROLLER_NODE, "learner": LEARNER_NODE, "replay": REPLAY_NODE}
 
 # --- names ----------------------------------------------------------------------------------------
 # Every topic and service name below is built on ROOT: written from the root today; making the

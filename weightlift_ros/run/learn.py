@@ -14,7 +14,7 @@ from typing import Any, TextIO
 
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.kernel import Kernel
-from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.engine.trial import PlantFactory, run_trial
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.run.records import RunFolder
@@ -23,6 +23,7 @@ from weightlift_ros.search.shaping import ShapingRun, TrialRequest
 from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
+from weightlift_ros.sim.plant import Plant
 
 Evaluator = Callable[[TrialRequest], TrialResult]
 
@@ -37,10 +38,11 @@ def kernel_evaluator(world: World, noise: SensorNoise | None = None) -> Evaluato
     return evaluate
 
 
-def python_evaluator(world: World, noise: SensorNoise | None = None) -> Evaluator:
+def python_evaluator(world: World, noise: SensorNoise | None = None,
+                     plant_factory: PlantFactory = Plant) -> Evaluator:
     def evaluate(req: TrialRequest) -> TrialResult:
         n = None if noise is None else noise.of_trial(req.trial)
-        return run_trial(world, req.program, req.payload, n).result
+        return run_trial(world, req.program, req.payload, n, plant_factory=plant_factory).result
 
     return evaluate
 

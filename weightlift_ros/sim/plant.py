@@ -25,6 +25,8 @@ def saturate(tau: FloatArray, limit: float, out: FloatArray) -> None:
 
 
 class Plant:
+    physics = "core"        # which arithmetic steps it (the driver's diagnostics say it)
+
     def __init__(self, world: World, payload: float, noise: SensorNoise | None = None) -> None:
         lo, hi = PAYLOAD_RANGE
         if not (np.isfinite(payload) and lo <= payload <= hi):
