@@ -123,3 +123,15 @@ def test_imitation_trial_lifts_on_mujoco() -> None:
     assert mj.complete and mj.trial.result.outcome == "goal"
     # the switching times are the arm's own: close to the core's, not the same
     assert np.abs(np.subtract(mj.switch_times, core.switch_times)).max() < 0.1
+
+
+def test_a_bare_mujoco_arm_reports_nothing_and_never_stops() -> None:
+    """events=False: the push that stops the full arm at the support structure goes on with the
+    torque applied; MuJoCo's contact forces act (the arm touches the wall) but nothing is said."""
+    p = MujocoPlant(WORLD, 0.0, events=False)
+    touched = 0
+    for _ in range(1500):
+        assert p.apply(np.array([50.0, 0.0, 0.0])) is None
+        touched += p._data.ncon > 0
+    assert p.stop_event is None and touched > 0
+    np.testing.assert_array_equal(p.applied, [50.0, 0.0, 0.0])

@@ -30,6 +30,7 @@ NAMES = {
     "pursuit": "one long CMA-ES PD search: which parameters it widens, shoulder reversal, C",
     "bounds": "the baseline pair: straight-arm energy bound, quasi-static path bound, PD work",
     "chatter": "the 1 ms PD chatter: sign flips, PD3 settling, effort, capacities at dt/k",
+    "transfer": "the transfer gap: programs learned on the core run on MuJoCo and back",
 }
 
 

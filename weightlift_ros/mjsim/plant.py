@@ -135,15 +135,18 @@ def event_of(data: Any, geom_code: np.ndarray) -> int:
 
 class MujocoPlant(Plant):
     """:class:`Plant` on MuJoCo. ``contacts=False`` disables MuJoCo's collision detection (and
-    with it every contact event; the joint limits stay), for attributing the transfer gap."""
+    with it every contact event; the joint limits stay), for attributing the transfer gap.
+    ``events=False``: a bare arm - MuJoCo's contacts and limits still act as forces, but nothing
+    is reported and no protective stop latches (whoever watches the joint states judges)."""
 
     physics = PHYSICS
 
     def __init__(self, world: World, payload: float, noise: SensorNoise | None = None,
-                 contacts: bool = True) -> None:
+                 contacts: bool = True, events: bool = True) -> None:
         self._contacts = contacts
         self._mj: Any = None
         super().__init__(world, payload, noise)    # validates the payload, then reset()
+        self.events = events
 
     def _build(self) -> None:
         m = compiled(self.world, self.payload, self._contacts)
@@ -176,7 +179,7 @@ class MujocoPlant(Plant):
         self.q[:] = d.qpos[self._qadr]
         self.qd[:] = d.qvel[self._vadr]
         self.k += 1
-        if self.stop_event is not None:
+        if self.stop_event is not None or not self.events:
             return None
         code = event_of(self._data, self._geom_code)
         if code == EVENT_NONE:
