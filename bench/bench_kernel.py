@@ -7,8 +7,9 @@
   (Plant, MotorProgram.command, TrialJudge), its numba-compiled formulas called from Python;
 - run_trial (pure Python): the same, in a subprocess with NUMBA_DISABLE_JIT=1, i.e. the very same
   source with every formula interpreted;
-- MuJoCo: the same arm and dt as MJCF (bench/mujoco_arm.py), bare mj_step - no controller, no
-  contacts, no judge - as a Python loop of mj_step calls and as one mj_step(nstep=5000) call.
+- MuJoCo: the model mujoco_driver steps (weightlift_ros.mjsim.plant: the generated URDF, the same
+  dt) with its collision detection off, bare mj_step - no controller, no contacts, no judge - as a
+  Python loop of mj_step calls and as one mj_step(nstep=5000) call.
 
 The trial is the imitation program at a payload where it times out, so that all 5000 steps run
 with the arm moving (sweeping contact tests, switching controllers). Times are the median of
@@ -30,13 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from mujoco_arm import model as mujoco_model
-
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.kernel import Kernel
 from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.mjsim.plant import compiled
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.sim.dynamics import forward_dynamics
@@ -114,7 +112,7 @@ def main() -> int:
 
     import mujoco
 
-    m = mujoco_model(world.arm, payload)
+    m = compiled(world, payload, contacts=False)
     data = mujoco.MjData(m)
     # the same arm: MuJoCo's accelerations against the core's in one arbitrary state
     q, qd, tau = np.array([0.3, -0.5, 0.7]), np.array([0.2, -1.0, 0.5]), np.array([3.0, -2.0, 1.0])
