@@ -79,12 +79,12 @@ def evaluate(world: World, arm: str, program: MotorProgram, payload: float) -> T
 
 
 def heaviest(world: World, arm: str, program: MotorProgram, top: float) -> float | None:
-    """The heaviest payload on the grid 0..top at which ``program`` reaches the goal on ``arm``."""
-    best = None
-    for m in np.arange(0.0, top + 1e-9, GRID):
+    """The heaviest payload on the grid 0..top at which ``program`` reaches the goal on ``arm``
+    (searched from the top down: the first success is the answer)."""
+    for m in np.arange(0.0, top + 1e-9, GRID)[::-1]:
         if evaluate(world, arm, program, float(m)).success:
-            best = float(m)
-    return best
+            return float(m)
+    return None
 
 
 def _solution(job: tuple[World, str, dict[str, Any], float, float]) -> dict[str, Any]:
