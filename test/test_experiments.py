@@ -166,3 +166,24 @@ def test_optimizers(tmp_path: Path) -> None:
     for s in summary.values():
         assert 0.0 <= float(s["max_payload_mean_kg"]) <= 0.5
         assert s["final_effort_Nms"] == "" or 100 < float(s["final_effort_Nms"]) < 500
+
+
+def test_transfer(tmp_path: Path) -> None:
+    """Core-learned and MuJoCo-learned programs on both arms: a program lifts its learned payload
+    on the arm it was learned on, and every outcome is one the judge gives."""
+    from weightlift_ros.experiments.transfer import ARMS
+
+    m = experiment("transfer", tmp_path, "--runs", "2", "--reverse-runs", "1",
+                   "--max-payload", "0.5", "--scan-above", "0.5")
+    png(tmp_path / "transfer.png")
+    table = rows(tmp_path / "transfer_solutions.csv")
+    assert [r["learned_on"] for r in table] == ["core", "core", "mujoco_short", "core_short"]
+    for r in table:
+        home = "mujoco" if r["learned_on"].startswith("mujoco") else "core"
+        assert r[f"{home}_outcome"] == "goal", r
+        assert float(r[f"{home}_heaviest"]) >= float(r["payload"])
+        assert {r[f"{a}_outcome"] for a in ARMS} <= {"goal", "timeout", "joint_limit",
+                                                     "contact:support_structure",
+                                                     "contact:striped_obstacle", "contact:self"}
+    res = m["results"]
+    assert res["core"]["solutions"] == 2 and res["core"]["at_learned_payload"]["core"]["lifts"] == 2
