@@ -187,3 +187,15 @@ def test_transfer(tmp_path: Path) -> None:
                                                      "contact:striped_obstacle", "contact:self"}
     res = m["results"]
     assert res["core"]["solutions"] == 2 and res["core"]["at_learned_payload"]["core"]["lifts"] == 2
+
+
+def test_existing_results_are_not_overwritten_unasked(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "bounds.json").write_text("{}")
+    with pytest.raises(SystemExit) as e:
+        main(["experiment", "bounds", "--out", str(tmp_path), *TINY])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "already holds bounds's results" in err and "--overwrite" in err
+    assert (tmp_path / "bounds.json").read_text() == "{}"
+    experiment("bounds", tmp_path, "--overwrite")
