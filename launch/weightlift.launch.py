@@ -1,6 +1,6 @@
 """The weightlifter graph for a ROS 2 Jazzy install:
 
-    ros2 launch weightlift_ros weightlift.launch.py [mode:=lockstep|realtime]
+    ros2 launch weightlift_ros weightlift.launch.py [mode:=lockstep|realtime] [driver:=core|mujoco]
         [schedule:=learning_short.yaml] [output_dir:=bags] [namespace:=] [rsp:=false]
 
 The same three nodes and parameter files as ``weightlift graph``: ``config/graph_<mode>.yaml`` for
@@ -30,6 +30,8 @@ from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
 
 PACKAGE = "weightlift_ros"
+# driver:= -> the executable that drives the arm (as `weightlift graph --driver`)
+DRIVERS = {"core": "simulator", "mujoco": "mujoco_driver"}
 RSP_PACKAGE = "robot_state_publisher"
 
 
@@ -63,6 +65,7 @@ def _graph(context: LaunchContext) -> list[Action]:
     """The nodes, with the arguments' values checked and the paths made absolute."""
     share = get_package_share_directory(PACKAGE)
     mode = LaunchConfiguration("mode").perform(context)       # one of its choices
+    driver = DRIVERS[LaunchConfiguration("driver").perform(context)]
     graph_file = str(resolve(os.path.join(share, "config", f"graph_{mode}.yaml")))
     try:
         schedule_file = str(resolve(LaunchConfiguration("schedule").perform(context)).resolve())
@@ -77,7 +80,7 @@ def _graph(context: LaunchContext) -> list[Action]:
     with open(os.path.join(share, "urdf", "weightlifter.urdf")) as f:
         description = f.read()
 
-    simulator = Node(package=PACKAGE, executable="simulator", name=contract.DRIVER_NODE,
+    simulator = Node(package=PACKAGE, executable=driver, name=contract.DRIVER_NODE,
                      namespace=namespace, output="screen",
                      parameters=[*_params([graph_file], contract.DRIVER_NODE, namespace),
                                  {contract.MODE: mode}])
@@ -107,7 +110,7 @@ def _graph(context: LaunchContext) -> list[Action]:
                                                    on_exit=_on_exit(name, name == "learner")))
                 for name, action in (("learner", learner), ("simulator", simulator),
                                      ("controller", controller))]
-    return [LogInfo(msg=f"weightlift: mode {mode}, namespace {namespace}, schedule "
+    return [LogInfo(msg=f"weightlift: {driver} in mode {mode}, namespace {namespace}, schedule "
                         f"{schedule_file}, output {output_dir}/run_NNN"),
             simulator, controller, learner, *rsp, *handlers]
 
@@ -118,6 +121,9 @@ def generate_launch_description() -> LaunchDescription:
                               description="the simulator's mode: lockstep (one step per command, "
                                           "as fast as the graph runs, deterministic) or realtime "
                                           "(wall-clock 1 kHz)"),
+        DeclareLaunchArgument("driver", default_value="core", choices=list(DRIVERS),
+                              description="the arm driver: core (the simulator) or mujoco "
+                                          "(mujoco_driver: the same node on MuJoCo's physics)"),
         DeclareLaunchArgument("schedule", default_value="learning_short.yaml",
                               description="the learner's schedule file: a name in the package's "
                                           "config/ or a path; it overrides config/learning.yaml "

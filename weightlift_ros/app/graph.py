@@ -43,8 +43,10 @@ RUN_RANGE = (0, 999)
 DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
-         for exe in ("simulator", "controller", "learner")}
+         for exe in ("simulator", "mujoco_driver", "controller", "learner")}
 NODES["view"] = ("weightlift_ros.nodes.view", "view")      # with --view: Foxglove's live view
+# --driver: the executable that drives the arm (the core's physics, or MuJoCo's)
+DRIVERS = {"core": "simulator", "mujoco": "mujoco_driver"}
 GRACE = 10.0        # s between SIGINT and SIGKILL
 PROBE_MODULE = "weightlift_ros.nodes.presence"
 PROBE_DOMAINS = 5   # domains looked at together when picking one
@@ -388,7 +390,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
     config = namespaced_file(config, ns, overrides / "files")
     schedule = namespaced_file(schedule, ns, overrides / "files")
     graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), namespace {ns}, "
-              f"config {config}, schedule {schedule}, output {folder.path}")
+              f"driver {DRIVERS[args.driver]}, config {config}, schedule {schedule}, "
+              f"output {folder.path}")
     interrupted = threading.Event()
     stopped: list[str] = []             # why the run was stopped early, the first reason
     died = ""                           # the node that died, and how
@@ -405,7 +408,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     codes: dict[str, int] = {}
     try:
-        graph.start("simulator", node_argv("simulator", [
+        graph.start("simulator", node_argv(DRIVERS[args.driver], [
             config, overrides_file(overrides, "simulator", sim_params, ns)], ns))
         graph.start("controller", node_argv("controller", [config], ns))
         graph.start("learner", node_argv("learner", [
@@ -493,6 +496,9 @@ def register(sub: Any) -> None:
     p.add_argument("--namespace", type=namespace_arg, default=contract.ROOT, metavar="NAME",
                    help="ROS namespace of the whole graph (nodes, topics, services: /NAME/...); "
                         "two graphs share a ROS domain under two namespaces (default: none)")
+    p.add_argument("--driver", choices=list(DRIVERS), default="core",
+                   help="the arm driver: core (the simulator) or mujoco (mujoco_driver, the same "
+                        "node on MuJoCo's physics); default core")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
     p.add_argument("--run", type=int_arg("--run", *RUN_RANGE), default=None,
                    help="run index in [0, 999]: the run folder OUT/run_NNN (default: the first "
