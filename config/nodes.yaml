@@ -14,6 +14,8 @@ arm_simulator:
     rt_priority: 50                # SCHED_FIFO priority of the step thread (realtime), 0: none
     arm_file: arm.yaml
     arena_file: arena.yaml
+    autostart: true                # configure + activate at start-up (lifecycle node)
+    bare: false                    # true: only /joint_states + commands (a ros2_control arm)
 motor_program:
   ros__parameters:
     rt_priority: 0

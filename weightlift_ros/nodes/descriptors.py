@@ -42,6 +42,11 @@ def string_descriptor(description: str, read_only: bool = False,
                                read_only=read_only)
 
 
+def bool_descriptor(description: str, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(type=ParameterType.PARAMETER_BOOL, description=description,
+                               read_only=read_only)
+
+
 def float_array_descriptor(description: str, read_only: bool = False) -> ParameterDescriptor:
     """rclpy checks no range on arrays: the node's on-set callback does (say the range in
     ``description``)."""

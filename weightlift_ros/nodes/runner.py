@@ -12,6 +12,7 @@ from typing import Any, TypeVar
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -92,12 +93,31 @@ class HotNode(Node):
         self.loop.close()
 
 
+class HotLifecycleNode(LifecycleNode):
+    """A managed (lifecycle) node whose hot loop, ``self.loop``, is made by each activation (none
+    before the first); its exit code is the loop's, and closing the node stops the loop."""
+
+    loop: HotThread
+
+    @property
+    def exit_code(self) -> int:
+        loop = getattr(self, "loop", None)
+        return loop.exit_code if loop is not None else 0
+
+    def close(self) -> None:
+        loop = getattr(self, "loop", None)
+        if loop is not None:
+            loop.close()
+
+
 def _hot_executor(node: Node) -> Any:
     """One executor thread on the rcl wait-set path; on the public-rclpy fallback a second one, so
     that the hot subscriptions' callbacks go on while a service waits for the hot thread (else a
     sample published before a stop could reach the hot thread only after the next start)."""
     hot = getattr(node, "hot", None)
-    if hot is not None and hot.path == EXECUTOR:
+    # A managed node not configured yet has no subscriptions: its path is not known yet.
+    if (hot is None and isinstance(node, HotLifecycleNode)) or (
+            hot is not None and hot.path == EXECUTOR):
         return MultiThreadedExecutor(num_threads=2)
     return SingleThreadedExecutor()
 

@@ -24,6 +24,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -82,7 +83,12 @@ def _kv(values: dict[str, Any]) -> list[KeyValue]:
     return out
 
 
-class ArmSimulator(runner.HotNode):
+class ArmSimulator(runner.HotLifecycleNode):
+    """A managed node (docs/interfaces.md, "Lifecycle"): configure loads the world and the plant
+    and creates the interfaces, activate starts the step loop, deactivate stops it with the held
+    command zeroed, cleanup releases what configure made. ``autostart`` runs configure and
+    activate at construction, so ``ros2 run`` and ``weightlift graph`` need no lifecycle calls."""
+
     def __init__(self) -> None:
         super().__init__(contract.DRIVER_NODE)
         try:
@@ -93,6 +99,58 @@ class ArmSimulator(runner.HotNode):
             self._declare_others(d)
         except ConfigError as e:
             raise StartupError(str(e)) from None
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+        self.bare = bool(self.get_parameter(contract.BARE).value)
+        self.configured = False
+        self.active = False
+        self.ignored = 0                    # commands that arrived while inactive, discarded
+        self._failure = ""                  # why the last configure failed
+        if bool(self.get_parameter(contract.AUTOSTART).value):
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise StartupError(self._failure or "configure failed")
+            if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+                raise StartupError("activate failed")
+
+    # --- lifecycle transitions ----------------------------------------------------------
+    def on_configure(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except StartupError as e:
+            self._failure = str(e)
+            self.get_logger().error(f"configure failed: {e}")
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._activate()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _own(self, entity: Any, destroy: Any) -> Any:
+        self._entities.append((entity, destroy))
+        return entity
+
+    def _configure(self) -> None:
+        self._entities: list[tuple[Any, Any]] = []
         self.mode = str(self.get_parameter(contract.MODE).value)
         if self.mode not in contract.MODES:
             raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
@@ -108,28 +166,35 @@ class ArmSimulator(runner.HotNode):
             raise StartupError(str(e)) from None
         self.dt_ns = self.world.arm.dt_ns
         self.plant = self._new_plant()
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
         self._watchdog_ns = round(float(self.get_parameter("watchdog_timeout").value) * 1e9)
 
         self.hot_group = hot.HotCallbackGroup()
-        self.js_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos.JOINT_STATES_QOS)
-        self.clock_pub = self.create_publisher(ClockMsg, contract.CLOCK, qos.CLOCK_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              qos.DIAGNOSTICS_QOS)
-        self.marker_pub = self.create_publisher(MarkerArray, contract.MARKERS, qos.MARKERS_QOS)
-        self.description_pub = self.create_publisher(String, contract.ROBOT_DESCRIPTION,
-                                                     qos.ROBOT_DESCRIPTION_QOS)
+        own, pub = self._own, self.destroy_publisher
+        self.js_pub = own(self.create_publisher(JointState, contract.JOINT_STATES,
+                                                qos.JOINT_STATES_QOS), pub)
+        # A bare arm offers what ros2_control offers: /joint_states and the command topic.
+        full = not self.bare
+        self.clock_pub = own(self.create_publisher(ClockMsg, contract.CLOCK, qos.CLOCK_QOS),
+                             pub) if full else None
+        self.diag_pub = own(self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                                  qos.DIAGNOSTICS_QOS), pub) if full else None
+        self.marker_pub = own(self.create_publisher(MarkerArray, contract.MARKERS,
+                                                    qos.MARKERS_QOS), pub) if full else None
+        self.description_pub = own(self.create_publisher(
+            String, contract.ROBOT_DESCRIPTION, qos.ROBOT_DESCRIPTION_QOS), pub) if full else None
         self._described: float | None = None    # the payload of the last /robot_description
-        self.cmd_sub = self.create_subscription(Float64MultiArray, contract.COMMANDS, lambda _m: None,
-                                                qos.COMMANDS_QOS, callback_group=self.hot_group,
-                                                raw=True)
+        self.cmd_sub = own(self.create_subscription(
+            Float64MultiArray, contract.COMMANDS, lambda _m: None, qos.COMMANDS_QOS,
+            callback_group=self.hot_group, raw=True), self.destroy_subscription)
         self.hot = hot.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
-        self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._publish_status, clock=steady)
-        self.marker_timer = self.create_timer(float(self.get_parameter("marker_period").value),
-                                              self._publish_markers, clock=steady)
+        if full:
+            own(self.create_service(Trigger, contract.private(contract.RESET_SERVICE),
+                                    self._on_reset), self.destroy_service)
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            own(self.create_timer(1.0, self._publish_status, clock=steady), self.destroy_timer)
+            self.marker_timer = own(self.create_timer(
+                float(self.get_parameter("marker_period").value), self._publish_markers,
+                clock=steady), self.destroy_timer)
 
         # Hot-loop state: written by the hot thread only (the executor reads some of it).
         self.sample = cdr.JointStateWriter(self.world.arm.joint_names)
@@ -153,9 +218,16 @@ class ArmSimulator(runner.HotNode):
         self._stats_time = time.monotonic_ns()
         self.requests = hot.HotRequests(self.hot)
         self._published = False             # any sample yet (sim time starts at 0)
-        self._markers = ArmMarkers(self.world)
-        self._publish_markers()         # also compiles (or loads) the marker geometry now
+        if full:
+            self._markers = ArmMarkers(self.world)
+            self._publish_markers()         # also compiles (or loads) the marker geometry now
         self._reset()
+        self.configured = True
+
+    def _activate(self) -> None:
+        # Commands sent while inactive are not applied: drop them before the loop takes any.
+        while self.hot.take(0) is not None:
+            self.ignored += 1
         self.loop = hot.HotThread(
             "arm_simulator step loop",
             self._lockstep_loop if self.mode == "lockstep" else self._realtime_loop, self.hot,
@@ -163,10 +235,28 @@ class ArmSimulator(runner.HotNode):
         # lockstep never raises the priority: it waits for each command, it keeps no deadline
         self.loop.start(int(self.get_parameter("rt_priority").value)
                         if self.mode == "realtime" else 0)
+        self.active = True
         gc.freeze()     # what exists now lives as long as the node: no collector passes over it
         self.get_logger().info(
-            f"{self.mode} driver up: dt {self.dt_ns} ns, payload {self.plant.payload} kg, "
-            f"arena {list(self.world.arena.names)}")
+            f"{self.mode} driver{' (bare)' if self.bare else ''} active: dt {self.dt_ns} ns, "
+            f"payload {self.plant.payload} kg, arena {list(self.world.arena.names)}")
+
+    def _deactivate(self) -> None:
+        """Stop stepping and hold zero torque: the loop ends after its current step, and no
+        command from before is applied when the node is activated again."""
+        if not self.active:
+            return
+        self.active = False
+        self.close()
+        self.cmd[:] = 0.0
+        self.cmd_time = None
+
+    def _release(self) -> None:
+        """Undo configure: every interface it made, the plant and the world."""
+        self.configured = False
+        for entity, destroy in reversed(getattr(self, "_entities", [])):
+            destroy(entity)
+        self._entities = []
 
     # --- parameters ---------------------------------------------------------------------
     def _declare_others(self, d: Defaults) -> None:
@@ -184,13 +274,20 @@ class ArmSimulator(runner.HotNode):
             "arm and task parameter file (path, or name in the package's config folder)", True))
         self.declare_parameter("arena_file", str(d["arena_file"]), descriptors.string_descriptor(
             "arena parameter file (path, or name in the package's config folder)", True))
+        self.declare_parameter(contract.AUTOSTART, bool(d[contract.AUTOSTART]),
+                               descriptors.bool_descriptor(
+            "configure and activate at start-up (false: wait for the lifecycle services)", True))
+        self.declare_parameter(contract.BARE, bool(d[contract.BARE]), descriptors.bool_descriptor(
+            "offer only /joint_states and /effort_controller/commands, like a ros2_control arm: "
+            "no ~/reset, /diagnostics, /clock, markers or description, no contact test; "
+            "payload_mass takes effect at once", True))
 
     def _new_plant(self) -> Plant:
         noise = SensorNoise(float(self.get_parameter(contract.NOISE_Q_STD).value),
                             float(self.get_parameter(contract.NOISE_QD_STD).value),
                             int(self.get_parameter(contract.NOISE_SEED).value))
         return Plant(self.world, float(self.get_parameter(contract.PAYLOAD_MASS).value),
-                     noise.validate())
+                     noise.validate(), events=not self.bare)
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -207,14 +304,32 @@ class ArmSimulator(runner.HotNode):
         return descriptors.accepted()
 
     def _after_set(self, params: list[Parameter]) -> None:
+        if not self.configured:
+            return      # configure reads them
         for p in params:
-            if p.name == "watchdog_timeout":
+            if self.bare and p.name == contract.PAYLOAD_MASS:
+                # A bare arm has no reset: its payload changes when it is mounted, i.e. now
+                # (the stand-in for an operator, docs/interfaces.md "A bare arm").
+                self._set_payload(float(p.value))
+            elif p.name == "watchdog_timeout":
                 self._watchdog_ns = round(float(p.value) * 1e9)
-            elif p.name == "marker_period":
+            elif p.name == "marker_period" and not self.bare:
                 self.marker_timer.timer_period_ns = round(float(p.value) * 1e9)
+
+    def _set_payload(self, payload: float) -> None:
+        def apply() -> None:
+            self.plant.payload = payload
+        if self.active:
+            self.requests.call(apply)
+        else:
+            apply()
 
     # --- services -----------------------------------------------------------------------
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if not self.active:
+            res.success = False
+            res.message = "reset failed: the driver is inactive (activate it through ~/change_state)"
+            return res
         try:
             t0 = self.requests.call(self._reset)
         except (TimeoutError, ValueError) as e:
@@ -231,7 +346,7 @@ class ArmSimulator(runner.HotNode):
         noise parameters applied; publishes sample 0 and returns its stamp. Sim time goes on
         across resets (sample 0 is one dt after the newest sample), so /clock never jumps back."""
         self.plant = self._new_plant()
-        if self.plant.payload != self._described:
+        if self.plant.payload != self._described and not self.bare:
             self._describe()
         # Commands taken up to now answered samples of the previous trial.
         while self.hot.take(0) is not None:
@@ -251,6 +366,7 @@ class ArmSimulator(runner.HotNode):
         """``/robot_description`` of the arm holding the payload now applied: generated from the
         World this driver simulates, so the description and the simulator cannot disagree."""
         self._described = self.plant.payload
+        assert self.description_pub is not None
         self.description_pub.publish(String(data=robot_description(self.world, self.plant.payload)))
 
     def _write_sample(self) -> None:
@@ -264,7 +380,8 @@ class ArmSimulator(runner.HotNode):
 
     def _publish_sample(self) -> None:
         self.js_pub.publish(self.sample.serialized())
-        self.clock_pub.publish(self.clock.serialized(self.stamp_ns))
+        if self.clock_pub is not None:
+            self.clock_pub.publish(self.clock.serialized(self.stamp_ns))
         self.last_publish = time.monotonic_ns()
 
     def _step(self, tau: np.ndarray) -> None:
@@ -352,6 +469,8 @@ class ArmSimulator(runner.HotNode):
 
     # --- diagnostics and markers (executor thread) --------------------------------------
     def _event(self, level: int, message: str, values: dict[str, Any]) -> None:
+        if self.diag_pub is None:
+            return      # bare: no /diagnostics
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)
         msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_EVENT, message=message,
@@ -376,7 +495,8 @@ class ArmSimulator(runner.HotNode):
         plant = self.plant
         level = DiagnosticStatus.ERROR if plant.stop_event else (
             DiagnosticStatus.WARN if self.watchdog_tripped else DiagnosticStatus.OK)
-        message = (f"protective stop: {plant.stop_event}" if plant.stop_event else
+        message = ("inactive" if not self.active else
+                   f"protective stop: {plant.stop_event}" if plant.stop_event else
                    "watchdog: torque zeroed" if self.watchdog_tripped else
                    "waiting for the first command" if self.awaiting_first else "running")
         values = {
@@ -388,17 +508,20 @@ class ArmSimulator(runner.HotNode):
             "protective_stop": plant.stop_event or "", "steps": plant.k,
             "t0_ns": self.epoch_ns, "stamp_ns": self.stamp_ns, "payload_mass": plant.payload,
             "late_ticks": self.late_ticks, "overruns": self.overruns,
-            "rt_priority": self.loop.rt_priority,
+            "rt_priority": self.loop.rt_priority if self.active else 0,
+            "ignored_commands": self.ignored,
             "command_publishers": self.cmd_sub.get_publisher_count(),
         }
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)
         msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_STATUS, message=message,
                                        hardware_id=contract.DRIVER_NODE, values=_kv(values))]
+        assert self.diag_pub is not None
         self.diag_pub.publish(msg)
 
     def _publish_markers(self) -> None:
         plant = self.plant
+        assert self.marker_pub is not None
         self.marker_pub.publish(self._markers.message(plant.q.copy(), plant.payload, self.stamp_ns))
 
     # --- shutdown -----------------------------------------------------------------------

@@ -125,6 +125,9 @@ NOISE_SEED = "noise_seed"
 # The simulator's mode; a driver without one is "unknown".
 MODE = "mode"
 MODES = ("realtime", "lockstep")
+# The drivers' lifecycle (configure + activate at start-up) and their ros2_control-only form.
+AUTOSTART = "autostart"
+BARE = "bare"
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------

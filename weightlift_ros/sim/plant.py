@@ -25,13 +25,17 @@ def saturate(tau: FloatArray, limit: float, out: FloatArray) -> None:
 
 
 class Plant:
-    def __init__(self, world: World, payload: float, noise: SensorNoise | None = None) -> None:
+    def __init__(self, world: World, payload: float, noise: SensorNoise | None = None,
+                 events: bool = True) -> None:
         lo, hi = PAYLOAD_RANGE
         if not (np.isfinite(payload) and lo <= payload <= hi):
             raise ValueError(outside("payload_mass", payload, lo, hi, "kg"))
         self.world = world
         self.payload = float(payload)
         self.noise = noise if noise is not None and noise.enabled else None
+        # False: a bare arm (docs/interfaces.md, "A bare arm"), which has no contact test and no
+        # protective stop - whoever watches its joint states judges the events.
+        self.events = events
         self._model = world.arm.packed()
         self._arena = world.arena.packed()
         self._integrator = world.arm.integrator_code
@@ -68,7 +72,7 @@ class Plant:
         step_inplace(self._model, self._integrator, self._dt, self.q, self.qd, self.applied,
                      self.payload)
         self.k += 1
-        if self.stop_event is not None:
+        if self.stop_event is not None or not self.events:
             return None
         code = step_event(self._model, self._arena, self._q_prev, self.q, self._scratch)
         if code == EVENT_NONE:
