@@ -43,6 +43,7 @@ setup(
         "console_scripts": [
             "weightlift = weightlift_ros.app.cli:main",
             "simulator = weightlift_ros.nodes.simulator:main",
+            "driver_adapter = weightlift_ros.nodes.driver_adapter:main",
             "controller = weightlift_ros.nodes.controller:main",
             "learner = weightlift_ros.nodes.learner:main",
             "replay = weightlift_ros.nodes.replay:main",

@@ -16,6 +16,26 @@ arm_simulator:
     arena_file: arena.yaml
     autostart: true                # configure + activate at start-up (lifecycle node)
     bare: false                    # true: only /joint_states + commands (a ros2_control arm)
+# The adapter that makes a bare arm (arm_simulator with bare: true, or a ros2_control arm) into
+# the full driver; it runs as node arm_simulator (docs/interfaces.md, "A bare arm").
+driver_adapter:
+  ros__parameters:
+    mode: realtime                 # the bare arm's mode (read-only)
+    payload_mass: 0.0              # kg the next ~/reset must have mounted
+    mounted_payload: 0.0           # kg on the arm now
+    payload_node: ""               # a node whose payload_mass mounts it; "": an operator does
+    noise_q_std: 0.0               # accepted and ignored
+    noise_qd_std: 0.0
+    noise_seed: 0
+    homing_kp: 200.0               # Nm/rad
+    homing_kv: 60.0                # Nm*s/rad
+    homing_position_tolerance: 0.001   # rad
+    homing_velocity_tolerance: 0.01    # rad/s
+    homing_hold: 0.05              # s of arm time inside the tolerances
+    homing_timeout: 30.0           # s of arm time
+    sample_timeout: 5.0            # s (wall clock) without a sample
+    arm_file: arm.yaml
+    arena_file: arena.yaml
 motor_program:
   ros__parameters:
     rt_priority: 0

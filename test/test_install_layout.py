@@ -21,7 +21,7 @@ pytestmark = [pytest.mark.slow]   # processes, pools or a build: not in make tes
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "weightlift_ros"
-EXECUTABLES = ("simulator", "controller", "learner", "replay")
+EXECUTABLES = ("simulator", "driver_adapter", "controller", "learner", "replay")
 NODE_NAMES = {"simulator": "arm_simulator", "controller": "motor_program", "learner": "learner"}
 COLCON = Path(sys.executable).parent / "colcon"
 

@@ -36,8 +36,13 @@ class Trial:
 
 
 def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise | None = None,
-              record: bool = False) -> Trial:
+              record: bool = False,
+              start: tuple[FloatArray, FloatArray] | None = None) -> Trial:
+    """``start``: the true (q, qd) at t = 0 instead of the task's start at rest (a trial after
+    a homing move that ended within its tolerance, docs/interfaces.md "A bare arm")."""
     plant = Plant(world, payload, noise)
+    if start is not None:
+        plant.q[:], plant.qd[:] = start
     judge = TrialJudge(world.task, 0)
     dt_ns = plant.step_ns           # dt / arm.substeps
     tau = np.zeros(3)

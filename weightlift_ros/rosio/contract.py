@@ -23,7 +23,7 @@ LEARNER_NODE = "learner"
 REPLAY_NODE = "replay"
 # executable (setup.py console script) -> the node it starts
 EXECUTABLES = {"simulator": DRIVER_NODE, "controller": CONTROLLER_NODE, "learner": LEARNER_NODE,
-               "replay": REPLAY_NODE}
+               "replay": REPLAY_NODE, "driver_adapter": DRIVER_NODE}
 
 # --- names ----------------------------------------------------------------------------------------
 # Every topic and service name below is built on ROOT: written from the root today; making the
@@ -128,6 +128,7 @@ MODES = ("realtime", "lockstep")
 # The drivers' lifecycle (configure + activate at start-up) and their ros2_control-only form.
 AUTOSTART = "autostart"
 BARE = "bare"
+BARE_ARM_NODE = "bare_arm"      # the bare simulator's node name beside its adapter
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------

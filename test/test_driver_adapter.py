@@ -1,0 +1,199 @@
+"""A bare arm made whole: the simulator with ``bare: true`` (node ``bare_arm``: only
+``/joint_states`` and ``/effort_controller/commands``) plus ``driver_adapter`` (node
+``arm_simulator``), real processes. The adapter's ~/reset homes the arm, its events are the
+simulator's own (same steps, same event, same stamp), the payload goes through the bare arm's
+parameter, a reset that cannot home fails with why; the real controller and learner run over it,
+and every trial equals the in-process trial started from the homed state the bag recorded."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test.conftest import Processes
+from test.ros_graph_client import GraphClient, run_graph_trial
+from test.test_simulator_node import DT, newest, step
+from weightlift_ros.model.world import World
+from weightlift_ros.rosio import contract
+
+pytestmark = [pytest.mark.ros]
+
+WORLD = World.load()
+START = np.array(WORLD.task.start)
+TOL = 0.001        # config/nodes.yaml driver_adapter.homing_position_tolerance
+
+
+def start_bare(processes: Processes, mode: str, payload_node: str = contract.BARE_ARM_NODE,
+               *adapter: str) -> None:
+    processes.start_module("bare_arm", "weightlift_ros.nodes.simulator", "--ros-args",
+                           "-r", f"__node:={contract.BARE_ARM_NODE}", "-p", f"mode:={mode}",
+                           "-p", f"{contract.BARE}:=true")
+    processes.start_module("adapter", "weightlift_ros.nodes.driver_adapter", "--ros-args",
+                           "-p", f"mode:={mode}",
+                           # config/nodes.yaml's "" (a real arm) unless a node stands in
+                           *(["-p", f"payload_node:={payload_node}"] if payload_node else []),
+                           *[a for p in adapter for a in ("-p", p)])
+
+
+@pytest.fixture
+def bare_lockstep(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+    start_bare(processes, "lockstep")
+    client = GraphClient(ros_domain)
+    client.wait_for(lambda: client.raw(contract.JOINT_STATES), 30, "the first sample")
+    yield client
+    client.close()
+
+
+def topics_of(c: GraphClient, node: str) -> set[str]:
+    """What ``node`` publishes or subscribes, but what every (lifecycle) node has."""
+    pubs = {n for n, _ in c.node.get_publisher_names_and_types_by_node(node, "/")}
+    subs = {n for n, _ in c.node.get_subscriber_names_and_types_by_node(node, "/")}
+    return (pubs | subs) - {"/rosout", "/parameter_events", f"/{node}/transition_event"}
+
+
+def test_reset_homes_events_are_the_simulators_and_payload_goes_through(
+        bare_lockstep: GraphClient, processes: Processes) -> None:
+    from weightlift_ros.sim.plant import Plant
+
+    c = bare_lockstep
+    c.wait_for(lambda: (contract.BARE_ARM_NODE, "/") in c.node.get_node_names_and_namespaces()
+               and contract.COMMANDS in topics_of(c, contract.BARE_ARM_NODE), 30, "the bare arm")
+    # The bare arm offers the two ros2_control topics, and nothing else of the contract.
+    assert topics_of(c, contract.BARE_ARM_NODE) == {contract.JOINT_STATES, contract.COMMANDS}
+    services = {n for n, _ in c.node.get_service_names_and_types_by_node(contract.BARE_ARM_NODE,
+                                                                         "/")}
+    assert contract.node_name(contract.BARE_ARM_NODE, contract.RESET_SERVICE) not in services
+
+    t0 = c.reset()
+    # Drive the elbow into its limit, as a controller would; the adapter judges the samples.
+    commands = [[0.0, 50.0, 0.0]] * 1500
+    stamp = t0
+    for u in commands:
+        stamp = step(c, u, stamp)[0]
+        if c.events():
+            break
+    [(event_stamp, event)] = c.wait_for(lambda: c.events(), 10, "the adapter's event")
+    plant = Plant(WORLD, 0.0)
+    k = next(k for k, u in enumerate(commands, 1) if plant.apply(np.array(u)) is not None)
+    assert (event, event_stamp) == (plant.stop_event, t0 + k * DT)
+    assert event == "joint_limit"
+
+    # Reset: the payload is mounted through the bare arm's parameter, then the arm is homed.
+    assert c.set_params(contract.DRIVER_NODE, {"payload_mass": 0.5}) == [(True, "")]
+    t1 = c.reset()
+    assert c.get_params(contract.BARE_ARM_NODE, ["payload_mass"]) == {"payload_mass": 0.5}
+    assert c.get_params(contract.DRIVER_NODE, ["mounted_payload"]) == {"mounted_payload": 0.5}
+    s, q, qd, _ = newest(c)
+    assert s == t1 > stamp
+    assert np.max(np.abs(q - START)) <= TOL and np.max(np.abs(qd)) <= 0.01
+    # t0 is re-published until the arm steps past it; the next command steps it.
+    n = len([b for _, b in c.raw(contract.JOINT_STATES)])
+    c.wait_for(lambda: len(c.raw(contract.JOINT_STATES)) >= n + 3, 10, "t0 re-published")
+    assert newest(c)[0] == t1
+    assert step(c, [0.0, 0.0, 0.0], t1)[0] == t1 + DT
+
+    # A homing move that cannot finish answers success = false, saying why.
+    for u in [[50.0, 50.0, 50.0]] * 200:
+        stamp = step(c, u, stamp)[0]
+    assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 0.05}) == [(True, "")]
+    res = c.trigger(contract.RESET)
+    assert not res.success and "homing did not hold the start posture within 0.05 s" in res.message
+    assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 30.0}) == [(True, "")]
+    c.reset()
+    assert processes.procs[1][1].poll() is None, processes.log("adapter")
+
+
+def test_a_real_arm_asks_an_operator_for_the_payload(processes: Processes,
+                                                     ros_domain: int) -> None:
+    start_bare(processes, "lockstep", "")
+    c = GraphClient(ros_domain)
+    try:
+        c.wait_for(lambda: c.raw(contract.JOINT_STATES), 30, "the first sample")
+        assert c.set_params(contract.DRIVER_NODE, {"payload_mass": 1.5}) == [(True, "")]
+        res = c.trigger(contract.RESET)
+        assert not res.success
+        assert "an operator must mount it" in res.message and "mounted_payload:=1.5" in res.message
+        warn = [s for s in c.statuses(contract.DRIVER_EVENT) if s["_message"].startswith("operator")]
+        assert warn and warn[-1]["payload_mass"] == "1.5"
+        # The operator mounts it (here: the bare arm's parameter) and says so.
+        assert c.set_params(contract.BARE_ARM_NODE, {"payload_mass": 1.5}) == [(True, "")]
+        assert c.set_params(contract.DRIVER_NODE, {"mounted_payload": 1.5}) == [(True, "")]
+        assert c.reset() >= 0
+        assert c.get_params(contract.BARE_ARM_NODE, ["payload_mass"]) == {"payload_mass": 1.5}
+    finally:
+        c.close()
+
+
+def test_controller_trial_over_the_bare_arm_equals_the_in_process_trial_from_the_homed_state(
+        bare_lockstep: GraphClient, processes: Processes) -> None:
+    from weightlift_ros.engine.imitation import imitation_program
+    from weightlift_ros.engine.trial import run_trial
+
+    processes.start_module("controller", "weightlift_ros.nodes.controller")
+    c = bare_lockstep
+    program = imitation_program(WORLD)
+    for payload in (0.0, 0.25):
+        for _ in range(3):
+            # This process can fall more than the writer's 1000 samples behind on a loaded
+            # machine (then the stream has a hole): run the trial again, as the learner does.
+            result, stream = run_graph_trial(c, WORLD.task, payload, None)
+            if np.all(np.diff(stream.stamps[:result.steps + 1]) == DT):
+                break
+        assert np.all(np.diff(stream.stamps[:result.steps + 1]) == DT), "samples lost 3 times"
+        start = (stream.q[0].copy(), stream.qd[0].copy())    # noise-free: the true state
+        ref = run_trial(WORLD, program, payload, start=start).result
+        assert result.outcome == ref.outcome == "goal"
+        assert result.cost == ref.cost and result.steps == ref.steps
+    # The first trial started exactly at the start (the arm had not moved): the full driver's.
+    assert run_trial(WORLD, program, 0.0).result.outcome == "goal"
+
+
+LEARNER_SCHEDULE = """\
+learner:
+  ros__parameters:
+    seed: 5
+    max_trials: 6
+    schedule:
+      payload_start: 0.0
+      payload_step: 0.25
+      max_payload: 0.25
+      timing_trials: 2
+      pd_trials: 2
+"""
+
+
+def run_learner(processes: Processes, tmp_path: Path, name: str) -> list[dict[str, object]]:
+    params = tmp_path / "learner.yaml"
+    params.write_text(LEARNER_SCHEDULE)
+    out = tmp_path / name
+    processes.start(name, [sys.executable, "-m", "weightlift_ros.nodes.learner", "--ros-args",
+                           "--params-file", str(params), "-p", f"output_dir:={out}",
+                           "-p", "imitation:=in_process"])
+    learner = next(p for n, p, _ in processes.procs if n == name)
+    deadline = time.monotonic() + 300
+    while learner.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert learner.poll() == 0, processes.log(name)[-3000:]
+    [trials] = list(out.glob("run_*/trials.jsonl"))
+    return [json.loads(line) for line in trials.read_text().splitlines()]
+
+
+def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep: GraphClient, processes: Processes,
+                                                  tmp_path: Path) -> None:
+    from weightlift_ros.engine.trial import run_trial
+    from weightlift_ros.policy.motor_program import MotorProgram
+
+    processes.start_module("controller", "weightlift_ros.nodes.controller")
+    records = run_learner(processes, tmp_path, "learner")
+    assert len(records) == 6
+    for rec in records:
+        ref = run_trial(WORLD, MotorProgram.from_json(rec["program"]), float(rec["payload"]))
+        # Homing ends within 1 mrad and 10 mrad/s of the start: the same trial, nearly.
+        assert rec["outcome"] == ref.result.outcome, rec
+        assert abs(float(rec["cost"]) - ref.result.cost) <= 0.05 * ref.result.cost, (rec, ref)

@@ -1,0 +1,308 @@
+"""The driver adapter (node ``arm_simulator``, docs/interfaces.md "A bare arm and its adapter"):
+makes an arm that offers only what ros2_control offers - ``/joint_states`` from a
+joint_state_broadcaster and ``/effort_controller/commands`` of an effort controller - into the
+full driver contract, beside it on the same topics:
+
+- ``~/reset``: a PD homing move to ``task.start`` (commands answering each new sample), done
+  when every joint has stayed within the homing tolerance for ``homing_hold`` s of arm time;
+  the answer names the sample at which it was done as t0. It answers ``success = false`` with
+  why when the arm does not get there within ``homing_timeout`` s of arm time, when no sample
+  comes for ``sample_timeout`` s, or when the payload asked for is not the one mounted.
+- the events: every new sample after a reset is judged against the one before it with the
+  simulator's own rule (``sim.geometry.step_event`` over the arena, ``sim.events`` names), the
+  first event latched until the next reset. The adapter cannot take the torque off the arm: the
+  learner stopping the controller does (and on hardware the arm's own safety stop).
+- the parameters: ``payload_mass`` is the payload the learner asks for. A real arm cannot change
+  it: unless ``payload_node`` names a node whose ``payload_mass`` parameter stands in for the
+  operator (the bare simulator, in tests), a reset after a change fails, telling the operator
+  to mount it and set ``mounted_payload``. The noise parameters are accepted and ignored.
+- lockstep (``mode``): a bare lockstep arm steps once per command and never publishes a sample
+  by itself again, so after homing the adapter re-publishes the t0 sample every 5 ms until the
+  arm has stepped past it - as the simulator re-publishes sample 0 after its reset.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.model.units import (
+    DERIVED_SEED_RANGE,
+    NOISE_STD_RANGE,
+    PAYLOAD_RANGE,
+    range_error,
+)
+from weightlift_ros.nodes import descriptors, qos, runner
+from weightlift_ros.nodes.defaults import Defaults, graph_world
+from weightlift_ros.nodes.errors import StartupError
+from weightlift_ros.nodes.markers import time_msg
+from weightlift_ros.nodes.simulator import REPUBLISH_NS, _kv
+from weightlift_ros.rosio import cdr, contract, errors
+from weightlift_ros.sim.events import EVENT_NONE, event_name
+from weightlift_ros.sim.geometry import step_event
+from weightlift_ros.sim.plant import saturate
+
+ADAPTER = "driver_adapter"          # its section in config/nodes.yaml; the node is the driver
+
+# name: (lo, hi, description); values: config/nodes.yaml, section driver_adapter.
+FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
+    contract.PAYLOAD_MASS: (*PAYLOAD_RANGE, "kg, the payload the next ~/reset must have mounted"),
+    "mounted_payload": (*PAYLOAD_RANGE, "kg, the payload on the arm now (the operator sets it "
+                                        "after mounting one; set by the adapter with payload_node)"),
+    contract.NOISE_Q_STD: (*NOISE_STD_RANGE, "rad; accepted and ignored (a real arm's own)"),
+    contract.NOISE_QD_STD: (*NOISE_STD_RANGE, "rad/s; accepted and ignored"),
+    "homing_kp": (0.0, 1e5, "Nm/rad, the homing move's PD stiffness"),
+    "homing_kv": (0.0, 1e5, "Nm*s/rad, the homing move's PD damping"),
+    "homing_position_tolerance": (1e-6, 1.0, "rad, every |q_j - start_j| within it at the end"),
+    "homing_velocity_tolerance": (1e-6, 10.0, "rad/s, every |qd_j| within it at the end"),
+    "homing_hold": (0.0, 10.0, "s of arm time the arm stays inside the tolerances before t0"),
+    "homing_timeout": (0.01, 600.0, "s of arm time before a homing move fails"),
+    "sample_timeout": (0.1, 600.0, "s (wall clock) without a new sample before a reset fails"),
+}
+
+IDLE, HOMING = "idle", "homing"
+
+
+class DriverAdapter(Node):
+    def __init__(self) -> None:
+        super().__init__(contract.DRIVER_NODE)
+        try:
+            d = Defaults(ADAPTER)
+            for name, (lo, hi, text) in FLOAT_PARAMS.items():
+                self.declare_parameter(name, float(d[name]),
+                                       descriptors.float_descriptor(text, lo, hi))
+            self.declare_parameter(contract.NOISE_SEED, int(d[contract.NOISE_SEED]),
+                                   descriptors.int_descriptor("accepted and ignored",
+                                                              *DERIVED_SEED_RANGE))
+            self.declare_parameter(contract.MODE, str(d[contract.MODE]),
+                                   descriptors.string_descriptor(
+                                       "the bare arm's mode (lockstep: t0 is re-published)", True,
+                                       contract.MODES))
+            self.declare_parameter("payload_node", str(d["payload_node"]),
+                                   descriptors.string_descriptor(
+                "a node whose payload_mass parameter changes the arm's payload (a simulator); "
+                "empty: a real arm, an operator mounts it", True))
+            for name in ("arm_file", "arena_file"):
+                self.declare_parameter(name, str(d[name]), descriptors.string_descriptor(
+                    "parameter file (path, or name in the package's config folder)", True))
+            self.world = graph_world(str(self.get_parameter("arm_file").value),
+                                     str(self.get_parameter("arena_file").value))
+        except ConfigError as e:
+            raise StartupError(str(e)) from None
+        self.mode = str(self.get_parameter(contract.MODE).value)
+        if self.mode not in contract.MODES:
+            raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
+                               f"{self.mode!r}")
+        self.add_on_set_parameters_callback(self._on_set)
+        arm = self.world.arm
+        self._model = arm.packed()
+        self._arena = self.world.arena.packed()
+        self._start = np.array(self.world.task.start, dtype=np.float64)
+        self._scratch = np.zeros(3)
+        self._reader = cdr.JointStateReader(arm.joint_names)
+        self._command = cdr.CommandWriter()
+        self._tau = np.zeros(3)
+
+        self._lock = threading.Lock()
+        self._phase = IDLE
+        self._last: bytes | None = None     # the newest sample, serialized
+        self._last_stamp = -1
+        self._last_q = np.zeros(3)
+        self._last_qd = np.zeros(3)
+        self._last_wall = 0.0
+        self._have_prev = False             # a sample since the reset to judge the next against
+        self._latched: str | None = None
+        self._t0: int | None = None         # lockstep: the t0 sample to re-publish
+        self._home_from: int | None = None  # stamp of the homing move's first sample
+        self._inside_since: int | None = None
+        self._homed = threading.Event()
+        self._why = ""
+
+        samples = MutuallyExclusiveCallbackGroup()
+        self.js_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos.JOINT_STATES_QOS)
+        self.cmd_pub = self.create_publisher(Float64MultiArray, contract.COMMANDS,
+                                             qos.COMMANDS_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample,
+                                 qos.JOINT_STATES_QOS, callback_group=samples, raw=True)
+        self.create_timer(REPUBLISH_NS * 1e-9, self._republish, callback_group=samples)
+        self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.payload_node = str(self.get_parameter("payload_node").value)
+        self._payload_cli = self.create_client(
+            SetParameters, contract.parameter_service(self.payload_node, "set_parameters"),
+            callback_group=MutuallyExclusiveCallbackGroup()) if self.payload_node else None
+        self.get_logger().info(
+            f"adapter up ({self.mode}): homing to {list(self._start)}, payload "
+            f"{'through ' + self.payload_node if self.payload_node else 'by an operator'}")
+
+    def p(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        for prm in params:
+            if prm.name in FLOAT_PARAMS:
+                lo, hi, _ = FLOAT_PARAMS[prm.name]
+                err = range_error(prm.name, prm.value, lo, hi)
+                if err:
+                    return descriptors.rejected(err)
+        return descriptors.accepted()
+
+    # --- samples (one callback group: the sample callback and the re-publishing timer) --------
+    def _on_sample(self, b: bytes) -> None:
+        try:
+            stamp = self._reader.read(b)
+        except errors.CdrError as e:
+            self.get_logger().warn(f"undecodable /joint_states sample ({e})",
+                                   throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            if stamp <= self._last_stamp:
+                return      # a copy (re-published), or our own re-publication: answered once
+            q, qd = self._reader.q, self._reader.qd
+            if self._phase == HOMING:
+                self._home(stamp, q, qd)
+            elif self._have_prev and self._latched is None:
+                code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
+                if code != EVENT_NONE:
+                    self._latched = event_name(code, self.world.arena.names)
+                    self._event(DiagnosticStatus.ERROR, f"protective stop: {self._latched}",
+                                contract.event_values(self._latched, stamp), stamp)
+            self._last, self._last_stamp = b, stamp
+            self._last_q[:] = q
+            self._last_qd[:] = qd
+            self._last_wall = time.monotonic()
+            self._have_prev = self._phase == IDLE
+
+    def _home(self, stamp: int, q: np.ndarray, qd: np.ndarray) -> None:
+        """One sample of the homing move: done, failed, or answered with the PD command."""
+        if self._home_from is None:
+            self._home_from = stamp
+        err = self._start - q
+        inside = (float(np.max(np.abs(err))) <= self.p("homing_position_tolerance")
+                  and float(np.max(np.abs(qd))) <= self.p("homing_velocity_tolerance"))
+        if not inside:
+            self._inside_since = None
+        elif self._inside_since is None:
+            self._inside_since = stamp
+        if (self._inside_since is not None
+                and stamp - self._inside_since >= round(self.p("homing_hold") * 1e9)):
+            self._done(stamp, "")
+            return
+        if stamp - self._home_from >= round(self.p("homing_timeout") * 1e9):
+            self._done(None, (
+                f"homing did not hold the start posture within {self.p('homing_timeout'):g} s "
+                f"of arm time: largest joint error {float(np.max(np.abs(err))):.3g} rad, "
+                f"largest speed {float(np.max(np.abs(qd))):.3g} rad/s (tolerances "
+                f"{self.p('homing_position_tolerance'):g} rad, "
+                f"{self.p('homing_velocity_tolerance'):g} rad/s)"))
+            return
+        self._tau[:] = self.p("homing_kp") * err - self.p("homing_kv") * qd
+        saturate(self._tau, self.world.arm.torque_limit, self._command.data)
+        self.cmd_pub.publish(self._command.serialized())
+
+    def _done(self, t0: int | None, why: str) -> None:
+        self._phase = IDLE
+        self._t0 = t0 if self.mode == "lockstep" else None
+        self._why = why
+        self._latched = None
+        self._homed.set()
+
+    def _republish(self) -> None:
+        with self._lock:
+            if self._phase == IDLE and self._t0 is not None and self._t0 == self._last_stamp:
+                assert self._last is not None
+                self.js_pub.publish(self._last)
+
+    # --- ~/reset --------------------------------------------------------------------------
+    def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        why = self._mount_payload()
+        if not why:
+            t0, why = self._home_now()
+        if why:
+            res.success, res.message = False, f"reset failed: {why}"
+            self.get_logger().warn(res.message)
+            return res
+        assert t0 is not None
+        self._event(DiagnosticStatus.OK, "reset", {"t0_ns": t0}, t0)
+        res.success, res.message = True, contract.reset_answer(t0)
+        return res
+
+    def _mount_payload(self) -> str:
+        """'' once the payload asked for is on the arm, else why not."""
+        want, mounted = float(self.p(contract.PAYLOAD_MASS)), float(self.p("mounted_payload"))
+        if want == mounted:
+            return ""
+        if self._payload_cli is None:
+            why = (f"payload {want:g} kg requested, the arm carries {mounted:g} kg: an operator "
+                   f"must mount it, then set {contract.DRIVER_NODE} mounted_payload:={want:g}")
+            self._event(DiagnosticStatus.WARN, f"operator: {why}",
+                        {"payload_mass": want, "mounted_payload": mounted}, self._last_stamp)
+            return why
+        if not self._payload_cli.wait_for_service(timeout_sec=self.p("sample_timeout")):
+            return f"{self.payload_node}: no set_parameters service"
+        req = SetParameters.Request(parameters=[
+            Parameter(contract.PAYLOAD_MASS, Parameter.Type.DOUBLE, want).to_parameter_msg()])
+        done = threading.Event()
+        fut = self._payload_cli.call_async(req)
+        fut.add_done_callback(lambda _f: done.set())
+        if not done.wait(self.p("sample_timeout")) or fut.result() is None:
+            return f"{self.payload_node}: set_parameters did not answer"
+        result = fut.result().results[0]
+        if not result.successful:
+            return f"{self.payload_node} rejected payload_mass {want:g}: {result.reason}"
+        self.set_parameters([Parameter("mounted_payload", Parameter.Type.DOUBLE, want)])
+        return ""
+
+    def _home_now(self) -> tuple[int | None, str]:
+        with self._lock:
+            self._homed.clear()
+            self._phase = HOMING
+            self._home_from = self._inside_since = None
+            self._t0 = None
+            self._have_prev = False
+            if self.mode == "lockstep" and self._last is not None:
+                # The arm waits for a command on its newest sample: answer it to start moving.
+                self._home(self._last_stamp, self._last_q, self._last_qd)
+        limit = self.p("sample_timeout")
+        since = time.monotonic()
+        while not self._homed.wait(0.05):
+            with self._lock:
+                quiet = time.monotonic() - max(self._last_wall, since)
+                if quiet > limit:
+                    self._phase = IDLE
+                    return None, f"no /joint_states sample for {limit:g} s while homing"
+        with self._lock:
+            return (None if self._why else self._last_stamp), self._why
+
+    def _event(self, level: int, message: str, values: dict[str, Any], stamp: int) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = time_msg(max(stamp, 0))
+        msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_EVENT, message=message,
+                                       hardware_id=contract.DRIVER_NODE, values=_kv(values))]
+        self.diag_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    # The reset waits for the samples' callbacks and for the payload node's answer.
+    return runner.run_node(DriverAdapter, args, lambda _n: MultiThreadedExecutor(num_threads=3))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
