@@ -12,6 +12,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -159,6 +160,7 @@ learner:
   ros__parameters:
     seed: 5
     max_trials: 6
+    service_timeout: 120.0         # a reset over the bare arm homes it first
     schedule:
       payload_start: 0.0
       payload_step: 0.25
@@ -168,7 +170,7 @@ learner:
 """
 
 
-def run_learner(processes: Processes, tmp_path: Path, name: str) -> list[dict[str, object]]:
+def run_learner(processes: Processes, tmp_path: Path, name: str) -> list[dict[str, Any]]:
     params = tmp_path / "learner.yaml"
     params.write_text(LEARNER_SCHEDULE)
     out = tmp_path / name
@@ -181,7 +183,23 @@ def run_learner(processes: Processes, tmp_path: Path, name: str) -> list[dict[st
         time.sleep(0.2)
     assert learner.poll() == 0, processes.log(name)[-3000:]
     [trials] = list(out.glob("run_*/trials.jsonl"))
-    return [json.loads(line) for line in trials.read_text().splitlines()]
+    return [{**json.loads(line), "folder": trials.parent} for line in
+            trials.read_text().splitlines()]
+
+
+def homed_start(folder: Path, trial: int) -> tuple[np.ndarray, np.ndarray]:
+    """The true state at the trial's t0 (no sensor noise), from the trial's bag."""
+    from weightlift_ros.rosio.bag_reader import Bag
+    from weightlift_ros.rosio.contract import JUDGED
+    from weightlift_ros.rosio.stream import TrialStream
+
+    stream = TrialStream.from_messages(Bag.open(folder / "bags" / f"trial_{trial:05d}")
+                                       .messages(JUDGED))
+    stamps, q, qd, _ = stream.arrays()
+    assert stream.t0_ns is not None
+    i = int(np.searchsorted(stamps, stream.t0_ns))
+    assert stamps[i] == stream.t0_ns
+    return q[i], qd[i]
 
 
 def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep: GraphClient, processes: Processes,
@@ -193,7 +211,9 @@ def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep: GraphClient, pr
     records = run_learner(processes, tmp_path, "learner")
     assert len(records) == 6
     for rec in records:
-        ref = run_trial(WORLD, MotorProgram.from_json(rec["program"]), float(rec["payload"]))
-        # Homing ends within 1 mrad and 10 mrad/s of the start: the same trial, nearly.
-        assert rec["outcome"] == ref.result.outcome, rec
-        assert abs(float(rec["cost"]) - ref.result.cost) <= 0.05 * ref.result.cost, (rec, ref)
+        q0, qd0 = homed_start(rec["folder"], int(rec["trial"]))
+        assert np.max(np.abs(q0 - START)) <= TOL and np.max(np.abs(qd0)) <= 0.01
+        program = MotorProgram.from_json(rec["program"])
+        ref = run_trial(WORLD, program, float(rec["payload"]), start=(q0, qd0)).result
+        # What the full driver would give but for the start: the same trial, bit for bit.
+        assert (rec["outcome"], rec["cost"]) == (ref.outcome, ref.cost), rec

@@ -38,7 +38,7 @@ MODES = ("lockstep", "realtime")
 DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
-         for exe in ("simulator", "controller", "learner")}
+         for exe in ("simulator", "controller", "learner", "driver_adapter")}
 GRACE = 10.0        # s between SIGINT and SIGKILL
 
 
@@ -55,7 +55,8 @@ def ros_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
     return env
 
 
-def overrides_file(folder: Path, name: str, params: dict[str, Any]) -> Path | None:
+def overrides_file(folder: Path, name: str, params: dict[str, Any],
+                   node: str | None = None) -> Path | None:
     """A parameter file with this command's settings for node ``name``, passed last: a ``-p``
     override counts as ``/**`` and loses against a node's own section in a params file, a later
     params file wins."""
@@ -63,7 +64,8 @@ def overrides_file(folder: Path, name: str, params: dict[str, Any]) -> Path | No
         return None
     folder.mkdir(parents=True, exist_ok=True)
     f = folder / f"{name}.yaml"
-    f.write_text(yaml.safe_dump({NODES[name][1]: {"ros__parameters": params}}, sort_keys=False))
+    f.write_text(yaml.safe_dump({node or NODES[name][1]: {"ros__parameters": params}},
+                                sort_keys=False))
     return f
 
 
@@ -217,6 +219,9 @@ def check_bags(folder: RunFolder, arm: str, count: int) -> list[dict[str, Any]]:
 def cmd_graph(args: argparse.Namespace) -> int:
 
     mode = args.mode
+    if args.bare and mode == "realtime":
+        fail("--bare: lockstep only (homing a realtime arm needs its own position controller; "
+             "docs/interfaces.md, \"A bare arm and its adapter\")")
     try:
         config = resolve(args.config or config_for(mode or "lockstep"))
         schedule = resolve(args.schedule)
@@ -238,6 +243,11 @@ def cmd_graph(args: argparse.Namespace) -> int:
         learner_params["noise_seed"] = args.noise_seed
     if args.no_record:
         learner_params["record"] = False
+    drivers = ["simulator"]
+    if args.bare:
+        drivers.append("driver_adapter")
+        sim_params.update({"mode": "lockstep", contract.BARE: True})
+        learner_params.setdefault("service_timeout", 120.0)    # a reset homes the arm first
     tmp = tempfile.TemporaryDirectory(prefix="weightlift_graph_")
     overrides = Path(tmp.name)
     graph.say(f"graph: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only), config {config}, "
@@ -257,14 +267,23 @@ def cmd_graph(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     codes: dict[str, int] = {}
     try:
-        graph.start("simulator", node_argv("simulator", [
-            config, overrides_file(overrides, "simulator", sim_params)]))
+        if args.bare:
+            # The bare arm under its own name; the adapter is the driver the others talk to.
+            graph.start("simulator", [*node_argv("simulator", [overrides_file(
+                overrides, "simulator", sim_params, contract.BARE_ARM_NODE)]),
+                "-r", f"__node:={contract.BARE_ARM_NODE}"])
+            graph.start("driver_adapter", node_argv("driver_adapter", [config, overrides_file(
+                overrides, "driver_adapter", {"mode": "lockstep",
+                                              "payload_node": contract.BARE_ARM_NODE})]))
+        else:
+            graph.start("simulator", node_argv("simulator", [
+                config, overrides_file(overrides, "simulator", sim_params)]))
         graph.start("controller", node_argv("controller", [config]))
         graph.start("learner", node_argv("learner", [
             config, schedule, overrides_file(overrides, "learner", learner_params)]))
         next_progress = time.monotonic() + args.progress
         while graph.alive("learner") and not interrupted.is_set():
-            for name in ("simulator", "controller"):
+            for name in (*drivers, "controller"):
                 if not graph.alive(name):
                     graph.say(f"graph: {name} exited with code {graph.procs[name].popen.poll()}")
                     stop_for(NODE_DIED)
@@ -281,7 +300,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
             graph.say("graph: stopping the nodes")
         # The learner first (it ends its trial and stops the controller), then the rest.
         codes = graph.stop(["learner"])
-        codes.update(graph.stop(["controller", "simulator"]))
+        codes.update(graph.stop(["controller", *reversed(drivers)]))
     finally:
         graph.stop()
         tmp.cleanup()
@@ -326,6 +345,9 @@ def register(sub: Any) -> None:
                         f"learning.yaml)")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="simulator mode (overrides the config's; picks graph_<mode>.yaml without --config)")
+    p.add_argument("--bare", action="store_true",
+                   help="the simulator as a bare ros2_control arm (node bare_arm) made whole by "
+                        "driver_adapter (lockstep)")
     p.add_argument("--out", default="bags", help="output folder (default: bags)")
     p.add_argument("--run", type=int_arg("--run", 0, 999), default=0,
                    help="run index in [0, 999]: the run folder OUT/run_NNN (default 0)")

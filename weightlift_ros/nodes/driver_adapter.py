@@ -16,9 +16,12 @@ full driver contract, beside it on the same topics:
   it: unless ``payload_node`` names a node whose ``payload_mass`` parameter stands in for the
   operator (the bare simulator, in tests), a reset after a change fails, telling the operator
   to mount it and set ``mounted_payload``. The noise parameters are accepted and ignored.
-- lockstep (``mode``): a bare lockstep arm steps once per command and never publishes a sample
-  by itself again, so after homing the adapter re-publishes the t0 sample every 5 ms until the
-  arm has stepped past it - as the simulator re-publishes sample 0 after its reset.
+- lockstep (``mode``): a bare lockstep arm steps once per command and re-publishes its newest
+  sample every 5 ms while nobody answers it. The homing move answers each sample newer than the
+  last one it answered and seen after the reset began: the arm re-publishes only unanswered
+  samples, so no sample is answered twice (two answers to one sample would keep two commands in
+  flight for good: a one-step delay, under which this PD diverges). t0 is the sample homing
+  ended on, left unanswered for the controller.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ from weightlift_ros.nodes import descriptors, qos, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.markers import time_msg
-from weightlift_ros.nodes.simulator import REPUBLISH_NS, _kv
+from weightlift_ros.nodes.simulator import _kv
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import step_event
@@ -109,6 +112,9 @@ class DriverAdapter(Node):
             raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
                                f"{self.mode!r}")
         self.add_on_set_parameters_callback(self._on_set)
+        # Read per sample: kept here, updated on every accepted set.
+        self._prm = {name: float(self.get_parameter(name).value) for name in FLOAT_PARAMS}
+        self.add_post_set_parameters_callback(self._after_set)
         arm = self.world.arm
         self._model = arm.packed()
         self._arena = self.world.arena.packed()
@@ -120,28 +126,25 @@ class DriverAdapter(Node):
 
         self._lock = threading.Lock()
         self._phase = IDLE
-        self._last: bytes | None = None     # the newest sample, serialized
+        self._t0: int | None = None         # the sample the last homing move ended on
         self._last_stamp = -1
         self._last_q = np.zeros(3)
-        self._last_qd = np.zeros(3)
         self._last_wall = 0.0
         self._have_prev = False             # a sample since the reset to judge the next against
         self._latched: str | None = None
-        self._t0: int | None = None         # lockstep: the t0 sample to re-publish
+        self._answered = -1                 # stamp of the newest sample the homing answered
         self._home_from: int | None = None  # stamp of the homing move's first sample
         self._inside_since: int | None = None
         self._homed = threading.Event()
         self._why = ""
 
         samples = MutuallyExclusiveCallbackGroup()
-        self.js_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos.JOINT_STATES_QOS)
         self.cmd_pub = self.create_publisher(Float64MultiArray, contract.COMMANDS,
                                              qos.COMMANDS_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_sample,
                                  qos.JOINT_STATES_QOS, callback_group=samples, raw=True)
-        self.create_timer(REPUBLISH_NS * 1e-9, self._republish, callback_group=samples)
         self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.payload_node = str(self.get_parameter("payload_node").value)
@@ -153,7 +156,12 @@ class DriverAdapter(Node):
             f"{'through ' + self.payload_node if self.payload_node else 'by an operator'}")
 
     def p(self, name: str) -> Any:
-        return self.get_parameter(name).value
+        return self._prm[name] if name in self._prm else self.get_parameter(name).value
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        for prm in params:
+            if prm.name in self._prm:
+                self._prm[prm.name] = float(prm.value)
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for prm in params:
@@ -173,20 +181,20 @@ class DriverAdapter(Node):
                                    throttle_duration_sec=1.0)
             return
         with self._lock:
-            if stamp <= self._last_stamp:
-                return      # a copy (re-published), or our own re-publication: answered once
             q, qd = self._reader.q, self._reader.qd
             if self._phase == HOMING:
-                self._home(stamp, q, qd)
+                if stamp > self._answered:
+                    self._home(stamp, q, qd)
+            elif stamp <= self._last_stamp:
+                return      # a re-published copy: judged once
             elif self._have_prev and self._latched is None:
                 code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
                 if code != EVENT_NONE:
                     self._latched = event_name(code, self.world.arena.names)
                     self._event(DiagnosticStatus.ERROR, f"protective stop: {self._latched}",
                                 contract.event_values(self._latched, stamp), stamp)
-            self._last, self._last_stamp = b, stamp
+            self._last_stamp = max(stamp, self._last_stamp)
             self._last_q[:] = q
-            self._last_qd[:] = qd
             self._last_wall = time.monotonic()
             self._have_prev = self._phase == IDLE
 
@@ -216,19 +224,14 @@ class DriverAdapter(Node):
         self._tau[:] = self.p("homing_kp") * err - self.p("homing_kv") * qd
         saturate(self._tau, self.world.arm.torque_limit, self._command.data)
         self.cmd_pub.publish(self._command.serialized())
+        self._answered = stamp
 
     def _done(self, t0: int | None, why: str) -> None:
         self._phase = IDLE
-        self._t0 = t0 if self.mode == "lockstep" else None
+        self._t0 = t0
         self._why = why
         self._latched = None
         self._homed.set()
-
-    def _republish(self) -> None:
-        with self._lock:
-            if self._phase == IDLE and self._t0 is not None and self._t0 == self._last_stamp:
-                assert self._last is not None
-                self.js_pub.publish(self._last)
 
     # --- ~/reset --------------------------------------------------------------------------
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
@@ -277,9 +280,6 @@ class DriverAdapter(Node):
             self._home_from = self._inside_since = None
             self._t0 = None
             self._have_prev = False
-            if self.mode == "lockstep" and self._last is not None:
-                # The arm waits for a command on its newest sample: answer it to start moving.
-                self._home(self._last_stamp, self._last_q, self._last_qd)
         limit = self.p("sample_timeout")
         since = time.monotonic()
         while not self._homed.wait(0.05):
@@ -289,7 +289,7 @@ class DriverAdapter(Node):
                     self._phase = IDLE
                     return None, f"no /joint_states sample for {limit:g} s while homing"
         with self._lock:
-            return (None if self._why else self._last_stamp), self._why
+            return self._t0, self._why
 
     def _event(self, level: int, message: str, values: dict[str, Any], stamp: int) -> None:
         msg = DiagnosticArray()

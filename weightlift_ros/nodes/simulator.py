@@ -422,7 +422,7 @@ class ArmSimulator(runner.HotLifecycleNode):
     def _lockstep_loop(self) -> None:
         hot, stop = self.hot, self.loop.stop
         while not stop.is_set():
-            hot.wait(REPUBLISH_NS if self.awaiting_first else 200_000_000)
+            hot.wait(REPUBLISH_NS if self.awaiting_first or self.bare else 200_000_000)
             self.requests.run_pending()
             while (b := hot.take(0)) is not None:
                 # Every command answers the newest sample, valid or not: a rejected one holds
@@ -430,7 +430,9 @@ class ArmSimulator(runner.HotLifecycleNode):
                 self._take_command(b)
                 self.awaiting_first = False
                 self._step(self.cmd)
-            if self.awaiting_first and time.monotonic_ns() - self.last_publish >= REPUBLISH_NS:
+            # bare: the newest sample again while nobody answers it (it has no reset to say t0)
+            if ((self.awaiting_first or self.bare)
+                    and time.monotonic_ns() - self.last_publish >= REPUBLISH_NS):
                 self._publish_sample()
 
     def _realtime_loop(self) -> None:
