@@ -33,6 +33,7 @@ driver_adapter:
     homing_velocity_tolerance: 0.01    # rad/s
     homing_hold: 0.05              # s of arm time inside the tolerances
     homing_timeout: 30.0           # s of arm time
+    homing_quiet: 0.2              # s (wall), lockstep: the arm idle on its newest sample first
     sample_timeout: 5.0            # s (wall clock) without a sample
     arm_file: arm.yaml
     arena_file: arena.yaml

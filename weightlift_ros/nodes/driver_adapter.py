@@ -36,6 +36,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -75,6 +76,8 @@ FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
     "homing_velocity_tolerance": (1e-6, 10.0, "rad/s, every |qd_j| within it at the end"),
     "homing_hold": (0.0, 10.0, "s of arm time the arm stays inside the tolerances before t0"),
     "homing_timeout": (0.01, 600.0, "s of arm time before a homing move fails"),
+    "homing_quiet": (0.0, 10.0, "s (wall clock), lockstep: the arm waits this long on its newest "
+                                "sample before the homing move answers it"),
     "sample_timeout": (0.1, 600.0, "s (wall clock) without a new sample before a reset fails"),
 }
 
@@ -123,13 +126,18 @@ class DriverAdapter(Node):
         self._reader = cdr.JointStateReader(arm.joint_names)
         self._command = cdr.CommandWriter()
         self._tau = np.zeros(3)
+        # Compiled now, not in the first sample's callback (seconds on a loaded machine, longer
+        # than sample_timeout): the formulas the samples use, on the arrays they get.
+        step_event(self._model, self._arena, self._start, self._start, self._scratch)
+        saturate(self._tau, arm.torque_limit, self._command.data)
 
         self._lock = threading.Lock()
         self._phase = IDLE
         self._t0: int | None = None         # the sample the last homing move ended on
         self._last_stamp = -1
         self._last_q = np.zeros(3)
-        self._last_wall = 0.0
+        self._last_wall = 0.0               # wall time of the newest sample or copy
+        self._new_wall = 0.0                # wall time the newest stamp first came
         self._have_prev = False             # a sample since the reset to judge the next against
         self._latched: str | None = None
         self._answered = -1                 # stamp of the newest sample the homing answered
@@ -181,9 +189,18 @@ class DriverAdapter(Node):
                                    throttle_duration_sec=1.0)
             return
         with self._lock:
+            now = time.monotonic()
             q, qd = self._reader.q, self._reader.qd
+            if stamp > self._last_stamp:
+                self._new_wall = now
             if self._phase == HOMING:
-                if stamp > self._answered:
+                # lockstep: the first answer only once the arm has waited on its newest sample
+                # for homing_quiet (it re-publishes it meanwhile): a command the controller sent
+                # before its stop is applied first, and the sample is not answered twice.
+                if stamp > self._answered and (
+                        self._home_from is not None or self.mode != "lockstep"
+                        or (stamp == self._last_stamp
+                            and now - self._new_wall >= self.p("homing_quiet"))):
                     self._home(stamp, q, qd)
             elif stamp <= self._last_stamp:
                 return      # a re-published copy: judged once
@@ -195,7 +212,7 @@ class DriverAdapter(Node):
                                 contract.event_values(self._latched, stamp), stamp)
             self._last_stamp = max(stamp, self._last_stamp)
             self._last_q[:] = q
-            self._last_wall = time.monotonic()
+            self._last_wall = now
             self._have_prev = self._phase == IDLE
 
     def _home(self, stamp: int, q: np.ndarray, qd: np.ndarray) -> None:
@@ -243,6 +260,10 @@ class DriverAdapter(Node):
             self.get_logger().warn(res.message)
             return res
         assert t0 is not None
+        # Every homing command delivered before the answer: none lands in the next trial's
+        # recording (the learner counts one command per sample from t0 on).
+        if not self.cmd_pub.wait_for_all_acked(Duration(seconds=self.p("sample_timeout"))):
+            self.get_logger().warn("homing commands not acknowledged by every reader in time")
         self._event(DiagnosticStatus.OK, "reset", {"t0_ns": t0}, t0)
         res.success, res.message = True, contract.reset_answer(t0)
         return res
