@@ -120,7 +120,7 @@ def test_a_real_arm_asks_an_operator_for_the_payload(processes: Processes,
         res = c.trigger(contract.RESET)
         assert not res.success
         assert "an operator must mount it" in res.message and "mounted_payload:=1.5" in res.message
-        warn = [s for s in c.statuses(contract.DRIVER_EVENT) if s["_message"].startswith("operator")]
+        warn = [s for s in c.statuses(contract.DRIVER_STATUS) if s["_message"].startswith("operator")]
         assert warn and warn[-1]["payload_mass"] == "1.5"
         # The operator mounts it (here: the bare arm's parameter) and says so.
         assert c.set_params(contract.BARE_ARM_NODE, {"payload_mass": 1.5}) == [(True, "")]

@@ -140,6 +140,8 @@ class DriverAdapter(Node):
         self._new_wall = 0.0                # wall time the newest stamp first came
         self._have_prev = False             # a sample since the reset to judge the next against
         self._latched: str | None = None
+        self._stops = 0                     # protective-stop events sent
+        self._resets = 0
         self._answered = -1                 # stamp of the newest sample the homing answered
         self._home_from: int | None = None  # stamp of the homing move's first sample
         self._inside_since: int | None = None
@@ -208,8 +210,11 @@ class DriverAdapter(Node):
                 code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
                 if code != EVENT_NONE:
                     self._latched = event_name(code, self.world.arena.names)
-                    self._event(DiagnosticStatus.ERROR, f"protective stop: {self._latched}",
-                                contract.event_values(self._latched, stamp), stamp)
+                    self._stops += 1
+                    self._event(contract.PROTECTIVE_STOP_STATUS, DiagnosticStatus.ERROR,
+                                f"protective stop: {self._latched}",
+                                {**contract.event_values(self._latched, stamp),
+                                 "protective_stops": self._stops}, stamp)
             self._last_stamp = max(stamp, self._last_stamp)
             self._last_q[:] = q
             self._last_wall = now
@@ -264,7 +269,9 @@ class DriverAdapter(Node):
         # recording (the learner counts one command per sample from t0 on).
         if not self.cmd_pub.wait_for_all_acked(Duration(seconds=self.p("sample_timeout"))):
             self.get_logger().warn("homing commands not acknowledged by every reader in time")
-        self._event(DiagnosticStatus.OK, "reset", {"t0_ns": t0}, t0)
+        self._resets += 1
+        self._event(contract.RESET_STATUS, DiagnosticStatus.OK, "reset",
+                    {"t0_ns": t0, "resets": self._resets}, t0)
         res.success, res.message = True, contract.reset_answer(t0)
         return res
 
@@ -276,7 +283,7 @@ class DriverAdapter(Node):
         if self._payload_cli is None:
             why = (f"payload {want:g} kg requested, the arm carries {mounted:g} kg: an operator "
                    f"must mount it, then set {contract.DRIVER_NODE} mounted_payload:={want:g}")
-            self._event(DiagnosticStatus.WARN, f"operator: {why}",
+            self._event(contract.DRIVER_STATUS, DiagnosticStatus.WARN, f"operator: {why}",
                         {"payload_mass": want, "mounted_payload": mounted}, self._last_stamp)
             return why
         if not self._payload_cli.wait_for_service(timeout_sec=self.p("sample_timeout")):
@@ -312,10 +319,12 @@ class DriverAdapter(Node):
         with self._lock:
             return self._t0, self._why
 
-    def _event(self, level: int, message: str, values: dict[str, Any], stamp: int) -> None:
+    def _event(self, name: str, level: int, message: str, values: dict[str, Any],
+               stamp: int) -> None:
+        """A status at once, under the simulator's names (contract.DRIVER_STATUSES)."""
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(max(stamp, 0))
-        msg.status = [DiagnosticStatus(level=level, name=contract.DRIVER_EVENT, message=message,
+        msg.status = [DiagnosticStatus(level=level, name=name, message=message,
                                        hardware_id=contract.DRIVER_NODE, values=_kv(values))]
         self.diag_pub.publish(msg)
 
