@@ -44,6 +44,7 @@ setup(
             "weightlift = weightlift_ros.app.cli:main",
             "simulator = weightlift_ros.nodes.simulator:main",
             "driver_adapter = weightlift_ros.nodes.driver_adapter:main",
+            "mujoco_driver = weightlift_ros.nodes.mujoco_driver:main",
             "controller = weightlift_ros.nodes.controller:main",
             "learner = weightlift_ros.nodes.learner:main",
             "replay = weightlift_ros.nodes.replay:main",

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -35,12 +36,16 @@ class Trial:
     trajectory: Trajectory | None = None
 
 
+# Builds the arm a trial runs on: the core's Plant, or another with its interface (mjsim).
+PlantFactory = Callable[[World, float, SensorNoise | None], Plant]
+
+
 def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise | None = None,
-              record: bool = False,
+              record: bool = False, plant_factory: PlantFactory = Plant,
               start: tuple[FloatArray, FloatArray] | None = None) -> Trial:
     """``start``: the true (q, qd) at t = 0 instead of the task's start at rest (a trial after
     a homing move that ended within its tolerance, docs/interfaces.md "A bare arm")."""
-    plant = Plant(world, payload, noise)
+    plant = plant_factory(world, payload, noise)
     if start is not None:
         plant.q[:], plant.qd[:] = start
     judge = TrialJudge(world.task, 0)

@@ -6,7 +6,10 @@ and publishes ``/joint_states`` and ``/clock``. Services, parameters, the 1 Hz s
 markers run on the executor; a reset is handed to the hot loop, which performs it between steps.
 
 - ``mode: lockstep``: publish sample k, step once per command received, publish k+1. After a reset
-  sample 0 is published again every 5 ms until the first command arrives.
+  sample 0 is published again every 5 ms until the first command arrives. While a learner's
+  recorder acknowledges on ``/learner/recorded``, a command that would put sample k+1 more than
+  ``contract.FLOW_WINDOW`` steps ahead of it is held until the recorder catches up (at most
+  ``RECORDER_TIMEOUT_NS``), so the recorder loses nothing however slow it is for a while.
 - ``mode: realtime``: steps at 1 kHz against absolute wall-clock deadlines (late ticks are caught
   up and counted), holding the newest valid command; a command older than ``watchdog_timeout``
   is replaced by zero torque.
@@ -28,10 +31,11 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray, Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from weightlift_ros.engine.trial import PlantFactory
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import (
     DERIVED_SEED_RANGE,
@@ -50,6 +54,9 @@ from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
+# lockstep: a recorder that acknowledged nothing for this long is given up on for the trial (a
+# learner killed mid-trial must not stop the graph); the trial then shows its losses and is retried
+RECORDER_TIMEOUT_NS = 5_000_000_000
 # realtime: a late loop catches up (the arm moved on under the held command meanwhile, as a real
 # arm would), unless it fell this far behind (a suspended process): then it re-anchors.
 MAX_LAG_NS = 1_000_000_000
@@ -88,6 +95,9 @@ class ArmSimulator(runner.HotLifecycleNode):
     and creates the interfaces, activate starts the step loop, deactivate stops it with the held
     command zeroed, cleanup releases what configure made. ``autostart`` runs configure and
     activate at construction, so ``ros2 run`` and ``weightlift graph`` need no lifecycle calls."""
+
+    # The arm it drives: the core's Plant; nodes/mujoco_driver.py's subclass puts MuJoCo's here.
+    plant_factory: PlantFactory = Plant
 
     def __init__(self) -> None:
         super().__init__(contract.DRIVER_NODE)
@@ -186,7 +196,15 @@ class ArmSimulator(runner.HotLifecycleNode):
         self.cmd_sub = own(self.create_subscription(
             Float64MultiArray, contract.COMMANDS, lambda _m: None, qos.COMMANDS_QOS,
             callback_group=self.hot_group, raw=True), self.destroy_subscription)
-        self.hot = hot.HotSubscriptions(self, [self.cmd_sub], self.hot_group)
+        hot_subs = [self.cmd_sub]
+        if self.mode == "lockstep":
+            # (bare: never a flow partner - it has no reset that would turn flow on)
+            self.recorded_sub = own(self.create_subscription(
+                Header, contract.RECORDED_THROUGH, lambda _m: None,
+                qos.profile(contract.RECORDED_THROUGH), callback_group=self.hot_group, raw=True),
+                self.destroy_subscription)
+            hot_subs.append(self.recorded_sub)
+        self.hot = hot.HotSubscriptions(self, hot_subs, self.hot_group)
         if full:
             own(self.create_service(Trigger, contract.private(contract.RESET_SERVICE),
                                     self._on_reset), self.destroy_service)
@@ -215,6 +233,13 @@ class ArmSimulator(runner.HotLifecycleNode):
         self.late_ticks = 0
         self.overruns = 0
         self.step_times = np.zeros(STATS_SIZE, dtype=np.int64)
+        # lockstep flow control (hot thread)
+        self.flow = False                   # a recorder acknowledges this trial
+        self.recorded_ns = 0                # the newest stamp it acknowledged
+        self.held: bytes | None = None      # a command held until the recorder catches up
+        self.held_since = 0
+        self.recorder_waits = 0
+        self.recorder_timeouts = 0
         self.n_steps = 0                    # steps since the node started (indexes step_times)
         self._stats_from = 0
         self._stats_time = time.monotonic_ns()
@@ -240,8 +265,9 @@ class ArmSimulator(runner.HotLifecycleNode):
         self.active = True
         gc.freeze()     # what exists now lives as long as the node: no collector passes over it
         self.get_logger().info(
-            f"{self.mode} driver{' (bare)' if self.bare else ''} active: dt {self.dt_ns} ns, "
-            f"payload {self.plant.payload} kg, arena {list(self.world.arena.names)}")
+            f"{self.mode} driver{' (bare)' if self.bare else ''} active ({self.plant.physics} "
+            f"physics): dt {self.dt_ns} ns, payload {self.plant.payload} kg, arena "
+            f"{list(self.world.arena.names)}")
 
     def _deactivate(self) -> None:
         """Stop stepping and hold zero torque: the loop ends after its current step, and no
@@ -288,8 +314,11 @@ class ArmSimulator(runner.HotLifecycleNode):
         noise = SensorNoise(float(self.get_parameter(contract.NOISE_Q_STD).value),
                             float(self.get_parameter(contract.NOISE_QD_STD).value),
                             int(self.get_parameter(contract.NOISE_SEED).value))
-        return Plant(self.world, float(self.get_parameter(contract.PAYLOAD_MASS).value),
-                     noise.validate(), events=not self.bare)
+        payload = float(self.get_parameter(contract.PAYLOAD_MASS).value)
+        if self.bare:
+            # A bare arm has no contact test (events=False); only the core's Plant offers that.
+            return Plant(self.world, payload, noise.validate(), events=False)
+        return self.plant_factory(self.world, payload, noise.validate())
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -359,6 +388,10 @@ class ArmSimulator(runner.HotLifecycleNode):
         self.epoch_ns = self.stamp_ns + self.dt_ns if self._published else 0
         self._published = True
         self.awaiting_first = self.mode == "lockstep"
+        if self.mode == "lockstep":
+            self.held = None
+            self.recorded_ns = self.epoch_ns
+            self.flow = self.recorded_sub.get_publisher_count() > 0 and not self.bare
         self._write_sample()
         self._publish_sample()
         self.resets += 1
@@ -431,7 +464,19 @@ class ArmSimulator(runner.HotLifecycleNode):
         while not stop.is_set():
             hot.wait(REPUBLISH_NS if self.awaiting_first or self.bare else 200_000_000)
             self.requests.run_pending()
-            while (b := hot.take(0)) is not None:
+            while (a := hot.take(1)) is not None:
+                try:
+                    through = cdr.read_header_stamp(a)
+                except errors.CdrError:
+                    continue        # not an acknowledgement: the timeout still bounds the wait
+                if through > self.recorded_ns:
+                    self.recorded_ns = through
+                    self.held_since = time.monotonic_ns()   # the recorder is alive
+            while (b := self.held if self.held is not None else hot.take(0)) is not None:
+                if self.flow and self._ahead_of_recorder():
+                    self.held = b       # the wait set wakes on the recorder's next message
+                    break
+                self.held = None
                 # Every command answers the newest sample, valid or not: a rejected one holds
                 # the last valid command for this step.
                 self._take_command(b)
@@ -441,6 +486,26 @@ class ArmSimulator(runner.HotLifecycleNode):
             if ((self.awaiting_first or self.bare)
                     and time.monotonic_ns() - self.last_publish >= REPUBLISH_NS):
                 self._publish_sample()
+
+    def _ahead_of_recorder(self) -> bool:
+        """Whether the next sample would be more than FLOW_WINDOW steps ahead of what the recorder
+        took; a recorder that acknowledged nothing new for RECORDER_TIMEOUT_NS while a command was
+        held is given up on for this trial."""
+        ahead = self.plant.k + 1 - (self.recorded_ns - self.epoch_ns) // self.dt_ns
+        if ahead <= contract.FLOW_WINDOW:
+            return False
+        now = time.monotonic_ns()
+        if self.held is None:
+            self.held_since = now
+            self.recorder_waits += 1
+            return True
+        if now - self.held_since < RECORDER_TIMEOUT_NS:
+            return True
+        self.flow = False
+        self.recorder_timeouts += 1
+        self.get_logger().warn(f"lockstep: the learner's recorder acknowledged nothing for "
+                               f"{RECORDER_TIMEOUT_NS * 1e-9:g} s; not waiting for it this trial")
+        return False
 
     def _realtime_loop(self) -> None:
         hot, stop, dt = self.hot, self.loop.stop, self.dt_ns
@@ -514,7 +579,8 @@ class ArmSimulator(runner.HotLifecycleNode):
                    "watchdog: torque zeroed" if self.watchdog_tripped else
                    "waiting for the first command" if self.awaiting_first else "running")
         values = {
-            "mode": self.mode, "achieved_rate_hz": rate, "period_mean_ms": mean,
+            "mode": self.mode, "physics": plant.physics, "achieved_rate_hz": rate,
+            "period_mean_ms": mean,
             "period_p99_ms": p99, "real_time_factor": rate * self.dt_ns * 1e-9,
             "watchdog_trips": self.watchdog_trips, "watchdog_active": self.watchdog_tripped,
             "watchdog_timeout_s": self._watchdog_ns * 1e-9,
@@ -525,6 +591,7 @@ class ArmSimulator(runner.HotLifecycleNode):
             "rt_priority": self.loop.rt_priority if self.active else 0,
             "ignored_commands": self.ignored,
             "command_publishers": self.cmd_sub.get_publisher_count(),
+            "recorder_waits": self.recorder_waits, "recorder_timeouts": self.recorder_timeouts,
         }
         stop = plant.stop_event
         realtime = self.mode == "realtime"
