@@ -197,8 +197,7 @@ class ArmSimulator(runner.HotLifecycleNode):
             Float64MultiArray, contract.COMMANDS, lambda _m: None, qos.COMMANDS_QOS,
             callback_group=self.hot_group, raw=True), self.destroy_subscription)
         hot_subs = [self.cmd_sub]
-        if self.mode == "lockstep":
-            # (bare: never a flow partner - it has no reset that would turn flow on)
+        if self.mode == "lockstep" and not self.bare:    # a bare arm has no flow control
             self.recorded_sub = own(self.create_subscription(
                 Header, contract.RECORDED_THROUGH, lambda _m: None,
                 qos.profile(contract.RECORDED_THROUGH), callback_group=self.hot_group, raw=True),
@@ -391,7 +390,7 @@ class ArmSimulator(runner.HotLifecycleNode):
         if self.mode == "lockstep":
             self.held = None
             self.recorded_ns = self.epoch_ns
-            self.flow = self.recorded_sub.get_publisher_count() > 0 and not self.bare
+            self.flow = not self.bare and self.recorded_sub.get_publisher_count() > 0
         self._write_sample()
         self._publish_sample()
         self.resets += 1
@@ -464,7 +463,7 @@ class ArmSimulator(runner.HotLifecycleNode):
         while not stop.is_set():
             hot.wait(REPUBLISH_NS if self.awaiting_first or self.bare else 200_000_000)
             self.requests.run_pending()
-            while (a := hot.take(1)) is not None:
+            while not self.bare and (a := hot.take(1)) is not None:
                 try:
                     through = cdr.read_header_stamp(a)
                 except errors.CdrError:
