@@ -137,8 +137,8 @@ class GraphClient:
         res: Trigger.Response = self._call(Trigger, name, Trigger.Request(), timeout)
         return res
 
-    def reset(self) -> int:
-        res = self.trigger("/arm_simulator/reset")
+    def reset(self, timeout: float = 30.0) -> int:
+        res = self.trigger("/arm_simulator/reset", timeout)
         assert res.success, res.message
         assert res.message.startswith("t0_ns="), res.message
         return int(res.message.split("=", 1)[1])

@@ -43,7 +43,7 @@ RUN_RANGE = (0, 999)
 DEFAULT_SCHEDULE = "learning_short.yaml"
 # node executable -> (module with main(), ROS node name)
 NODES = {exe: (f"weightlift_ros.nodes.{exe}", contract.EXECUTABLES[exe])
-         for exe in ("simulator", "mujoco_driver", "controller", "learner")}
+         for exe in ("simulator", "mujoco_driver", "controller", "learner", "driver_adapter")}
 NODES["view"] = ("weightlift_ros.nodes.view", "view")      # with --view: Foxglove's live view
 # --driver: the executable that drives the arm (the core's physics, or MuJoCo's)
 DRIVERS = {"core": "simulator", "mujoco": "mujoco_driver"}
@@ -124,7 +124,7 @@ def namespaced_file(src: Path, ns: str, folder: Path) -> Path:
 
 
 def overrides_file(folder: Path, name: str, params: dict[str, Any],
-                   ns: str = contract.ROOT) -> Path | None:
+                   ns: str = contract.ROOT, node: str | None = None) -> Path | None:
     """A parameter file with this command's settings for node ``name``, passed last: a ``-p``
     override counts as ``/**`` and loses against a node's own section in a params file, a later
     params file wins."""
@@ -132,7 +132,7 @@ def overrides_file(folder: Path, name: str, params: dict[str, Any],
         return None
     folder.mkdir(parents=True, exist_ok=True)
     f = folder / f"{name}.yaml"
-    f.write_text(yaml.safe_dump({contract.full_node_name(NODES[name][1], ns):
+    f.write_text(yaml.safe_dump({contract.full_node_name(node or NODES[name][1], ns):
                                  {"ros__parameters": params}}, sort_keys=False))
     return f
 
@@ -347,6 +347,9 @@ def check_bags(folder: RunFolder, arm: str, count: int) -> list[dict[str, Any]]:
 def cmd_graph(args: argparse.Namespace) -> int:
 
     mode = args.mode
+    if args.bare and (mode == "realtime" or args.driver != "core"):
+        fail("--bare: the core driver in lockstep only (homing a realtime arm needs its own "
+             "position controller; docs/interfaces.md, \"A bare arm and its adapter\")")
     try:
         config = resolve(args.config or config_for(mode or "lockstep"))
         schedule = resolve(args.schedule)
@@ -385,6 +388,11 @@ def cmd_graph(args: argparse.Namespace) -> int:
         learner_params["noise_seed"] = args.noise_seed
     if args.no_record:
         learner_params["record"] = False
+    drivers = ["simulator"]
+    if args.bare:
+        drivers.append("driver_adapter")
+        sim_params.update({"mode": "lockstep", contract.BARE: True})
+        learner_params.setdefault("service_timeout", 120.0)    # a reset homes the arm first
     tmp = tempfile.TemporaryDirectory(prefix="weightlift_graph_")
     overrides = Path(tmp.name)
     config = namespaced_file(config, ns, overrides / "files")
@@ -408,8 +416,17 @@ def cmd_graph(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     codes: dict[str, int] = {}
     try:
-        graph.start("simulator", node_argv(DRIVERS[args.driver], [
-            config, overrides_file(overrides, "simulator", sim_params, ns)], ns))
+        if args.bare:
+            # The bare arm under its own name; the adapter is the driver the others talk to.
+            graph.start("simulator", [*node_argv("simulator", [overrides_file(
+                overrides, "simulator", sim_params, ns, contract.BARE_ARM_NODE)], ns),
+                "-r", f"__node:={contract.BARE_ARM_NODE}"])
+            graph.start("driver_adapter", node_argv("driver_adapter", [config, overrides_file(
+                overrides, "driver_adapter", {"mode": "lockstep",
+                                              "payload_node": contract.BARE_ARM_NODE}, ns)], ns))
+        else:
+            graph.start("simulator", node_argv(DRIVERS[args.driver], [
+                config, overrides_file(overrides, "simulator", sim_params, ns)], ns))
         graph.start("controller", node_argv("controller", [config], ns))
         graph.start("learner", node_argv("learner", [
             config, schedule, overrides_file(overrides, "learner", learner_params, ns)], ns))
@@ -422,7 +439,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
             graph.say(f"graph: live view: open Foxglove, connect to ws://localhost:{port}")
         next_progress = time.monotonic() + args.progress
         while graph.alive("learner") and not interrupted.is_set():
-            for name in ("simulator", "controller"):
+            for name in (*drivers, "controller"):
                 if not graph.alive(name) and not stopped:
                     died = f"the {name} died ({exit_status(graph.procs[name].popen.returncode)})"
                     graph.say(f"graph: {died}")
@@ -440,7 +457,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
             graph.say("graph: stopping the nodes")
         # The learner first (it ends its trial and stops the controller), then the rest.
         codes = graph.stop(["learner"])
-        codes.update(graph.stop(["controller", "simulator"]))
+        codes.update(graph.stop(["controller", *reversed(drivers)]))
     finally:
         graph.stop()
         tmp.cleanup()
@@ -496,6 +513,9 @@ def register(sub: Any) -> None:
     p.add_argument("--namespace", type=namespace_arg, default=contract.ROOT, metavar="NAME",
                    help="ROS namespace of the whole graph (nodes, topics, services: /NAME/...); "
                         "two graphs share a ROS domain under two namespaces (default: none)")
+    p.add_argument("--bare", action="store_true",
+                   help="the simulator as a bare ros2_control arm (node bare_arm) made whole by "
+                        "driver_adapter (lockstep)")
     p.add_argument("--driver", choices=list(DRIVERS), default="core",
                    help="the arm driver: core (the simulator) or mujoco (mujoco_driver, the same "
                         "node on MuJoCo's physics); default core")

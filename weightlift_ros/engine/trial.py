@@ -37,12 +37,18 @@ class Trial:
 
 
 # Builds the arm a trial runs on: the core's Plant, or another with its interface (mjsim).
-PlantFactory = Callable[[World, float, SensorNoise | None], Plant]
+# (world, payload, noise, events=...): Plant or MujocoPlant (mjsim/plant.py)
+PlantFactory = Callable[..., Plant]
 
 
 def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise | None = None,
-              record: bool = False, plant_factory: PlantFactory = Plant) -> Trial:
+              record: bool = False, plant_factory: PlantFactory = Plant,
+              start: tuple[FloatArray, FloatArray] | None = None) -> Trial:
+    """``start``: the true (q, qd) at t = 0 instead of the task's start at rest (a trial after
+    a homing move that ended within its tolerance, docs/interfaces.md "A bare arm")."""
     plant = plant_factory(world, payload, noise)
+    if start is not None:
+        plant.q[:], plant.qd[:] = start
     judge = TrialJudge(world.task, 0)
     dt_ns = plant.step_ns           # dt / arm.substeps
     tau = np.zeros(3)

@@ -56,6 +56,10 @@ def clash(node: Node, names: Sequence[str] = GRAPH_NODES,
     for topic in topics:
         what = SINGLE_WRITER[topic]
         pubs = node.get_publishers_info_by_topic(contract.resolve(topic, ns))
+        if topic == contract.COMMANDS:
+            # the driver's own commands are no second graph: an adapter homes a bare arm with them
+            pubs = [p for p in pubs if not (p.node_name == contract.DRIVER_NODE
+                                            and p.node_namespace == ns)]
         if len(pubs) > 1:
             # as the graph reports them (a vanished process's may be _NODE_NAMESPACE_UNKNOWN_)
             who = ", ".join(sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs))
@@ -71,7 +75,7 @@ class AliveWriters:
 
     def __init__(self, node: Node, topic: str, msg: type) -> None:
         self.count = 0
-        node.create_subscription(
+        self.subscription = node.create_subscription(
             msg, contract.relative(topic), _ignore, qos.profile(topic, lease=True),
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._changed))
 

@@ -29,6 +29,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -55,6 +56,11 @@ from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
 REPUBLISH_NS = 5_000_000          # lockstep: sample 0 again every 5 ms until the first command
+# a bare arm in lockstep: its newest sample again every 50 ms while nobody answers it. Slower than
+# REPUBLISH_NS because a reader that is not the answerer (the adapter while the controller
+# drives) queues every copy: at 200 Hz a rclpy executor's per-callback cost let 1000 copies pile
+# up ahead of each new sample (5 s a step, measured); at 20 Hz they cost nothing.
+BARE_REPUBLISH_NS = 50_000_000
 # lockstep: a recorder that acknowledged nothing for this long is given up on for the trial (a
 # learner killed mid-trial must not stop the graph); the trial then shows its losses and is retried
 RECORDER_TIMEOUT_NS = 5_000_000_000
@@ -94,7 +100,12 @@ def _kv(values: dict[str, Any]) -> list[KeyValue]:
     return out
 
 
-class ArmSimulator(runner.HotNode):
+class ArmSimulator(runner.HotLifecycleNode):
+    """A managed node (docs/interfaces.md, "Lifecycle"): configure loads the world and the plant
+    and creates the interfaces, activate starts the step loop, deactivate stops it with the held
+    command zeroed, cleanup releases what configure made. ``autostart`` runs configure and
+    activate at construction, so ``ros2 run`` and ``weightlift graph`` need no lifecycle calls."""
+
     # The arm it drives: the core's Plant; nodes/mujoco_driver.py's subclass puts MuJoCo's here.
     plant_factory: PlantFactory = Plant
 
@@ -108,6 +119,58 @@ class ArmSimulator(runner.HotNode):
             self._declare_others(d)
         except ConfigError as e:
             raise StartupError(str(e)) from None
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+        self.bare = bool(self.get_parameter(contract.BARE).value)
+        self.configured = False
+        self.active = False
+        self.ignored = 0                    # commands that arrived while inactive, discarded
+        self._failure = ""                  # why the last configure failed
+        if bool(self.get_parameter(contract.AUTOSTART).value):
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise StartupError(self._failure or "configure failed")
+            if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+                raise StartupError("activate failed")
+
+    # --- lifecycle transitions ----------------------------------------------------------
+    def on_configure(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except StartupError as e:
+            self._failure = str(e)
+            self.get_logger().error(f"configure failed: {e}")
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._activate()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, _state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _own(self, entity: Any, destroy: Any) -> Any:
+        self._entities.append((entity, destroy))
+        return entity
+
+    def _configure(self) -> None:
+        self._entities: list[tuple[Any, Any]] = []
         self.mode = str(self.get_parameter(contract.MODE).value)
         if self.mode not in contract.MODES:
             raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
@@ -123,40 +186,48 @@ class ArmSimulator(runner.HotNode):
             raise StartupError(str(e)) from None
         self.dt_ns = self.world.arm.dt_ns
         self.plant = self._new_plant()
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
         self._watchdog_ns = round(float(self.get_parameter("watchdog_timeout").value) * 1e9)
 
         self.hot_group = hot.HotCallbackGroup()
-        self.js_pub = self.create_publisher(JointState, contract.relative(contract.JOINT_STATES),
-                                      qos.JOINT_STATES_QOS)
-        self.clock_pub = self.create_publisher(ClockMsg, contract.relative(contract.CLOCK), qos.CLOCK_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.relative(contract.DIAGNOSTICS),
-                                              qos.DIAGNOSTICS_QOS)
-        self.marker_pub = self.create_publisher(MarkerArray, contract.relative(contract.MARKERS),
-                                                qos.MARKERS_QOS)
-        self.description_pub = self.create_publisher(String, contract.relative(contract.ROBOT_DESCRIPTION),
-                                                     qos.ROBOT_DESCRIPTION_QOS)
+        own, pub = self._own, self.destroy_publisher
+        rel = contract.relative
+        self.js_pub = own(self.create_publisher(JointState, rel(contract.JOINT_STATES),
+                                                qos.JOINT_STATES_QOS), pub)
+        # A bare arm offers what ros2_control offers: /joint_states and the command topic.
+        full = not self.bare
+        self.clock_pub = own(self.create_publisher(ClockMsg, rel(contract.CLOCK), qos.CLOCK_QOS),
+                             pub) if full else None
+        self.diag_pub = own(self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS),
+                                                  qos.DIAGNOSTICS_QOS), pub) if full else None
+        self.marker_pub = own(self.create_publisher(MarkerArray, rel(contract.MARKERS),
+                                                    qos.MARKERS_QOS), pub) if full else None
+        self.description_pub = own(self.create_publisher(
+            String, rel(contract.ROBOT_DESCRIPTION), qos.ROBOT_DESCRIPTION_QOS), pub) if full else None
         self._described: float | None = None    # the payload of the last /robot_description
-        self.cmd_sub = self.create_subscription(Float64MultiArray, contract.relative(contract.COMMANDS),
-                                                lambda _m: None,
-                                                qos.COMMANDS_QOS, callback_group=self.hot_group,
-                                                raw=True)
+        self.cmd_sub = own(self.create_subscription(
+            Float64MultiArray, rel(contract.COMMANDS), lambda _m: None, qos.COMMANDS_QOS,
+            callback_group=self.hot_group, raw=True), self.destroy_subscription)
         hot_subs = [self.cmd_sub]
-        if self.mode == "lockstep":
-            self.recorded_sub = self.create_subscription(
-                Header, contract.relative(contract.RECORDED_THROUGH), lambda _m: None,
-                qos.profile(contract.RECORDED_THROUGH), callback_group=self.hot_group, raw=True)
+        if self.mode == "lockstep" and not self.bare:    # a bare arm has no flow control
+            self.recorded_sub = own(self.create_subscription(
+                Header, rel(contract.RECORDED_THROUGH), lambda _m: None,
+                qos.profile(contract.RECORDED_THROUGH), callback_group=self.hot_group, raw=True),
+                self.destroy_subscription)
             hot_subs.append(self.recorded_sub)
         self.hot = hot.HotSubscriptions(self, hot_subs, self.hot_group)
-        self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._publish_status, clock=steady)
-        self.marker_timer = self.create_timer(float(self.get_parameter("marker_period").value),
-                                              self._publish_markers, clock=steady)
-        # once discovery had time to find a graph already running here: refuse to join it
-        self._alone_timer = self.create_timer(STARTUP_LOOK, self._refuse_if_not_alone, clock=steady)
-        self._drivers = presence.AliveWriters(self, contract.ROBOT_DESCRIPTION, String)
+        if full:
+            own(self.create_service(Trigger, contract.private(contract.RESET_SERVICE),
+                                    self._on_reset), self.destroy_service)
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            own(self.create_timer(1.0, self._publish_status, clock=steady), self.destroy_timer)
+            self.marker_timer = own(self.create_timer(
+                float(self.get_parameter("marker_period").value), self._publish_markers,
+                clock=steady), self.destroy_timer)
+            # once discovery had time to find a graph already running here: refuse to join it
+            self._alone_timer = own(self.create_timer(STARTUP_LOOK, self._refuse_if_not_alone,
+                                                      clock=steady), self.destroy_timer)
+            self._drivers = presence.AliveWriters(self, contract.ROBOT_DESCRIPTION, String)
+            own(self._drivers.subscription, self.destroy_subscription)
 
         # Hot-loop state: written by the hot thread only (the executor reads some of it).
         self.sample = cdr.JointStateWriter(self.world.arm.joint_names)
@@ -189,9 +260,16 @@ class ArmSimulator(runner.HotNode):
         self._stats_time = time.monotonic_ns()
         self.requests = hot.HotRequests(self.hot)
         self._published = False             # any sample yet (sim time starts at 0)
-        self._markers = ArmMarkers(self.world)
-        self._publish_markers()         # also compiles (or loads) the marker geometry now
+        if full:
+            self._markers = ArmMarkers(self.world)
+            self._publish_markers()         # also compiles (or loads) the marker geometry now
         self._reset()
+        self.configured = True
+
+    def _activate(self) -> None:
+        # Commands sent while inactive are not applied: drop them before the loop takes any.
+        while self.hot.take(0) is not None:
+            self.ignored += 1
         self.loop = hot.HotThread(
             "arm_simulator step loop",
             self._lockstep_loop if self.mode == "lockstep" else self._realtime_loop, self.hot,
@@ -199,10 +277,29 @@ class ArmSimulator(runner.HotNode):
         # lockstep never raises the priority: it waits for each command, it keeps no deadline
         self.loop.start(int(self.get_parameter("rt_priority").value)
                         if self.mode == "realtime" else 0)
+        self.active = True
         gc.freeze()     # what exists now lives as long as the node: no collector passes over it
         self.get_logger().info(
-            f"{self.mode} driver up ({self.plant.physics} physics): dt {self.dt_ns} ns, payload "
-            f"{self.plant.payload} kg, arena {list(self.world.arena.names)}")
+            f"{self.mode} driver{' (bare)' if self.bare else ''} active ({self.plant.physics} "
+            f"physics): dt {self.dt_ns} ns, payload {self.plant.payload} kg, arena "
+            f"{list(self.world.arena.names)}")
+
+    def _deactivate(self) -> None:
+        """Stop stepping and hold zero torque: the loop ends after its current step, and no
+        command from before is applied when the node is activated again."""
+        if not self.active:
+            return
+        self.active = False
+        self.close()
+        self.cmd[:] = 0.0
+        self.cmd_time = None
+
+    def _release(self) -> None:
+        """Undo configure: every interface it made, the plant and the world."""
+        self.configured = False
+        for entity, destroy in reversed(getattr(self, "_entities", [])):
+            destroy(entity)
+        self._entities = []
 
     # --- parameters ---------------------------------------------------------------------
     def _declare_others(self, d: Defaults) -> None:
@@ -220,13 +317,21 @@ class ArmSimulator(runner.HotNode):
             "arm and task parameter file (path, or name in the package's config folder)", True))
         self.declare_parameter("arena_file", str(d["arena_file"]), descriptors.string_descriptor(
             "arena parameter file (path, or name in the package's config folder)", True))
+        self.declare_parameter(contract.AUTOSTART, bool(d[contract.AUTOSTART]),
+                               descriptors.bool_descriptor(
+            "configure and activate at start-up (false: wait for the lifecycle services)", True))
+        self.declare_parameter(contract.BARE, bool(d[contract.BARE]), descriptors.bool_descriptor(
+            "offer only /joint_states and /effort_controller/commands, like a ros2_control arm: "
+            "no ~/reset, /diagnostics, /clock, markers or description, no contact test; "
+            "payload_mass takes effect at once", True))
 
     def _new_plant(self) -> Plant:
         noise = SensorNoise(float(self.get_parameter(contract.NOISE_Q_STD).value),
                             float(self.get_parameter(contract.NOISE_QD_STD).value),
                             int(self.get_parameter(contract.NOISE_SEED).value))
-        return self.plant_factory(self.world, float(self.get_parameter(contract.PAYLOAD_MASS).value),
-                                  noise.validate())
+        payload = float(self.get_parameter(contract.PAYLOAD_MASS).value)
+        # a bare arm reports no events (the adapter judges them from the joint states)
+        return self.plant_factory(self.world, payload, noise.validate(), events=not self.bare)
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -243,11 +348,25 @@ class ArmSimulator(runner.HotNode):
         return descriptors.accepted()
 
     def _after_set(self, params: list[Parameter]) -> None:
+        if not self.configured:
+            return      # configure reads them
         for p in params:
-            if p.name == "watchdog_timeout":
+            if self.bare and p.name == contract.PAYLOAD_MASS:
+                # A bare arm has no reset: its payload changes when it is mounted, i.e. now
+                # (the stand-in for an operator, docs/interfaces.md "A bare arm").
+                self._set_payload(float(p.value))
+            elif p.name == "watchdog_timeout":
                 self._watchdog_ns = round(float(p.value) * 1e9)
-            elif p.name == "marker_period":
+            elif p.name == "marker_period" and not self.bare:
                 self.marker_timer.timer_period_ns = round(float(p.value) * 1e9)
+
+    def _set_payload(self, payload: float) -> None:
+        def apply() -> None:
+            self.plant.payload = payload
+        if self.active:
+            self.requests.call(apply)
+        else:
+            apply()
 
     # --- services -----------------------------------------------------------------------
     def _other_driver(self) -> str | None:
@@ -269,6 +388,10 @@ class ArmSimulator(runner.HotNode):
             os.kill(os.getpid(), signal.SIGTERM)
 
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if not self.active:
+            res.success = False
+            res.message = "reset failed: the driver is inactive (activate it through ~/change_state)"
+            return res
         other = self._other_driver()
         if other is not None:       # two drivers mixed: a trial here would be neither one's
             res.success = False
@@ -290,7 +413,7 @@ class ArmSimulator(runner.HotNode):
         noise parameters applied; publishes sample 0 and returns its stamp. Sim time goes on
         across resets (sample 0 is one dt after the newest sample), so /clock never jumps back."""
         self.plant = self._new_plant()
-        if self.plant.payload != self._described:
+        if self.plant.payload != self._described and not self.bare:
             self._describe()
         # Commands taken up to now answered samples of the previous trial.
         while self.hot.take(0) is not None:
@@ -304,7 +427,7 @@ class ArmSimulator(runner.HotNode):
         if self.mode == "lockstep":
             self.held = None
             self.recorded_ns = self.epoch_ns
-            self.flow = self.recorded_sub.get_publisher_count() > 0
+            self.flow = not self.bare and self.recorded_sub.get_publisher_count() > 0
         self._write_sample()
         self._publish_sample()
         self.resets += 1
@@ -316,6 +439,7 @@ class ArmSimulator(runner.HotNode):
         """``/robot_description`` of the arm holding the payload now applied: generated from the
         World this driver simulates, so the description and the simulator cannot disagree."""
         self._described = self.plant.payload
+        assert self.description_pub is not None
         self.description_pub.publish(String(data=robot_description(self.world, self.plant.payload)))
 
     def _write_sample(self) -> None:
@@ -329,7 +453,8 @@ class ArmSimulator(runner.HotNode):
 
     def _publish_sample(self) -> None:
         self.js_pub.publish(self.sample.serialized())
-        self.clock_pub.publish(self.clock.serialized(self.stamp_ns))
+        if self.clock_pub is not None:
+            self.clock_pub.publish(self.clock.serialized(self.stamp_ns))
         self.last_publish = time.monotonic_ns()
 
     def _step(self, tau: np.ndarray) -> None:
@@ -373,9 +498,10 @@ class ArmSimulator(runner.HotNode):
     def _lockstep_loop(self) -> None:
         hot, stop = self.hot, self.loop.stop
         while not stop.is_set():
-            hot.wait(REPUBLISH_NS if self.awaiting_first else 200_000_000)
+            hot.wait(BARE_REPUBLISH_NS if self.bare else
+                     REPUBLISH_NS if self.awaiting_first else 200_000_000)
             self.requests.run_pending()
-            while (a := hot.take(1)) is not None:
+            while not self.bare and (a := hot.take(1)) is not None:
                 try:
                     through = cdr.read_header_stamp(a)
                 except errors.CdrError:
@@ -393,7 +519,10 @@ class ArmSimulator(runner.HotNode):
                 self._take_command(b)
                 self.awaiting_first = False
                 self._step(self.cmd)
-            if self.awaiting_first and time.monotonic_ns() - self.last_publish >= REPUBLISH_NS:
+            # bare: the newest sample again while nobody answers it (it has no reset to say t0)
+            if ((self.bare and time.monotonic_ns() - self.last_publish >= BARE_REPUBLISH_NS)
+                    or (self.awaiting_first
+                        and time.monotonic_ns() - self.last_publish >= REPUBLISH_NS)):
                 self._publish_sample()
 
     def _ahead_of_recorder(self) -> bool:
@@ -458,6 +587,8 @@ class ArmSimulator(runner.HotNode):
 
     def _event(self, name: str, level: int, message: str, values: dict[str, Any]) -> None:
         """A part's status at once, when it changes (``name``: one of contract.DRIVER_STATUSES)."""
+        if self.diag_pub is None:
+            return      # bare: no /diagnostics
         msg = DiagnosticArray()
         msg.header.stamp = time_msg(self.stamp_ns)
         msg.status = [self._status(name, level, message, values)]
@@ -481,7 +612,8 @@ class ArmSimulator(runner.HotNode):
         plant = self.plant
         level = DiagnosticStatus.ERROR if plant.stop_event else (
             DiagnosticStatus.WARN if self.watchdog_tripped else DiagnosticStatus.OK)
-        message = (f"protective stop: {plant.stop_event}" if plant.stop_event else
+        message = ("inactive" if not self.active else
+                   f"protective stop: {plant.stop_event}" if plant.stop_event else
                    "watchdog: torque zeroed" if self.watchdog_tripped else
                    "waiting for the first command" if self.awaiting_first else "running")
         values = {
@@ -494,7 +626,8 @@ class ArmSimulator(runner.HotNode):
             "protective_stop": plant.stop_event or "", "steps": plant.k,
             "t0_ns": self.epoch_ns, "stamp_ns": self.stamp_ns, contract.PAYLOAD_MASS: plant.payload,
             "late_ticks": self.late_ticks, "overruns": self.overruns,
-            "rt_priority": self.loop.rt_priority,
+            "rt_priority": self.loop.rt_priority if self.active else 0,
+            "ignored_commands": self.ignored,
             "command_publishers": self.cmd_sub.get_publisher_count(),
             "recorder_waits": self.recorder_waits, "recorder_timeouts": self.recorder_timeouts,
         }
@@ -519,10 +652,12 @@ class ArmSimulator(runner.HotNode):
             self._status(contract.RESET_STATUS, DiagnosticStatus.OK,
                          f"{self.resets} resets", {"resets": self.resets, "t0_ns": self.epoch_ns}),
         ]
+        assert self.diag_pub is not None
         self.diag_pub.publish(msg)
 
     def _publish_markers(self) -> None:
         plant = self.plant
+        assert self.marker_pub is not None
         self.marker_pub.publish(self._markers.message(plant.q.copy(), plant.payload, self.stamp_ns))
 
     # --- shutdown -----------------------------------------------------------------------

@@ -22,9 +22,11 @@ CONTROLLER_NODE = "motor_program"
 LEARNER_NODE = "learner"
 REPLAY_NODE = "replay"
 # executable (setup.py console script) -> the node it starts
-# (both drivers start the one driver node: the rest of the graph finds either under its name)
+# (both drivers start the one driver node: the rest of the graph finds either under its name;
+# driver_adapter is the driver beside a bare arm)
 EXECUTABLES = {"simulator": DRIVER_NODE, "mujoco_driver": DRIVER_NODE,
-               "controller": CONTROLLER_NODE, "learner": LEARNER_NODE, "replay": REPLAY_NODE}
+               "controller": CONTROLLER_NODE, "learner": LEARNER_NODE, "replay": REPLAY_NODE,
+               "driver_adapter": DRIVER_NODE}
 
 # --- names ----------------------------------------------------------------------------------------
 # Every topic and service name below is written as it resolves in the root namespace
@@ -189,6 +191,10 @@ NOISE_SEED = "noise_seed"
 # The simulator's mode; a driver without one is "unknown".
 MODE = "mode"
 MODES = ("realtime", "lockstep")
+# The drivers' lifecycle (configure + activate at start-up) and their ros2_control-only form.
+AUTOSTART = "autostart"
+BARE = "bare"
+BARE_ARM_NODE = "bare_arm"      # the bare simulator's node name beside its adapter
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------
