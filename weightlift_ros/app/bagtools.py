@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from weightlift_ros.app.args import JSON_HELP, fail, float_arg
+from weightlift_ros.app.args import JSON_HELP, fail, float_arg, int_arg
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.world import Task, World
 from weightlift_ros.rosio.bag_reader import Bag
@@ -58,7 +58,9 @@ def imitation_record(bag_path: Path) -> dict[str, Any] | None:
 
 
 def evaluate(path: str | Path, task: Task, tol: float = TOLERANCE) -> dict[str, Any]:
-    """The bag's judgement, the records it is checked against, and whether all agree."""
+    """The bag's judgement, the records it is checked against, and whether all agree. The bag is
+    checked whole first (:meth:`Bag.check`): a damaged one is refused, never judged."""
+    Bag.open(path).check()
     out = evaluate_bag(path, task)
     if out.get("trial") == "imitation":
         rec = imitation_record(Path(path))
@@ -125,10 +127,65 @@ def bag_rows(run_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def cmd_bags(args: argparse.Namespace) -> int:
+def bag_folders(path: Path) -> list[Path]:
+    """Every bag under ``path``: a bag itself, a run folder (its trials' bags and the imitation
+    bag, and any ``.partial``/other folder under ``bags/`` that holds a metadata.yaml), or a
+    folder of run folders."""
+    if (path / "metadata.yaml").is_file():
+        return [path]
+    if not path.is_dir():
+        raise BagError(f"{path}: not a folder")
+    runs = [path] if (path / "bags").is_dir() else sorted(
+        p for p in path.glob("run_*") if (p / "bags").is_dir())
+    if not runs:
+        raise BagError(f"{path}: neither a bag, a run folder (run_NNN) nor a folder of run folders")
+    return [b for r in runs for b in sorted((r / "bags").iterdir())
+            if b.is_dir() and not b.name.startswith(".")]
 
+
+def check_rows(path: Path) -> list[dict[str, Any]]:
+    """Each bag under ``path`` checked whole: its path, and None or the damage found."""
+    rows = []
+    for b in bag_folders(path):
+        try:
+            found = Bag.open(b).check()
+            rows.append({"bag": str(b), "damage": None, "messages": sum(found.counts.values())})
+        except BagError as e:
+            rows.append({"bag": str(b), "damage": str(e), "messages": None})
+    return rows
+
+
+def cmd_check(args: argparse.Namespace, paths: list[str]) -> int:
+    if not paths:
+        fail("bags check: expected PATH (a bag, a run folder or a folder of runs)")
+    rows = []
+    for p in paths:
+        try:
+            rows.extend(check_rows(Path(p)))
+        except BagError as e:
+            fail(f"PATH: {e}")
+    bad = [r for r in rows if r["damage"]]
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        for r in bad:
+            print(f"DAMAGED {r['damage']}")
+        print(f"{len(rows)} bags checked whole (CRCs, summary, index, metadata.yaml): "
+              f"{len(rows) - len(bad)} sound, {len(bad)} damaged")
+    return 1 if bad else 0
+
+
+def cmd_bags(args: argparse.Namespace) -> int:
+    words = list(args.words)
+    if words[0] == "check":
+        return cmd_check(args, words[1:])
+    if words[0] == "picture":
+        from weightlift_ros.app.bagpicture import cmd_picture
+        return cmd_picture(args, words[1:])
+    if len(words) != 1:
+        fail(f"bags: expected RUN_DIR, 'check PATH...' or 'picture BAG', got {' '.join(words)}")
     try:
-        rows = bag_rows(Path(args.run_dir))
+        rows = bag_rows(Path(words[0]))
     except BagError as e:
         fail(f"RUN_DIR: {e}")
     if args.json:
@@ -156,7 +213,17 @@ def register(sub: Any) -> None:
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_evaluate)
 
-    p = sub.add_parser("bags", help="list a run folder's trials and their bags")
-    p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (bags/run_NNN)")
+    p = sub.add_parser(
+        "bags", help="list a run folder's trials and bags; check bags whole; draw one",
+        description="weightlift bags RUN_DIR: the run's trials and their bags. weightlift bags "
+        "check PATH...: every bag under PATH (a bag, a run folder, or a folder of runs) checked "
+        "whole - every CRC, the summary against the data, the chunk index, metadata.yaml - one "
+        "line per damaged bag, exit 1 if any. weightlift bags picture BAG --out PNG: the arm "
+        "drawn from the bag's own /tf (and its arena from /arm/markers).")
+    p.add_argument("words", nargs="+", metavar="RUN_DIR | check PATH... | picture BAG",
+                   help="what to do (see above)")
+    p.add_argument("--out", default="arm.png", help="picture: the PNG to write (default arm.png)")
+    p.add_argument("--poses", type=int_arg("--poses", 1, 100), default=8,
+                   help="picture: how many poses of the trial to draw, evenly in time (default 8)")
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_bags)

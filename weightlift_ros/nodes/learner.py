@@ -137,7 +137,7 @@ class Learner(Node):
         if self.p("imitation") not in IMITATION_MODES:
             raise ConfigError(f"imitation: {self.p('imitation')!r} is not one of "
                               f"{', '.join(IMITATION_MODES)}")
-        self.recorder = Recorder(self, self.record)
+        self.recorder = Recorder(self, self.record, self.world)
         self.trials_pub = self.create_publisher(DiagnosticStatus, contract.TRIALS, qos.TRIALS_QOS)
         self.caller = Caller(self, self.p("service_timeout"), self.stop_event)
         self.driver = DriverClient(self, self.caller)
@@ -231,7 +231,7 @@ class Learner(Node):
             wall_time=t.wall_time)
         status = trial_status(record)
         if self.record:
-            msgs = rec.recorded()
+            msgs = self.recorder.bag_messages(rec, req.payload)
             if contract.TRIALS in self.record:
                 msgs.append((contract.TRIALS, rec.clock_ns, bytes(serialize_message(status))))
             bag_writer.write_bag(self.folder.bag_path(req.trial), msgs, self.record,
@@ -289,7 +289,8 @@ class Learner(Node):
                 "cost": t.result.cost, "duration": t.result.duration, "switch_times": times,
                 "t0_ns": t.recording.stream.t0_ns, "lost_messages": t.recording.missing}
         if self.record:
-            bag_writer.write_bag(self.folder.imitation_bag_path, t.recording.recorded(),
+            bag_writer.write_bag(self.folder.imitation_bag_path,
+                                 self.recorder.bag_messages(t.recording, 0.0),
                                  self.record,
                                  self._bag_info("imitation", 0.0, "imitation", t).custom_data())
         self.folder.write_imitation(info)

@@ -7,9 +7,12 @@ same."""
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
+from rclpy.serialization import serialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 from weightlift_ros.model.world import World
@@ -44,6 +47,7 @@ class ArmMarkers:
         goal.color.g, goal.color.a = 0.8, 0.5
         goal.points = self.points(np.array(world.task.goal))
         self._arm, self._payload = arm, payload
+        self._template: tuple[float, bytearray, list[int], list[int]] | None = None
         self.array = MarkerArray(markers=[arm, payload, goal])
         for i, (name, (x0, x1, y0, y1)) in enumerate(zip(arena.names, arena.rects, strict=True)):
             m = Marker(ns="arena", id=10 + i, type=Marker.CUBE, action=Marker.ADD, text=name)
@@ -74,3 +78,51 @@ class ArmMarkers:
         for m in self.array.markers:
             m.header.stamp = stamp
         return self.array
+
+    def serialized(self, q: np.ndarray, payload: float, stamp_ns: int) -> bytes:
+        """The CDR of :meth:`message` - rclpy serialises a MarkerArray in ~1 ms, ~30 times per
+        trial bag - from a template rclpy serialised once for this payload, with the moving
+        values (the arm's points, the payload's position, every header's stamp) written at the
+        offsets where distinct sentinel values landed in it. Equal to rclpy's own bytes
+        (test/test_bag_scene.py)."""
+        if self._template is None or self._template[0] != payload:
+            self._template = self._make_template(payload)
+        _, buf, point_at, stamp_at = self._template
+        values = [c for p in self.points(q) for c in (p.x, p.y, p.z)]
+        values += values[-3:]                           # the payload sits at the tip
+        for at, v in zip(point_at, values, strict=True):
+            _DOUBLE.pack_into(buf, at, v)
+        stamp = (stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+        for at in stamp_at:
+            _STAMP.pack_into(buf, at, *stamp)
+        return bytes(buf)
+
+    def _make_template(self, payload: float) -> tuple[float, bytearray, list[int], list[int]]:
+        msg = self.message(np.zeros(3), payload, _SENTINEL_STAMP[0] * 1_000_000_000 + _SENTINEL_STAMP[1])
+        sentinels = [_SENTINEL + k for k in range(15)]
+        for p, k in zip(self._arm.points, range(0, 12, 3), strict=True):
+            p.x, p.y, p.z = sentinels[k:k + 3]
+        pos = self._payload.pose.position
+        pos.x, pos.y, pos.z = sentinels[12:]
+        buf = bytearray(serialize_message(msg))
+
+        def where(pattern: bytes) -> list[int]:
+            at, out = buf.find(pattern), []
+            while at >= 0:
+                out.append(at)
+                at = buf.find(pattern, at + 1)
+            return out
+
+        point_at = [where(_DOUBLE.pack(v)) for v in sentinels]
+        stamp_at = where(_STAMP.pack(*_SENTINEL_STAMP))
+        if any(len(a) != 1 for a in point_at) or len(stamp_at) != len(self.array.markers):
+            raise RuntimeError("markers: a sentinel value is not where the template expects it")
+        return payload, buf, [a[0] for a in point_at], stamp_at
+
+
+# Values no marker holds otherwise (a point at 1e6 m, a stamp in 2106): where they land in the
+# serialised template are the offsets of the fields that move.
+_SENTINEL = 987654.0625
+_SENTINEL_STAMP = (0x7E5A5A5A, 999_999_937)
+_DOUBLE = struct.Struct("<d")
+_STAMP = struct.Struct("<iI")

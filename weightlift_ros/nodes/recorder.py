@@ -13,13 +13,16 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Float64MultiArray, Header, String
 
-from weightlift_ros.model.world import Task
+from weightlift_ros.model.world import Task, World
 from weightlift_ros.nodes import hot, qos
-from weightlift_ros.rosio import contract, typestore
+from weightlift_ros.nodes.markers import ArmMarkers
+from weightlift_ros.rosio import cdr, contract, tf, typestore
 from weightlift_ros.rosio.stream import TrialStream
+from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.sim.judge import TrialJudge, judge_stream
 
 # The recorder's own reader queues: deep, so that a burst (the lockstep driver runs as fast as it
@@ -27,7 +30,94 @@ from weightlift_ros.sim.judge import TrialJudge, judge_stream
 # not affect QoS compatibility with the writer's.
 READER_DEPTH = 20000
 _TYPES = {contract.JOINT_STATES: JointState, contract.COMMANDS: Float64MultiArray,
-          contract.DIAGNOSTICS: DiagnosticArray, contract.TRIAL_START: Header}
+          contract.DIAGNOSTICS: DiagnosticArray, contract.TRIAL_START: Header,
+          contract.ROBOT_DESCRIPTION: String}
+# Kept between trials (the newest one): a transient-local topic the driver sends only on change.
+_LATCHED = (contract.ROBOT_DESCRIPTION,)
+# The scene of a bag (docs/bags.md, "Scene"): /tf at 50 Hz of sample time - smooth in a viewer
+# (a display refreshes at 60 Hz; the arm moves at most ~10 rad/s, 0.2 rad per frame) for ~6 % of
+# a bag's bytes, where every sample (1 kHz) would more than double it; /arm/markers at 10 Hz, as
+# the simulator draws them live.
+TF_PERIOD_NS = 20_000_000
+MARKER_PERIOD_NS = 100_000_000
+
+
+def decimated(stamps: list[int], not_before_ns: int, period_ns: int) -> list[int]:
+    """Indices of the samples to draw: the first at or after ``not_before_ns``, then each one at
+    least ``period_ns`` after the last drawn (a re-sent sample, same stamp, is drawn once), and
+    the last sample, so the scene ends where the trial ended."""
+    out: list[int] = []
+    last = None
+    for i, s in enumerate(stamps):
+        if s < not_before_ns or (last is not None and s <= last):
+            continue
+        if last is None or s - stamps[out[-1]] >= period_ns:
+            out.append(i)
+        last = s
+    if last is not None and stamps[out[-1]] != last:
+        out.append(max(i for i, s in enumerate(stamps) if s == last))
+    return out
+
+
+class BagScene:
+    """What a trial bag shows in a viewer besides its streams, from the recorded ``/joint_states``:
+    ``/robot_description``, ``/tf_static``, ``/tf`` and ``/arm/markers`` (docs/bags.md)."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.markers = ArmMarkers(world)
+        self.reader = cdr.JointStateReader(world.arm.joint_names)
+        self._chains: dict[str, tf.Chain] = {}
+        self._generated: dict[float, str] = {}
+
+    def chain(self, text: str) -> tf.Chain:
+        if text not in self._chains:
+            self._chains = {text: tf.Chain.from_urdf(text)}     # one payload at a time, mostly
+        return self._chains[text]
+
+    def description(self, recorded: bytes | None, payload: float) -> tuple[str, str]:
+        """(URDF, where from): the driver's own (recorded) if it describes this payload, else the
+        one generated from the learner's World (a driver that publishes none, or not yet)."""
+        if recorded is not None:
+            text = str(typestore.decode(contract.TOPICS[contract.ROBOT_DESCRIPTION].msgtype,
+                                        recorded).data)
+            if tf.payload_mass(text, contract.PAYLOAD_FRAME) == payload:
+                return text, "driver"
+        if payload not in self._generated:
+            self._generated = {payload: robot_description(self.world, payload)}
+        return self._generated[payload], "learner"
+
+    def messages(self, recorded: list[tuple[str, int, bytes]], topics: tuple[str, ...],
+                 payload: float, not_before_ns: int, description: bytes | None
+                 ) -> tuple[list[tuple[str, int, bytes]], str]:
+        """The scene's messages for the ``topics`` asked for, and where the description came from."""
+        wanted = [t for t in contract.SCENE if t in topics]
+        if not wanted:
+            return [], ""
+        samples = [(t, d) for topic, t, d in recorded if topic == contract.JOINT_STATES]
+        start = min((t for _, t, _ in recorded), default=not_before_ns)
+        text, source = self.description(description, payload)
+        chain = self.chain(text)
+        out: list[tuple[str, int, bytes]] = []
+        if contract.ROBOT_DESCRIPTION in wanted:
+            out.append((contract.ROBOT_DESCRIPTION, start, bytes(serialize_message(String(data=text)))))
+        if contract.TF_STATIC in wanted:
+            out.append((contract.TF_STATIC, start, tf.tf_cdr(chain.static(), start)))
+        stamps = [cdr.read_header_stamp(d) for _, d in samples]
+        names = self.world.arm.joint_names
+        for topic, period in ((contract.TF, TF_PERIOD_NS), (contract.MARKERS, MARKER_PERIOD_NS)):
+            if topic not in wanted:
+                continue
+            for i in decimated(stamps, not_before_ns, period):
+                stamp = self.reader.read(samples[i][1])
+                if topic == contract.TF:
+                    data = tf.tf_cdr(chain.transforms(dict(zip(names, self.reader.q.tolist(),
+                                                                   strict=True))), stamp)
+                else:
+                    data = self.markers.serialized(self.reader.q, payload, stamp)
+                out.append((topic, samples[i][0], data))
+        return out, source
+
 _DEEP = (contract.JOINT_STATES, contract.COMMANDS, contract.DIAGNOSTICS)
 
 
@@ -100,9 +190,13 @@ class Recorder:
     """Raw subscriptions to the judged topics and to ``record``; hands each message to the
     current :class:`TrialRecording` (none between trials: those messages are dropped)."""
 
-    def __init__(self, node: Node, record: tuple[str, ...]) -> None:
+    def __init__(self, node: Node, record: tuple[str, ...], world: World | None = None) -> None:
         self.node = node
+        self.record = record
         self.current: TrialRecording | None = None
+        self.latched: dict[str, bytes] = {}
+        self.scene = BagScene(world) if world is not None else None
+        self._described: set[str] = set()
         self.topics = [t for t in sorted(set(contract.JUDGED) | set(record)) if t in _TYPES]
         self._group = hot.HotCallbackGroup()
         self.subs = [node.create_subscription(
@@ -123,6 +217,9 @@ class Recorder:
             hot_subs.wait(100_000_000)
             for i, topic in enumerate(topics):
                 while (data := hot_subs.take(i)) is not None:
+                    if topic in _LATCHED:
+                        self.latched[topic] = data
+                        continue
                     rec = self.current
                     if rec is None:
                         continue
@@ -130,6 +227,21 @@ class Recorder:
                         rec.add(topic, data)
                     except Exception as e:  # noqa: BLE001 - a malformed message: say so, go on
                         self.node.get_logger().error(f"{topic}: {e}", throttle_duration_sec=5.0)
+
+    def bag_messages(self, rec: TrialRecording, payload: float) -> list[tuple[str, int, bytes]]:
+        """A trial's messages for its bag: what was recorded and, if asked for, the scene."""
+        msgs = rec.recorded()
+        if self.scene is None:
+            return msgs
+        scene, source = self.scene.messages(msgs, self.record, payload, rec.stream.not_before_ns,
+                                            self.latched.get(contract.ROBOT_DESCRIPTION))
+        if source and source not in self._described:
+            self._described.add(source)
+            self.node.get_logger().info(
+                f"bags: {contract.ROBOT_DESCRIPTION} " + ("as the driver published it" if source ==
+                "driver" else "generated from the learner's arm model (the driver published none "
+                "for this payload)"))
+        return [*scene, *msgs]
 
     def close(self) -> None:
         self._closing.set()

@@ -303,11 +303,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(raw[:len(raw) - len(ros_args)])
     try:
         bag = bag_reader.Bag.open(args.bag)
+        bag.check()         # a damaged bag is refused whole, before anything is published
     except errors.BagError as e:
         print(f"replay: error: BAG: {e}", file=sys.stderr)
         return 2
     world = None
-    if not (args.verify or args.no_markers):
+    # A bag that recorded /arm/markers plays them; one without gets them drawn from its samples.
+    if not (args.verify or args.no_markers or contract.MARKERS in bag.topics):
         try:
             world = World.load(args.arm_file, args.arena_file)
         except ConfigError as e:

@@ -64,32 +64,40 @@ class BagWriter:
         self._mcap = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD,
                             enable_crcs=True, enable_data_crcs=True)
         self._mcap.start(profile="ros2", library=f"weightlift_ros {__version__} (mcap python)")
+        # A topic's schema and channel are registered with its first message: a channel without
+        # messages is never in the file, so the summary's Statistics has a count for every
+        # channel (an MCAP checker refuses a channel it has no count for). metadata.yaml still
+        # lists every recorded topic, with 0 for one that had no message.
+        self._topics = tuple(topics)
         self._channels: dict[str, int] = {}
-        self._counts: dict[str, int] = {}
-        schemas: dict[str, int] = {}
-        for t in topics:
-            spec = TOPICS[t]
-            text, rihs = message_definition(spec.msgtype)
-            if spec.msgtype not in schemas:
-                schemas[spec.msgtype] = self._mcap.register_schema(
-                    spec.msgtype, "ros2msg", text.encode())
-            qos_text = yaml.safe_dump(offered_qos(spec), sort_keys=False).strip()
-            self._channels[t] = self._mcap.register_channel(
-                t, "cdr", schemas[spec.msgtype],
-                {"offered_qos_profiles": qos_text, "topic_type_hash": rihs})
-            self._counts[t] = 0
+        self._schemas: dict[str, int] = {}
+        self._counts: dict[str, int] = dict.fromkeys(self._topics, 0)
         self._t_min: int | None = None
         self._t_max = 0
         self._closed = False
 
     @property
     def topics(self) -> tuple[str, ...]:
-        return tuple(self._channels)
+        return self._topics
+
+    def _channel(self, topic: str) -> int:
+        spec = TOPICS[topic]
+        text, rihs = message_definition(spec.msgtype)
+        if spec.msgtype not in self._schemas:
+            self._schemas[spec.msgtype] = self._mcap.register_schema(
+                spec.msgtype, "ros2msg", text.encode())
+        qos_text = yaml.safe_dump(offered_qos(spec), sort_keys=False).strip()
+        ch = self._channels[topic] = self._mcap.register_channel(
+            topic, "cdr", self._schemas[spec.msgtype],
+            {"offered_qos_profiles": qos_text, "topic_type_hash": rihs})
+        return ch
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
+        if topic not in self._counts:
+            return                  # not recorded in this bag
         ch = self._channels.get(topic)
         if ch is None:
-            return                  # not recorded in this bag
+            ch = self._channel(topic)
         t = int(log_time_ns)
         self._mcap.add_message(ch, log_time=t, data=bytes(data), publish_time=t,
                                sequence=self._counts[topic])
@@ -117,7 +125,7 @@ class BagWriter:
                     "type_description_hash": message_definition(TOPICS[t].msgtype)[1],
                  },
                  "message_count": self._counts[t]}
-                for t in self._channels],
+                for t in self._topics],
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.file_name],
@@ -128,8 +136,19 @@ class BagWriter:
         }
 
     def close(self) -> Path:
+        """Finish the bag and move it into place. If that fails (a full disk), the hidden folder
+        is removed before the error goes on: no ``.partial`` is left, and earlier bags are
+        untouched (a crash that leaves one is cleaned by :func:`remove_partials` at the next
+        start)."""
         if self._closed:
             return self.path
+        try:
+            return self._finish()
+        except BaseException:
+            self.abort()
+            raise
+
+    def _finish(self) -> Path:
         info = self.info()
         text = dump_metadata(info)
         body = text.split("\n", 1)[1]
@@ -164,6 +183,8 @@ class BagWriter:
         self._closed = True
         try:
             self._stream.close()
+        except OSError:
+            pass                # buffered bytes a full disk refuses: the file goes anyway
         finally:
             shutil.rmtree(self._tmp, ignore_errors=True)
 

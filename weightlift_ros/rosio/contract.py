@@ -42,6 +42,9 @@ CLOCK = f"{ROOT}clock"
 DIAGNOSTICS = f"{ROOT}diagnostics"
 MARKERS = f"{ROOT}arm/markers"
 ROBOT_DESCRIPTION = f"{ROOT}robot_description"
+# tf2's topics; only the bags carry them (derived from the recorded joint states, docs/bags.md)
+TF = f"{ROOT}tf"
+TF_STATIC = f"{ROOT}tf_static"
 TRIAL_START = node_name(CONTROLLER_NODE, "trial_start")
 TRIALS = node_name(LEARNER_NODE, "trials")
 
@@ -86,13 +89,20 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
               "robot_state_publisher's and gz_ros2_control's convention: published once and again "
               "only when the payload changes (at ~/reset), so a viewer or a recorder that joins "
               "late must still get the newest one"),
+    TopicSpec(TF, "tf2_msgs/msg/TFMessage", 100, True, False,
+              "tf2's convention (robot_state_publisher offers reliable, volatile, keep last 100)"),
+    TopicSpec(TF_STATIC, "tf2_msgs/msg/TFMessage", 1, True, True,
+              "tf2's static convention: published once, so a late listener (or ros2 bag play's) "
+              "must still get it"),
     TopicSpec(TRIAL_START, "std_msgs/msg/Header", 1, True, True,
               "tells the judge which sample is t = 0, also to a subscriber that joins late"),
     TopicSpec(TRIALS, "diagnostic_msgs/msg/DiagnosticStatus", 10, True, True,
               "one record per finished trial; a late subscriber gets the last ten"),
 )}
-# What a trial bag holds by default, and what judging a trial needs of it.
-RECORDED = (JOINT_STATES, COMMANDS, DIAGNOSTICS, TRIAL_START, TRIALS)
+# What a trial bag holds by default, and what judging a trial needs of it. The scene (the robot
+# description, TF and the markers) shows the arm when a bag is opened in a viewer.
+SCENE = (ROBOT_DESCRIPTION, TF_STATIC, TF, MARKERS)
+RECORDED = (JOINT_STATES, COMMANDS, DIAGNOSTICS, TRIAL_START, TRIALS, *SCENE)
 JUDGED = (JOINT_STATES, DIAGNOSTICS, TRIAL_START)
 
 # --- services (std_srvs/Trigger) and parameters ---------------------------------------------------
