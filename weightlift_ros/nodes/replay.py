@@ -77,7 +77,7 @@ def qos_of(bag: bag_reader.Bag, topic: str) -> QoSProfile:
 
 # --- playing ------------------------------------------------------------------------------------
 class MarkerTrack:
-    """``/arm/markers`` drawn from the bag's ``/joint_states`` (markers are not recorded): the arm
+    """``/arm/markers`` drawn from the bag's ``/joint_states``, for a bag without them: the arm
     at the recorded q every ``period_ns`` of sample time and at the last sample, with the trial's
     payload, from the same geometry the simulator draws."""
 

@@ -231,21 +231,9 @@ def check_mcap(path: Path) -> McapCheck:
     if len(ends) != 1:
         raise BagError(f"{where}: {len(ends)} DataEnd records (expected one)")
     data_end = recs[ends[0]]
-    crc = zlib.crc32(data[:data_end.offset])
-    if data_end.record.data_section_crc not in (0, crc):
-        raise BagError(f"{where}: data section CRC mismatch (DataEnd says "
-                       f"0x{data_end.record.data_section_crc:08x}, the data is 0x{crc:08x})")
-    summary = recs[ends[0] + 1:-1]
-    summary_start = summary[0].offset if summary else 0
-    if footer.summary_start != summary_start:
-        raise BagError(f"{where}: the footer's summary start {footer.summary_start} is not the "
-                       f"summary's offset {summary_start}")
-    footer_crc = zlib.crc32(data[summary_start if summary else recs[-1].offset:recs[-1].end - 4])
-    if footer.summary_crc not in (0, footer_crc):
-        raise BagError(f"{where}: summary CRC mismatch (the footer says "
-                       f"0x{footer.summary_crc:08x}, the summary is 0x{footer_crc:08x})")
 
-    # the data section: chunks, with their messages, and what indexes them
+    # the data section: chunks (first: a damaged one is named as such), their messages, and
+    # what indexes them
     schemas: dict[int, Any] = {}
     channels: dict[int, Any] = {}
     counts: dict[int, int] = {}
@@ -316,6 +304,22 @@ def check_mcap(path: Path) -> McapCheck:
             defined(r.record, channels, "channel", f"byte {r.offset}")
         elif r.opcode == O.MESSAGE:
             raise BagError(f"{where}: a message outside any chunk at byte {r.offset}")
+
+    # the data section's CRC: any byte outside the chunks (a message index, say) - a chunk's own
+    # damage is named above, by its CRC
+    crc = zlib.crc32(data[:data_end.offset])
+    if data_end.record.data_section_crc not in (0, crc):
+        raise BagError(f"{where}: data section CRC mismatch (DataEnd says "
+                       f"0x{data_end.record.data_section_crc:08x}, the data is 0x{crc:08x})")
+    summary = recs[ends[0] + 1:-1]
+    summary_start = summary[0].offset if summary else 0
+    if footer.summary_start != summary_start:
+        raise BagError(f"{where}: the footer's summary start {footer.summary_start} is not the "
+                       f"summary's offset {summary_start}")
+    footer_crc = zlib.crc32(data[summary_start if summary else recs[-1].offset:recs[-1].end - 4])
+    if footer.summary_crc not in (0, footer_crc):
+        raise BagError(f"{where}: summary CRC mismatch (the footer says "
+                       f"0x{footer.summary_crc:08x}, the summary is 0x{footer_crc:08x})")
 
     # the summary against the data
     def summary_of(opcode: int) -> list[_Record]:

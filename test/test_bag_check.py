@@ -1,0 +1,281 @@
+"""Bags checked whole (issue 10): every CRC, the summary against the data, the chunk index and
+metadata.yaml; damage in each section refused in one line by ``weightlift evaluate``, ``replay``
+and ``weightlift bags check``; Statistics with a count for every channel; a ``close()`` that fails
+on a full file system leaves no ``.partial``."""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+import zlib
+from pathlib import Path
+
+import pytest
+
+from test.test_bag import CUSTOM, WORLD, Messages, synthetic_messages
+from weightlift_ros.app.cli import main as cli_main
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.nodes import recorder
+from weightlift_ros.nodes import replay as replay_node
+from weightlift_ros.rosio import bag_reader, bag_writer, contract
+from weightlift_ros.rosio.errors import BagError
+
+OP_CHUNK, OP_MESSAGE_INDEX, OP_SCHEMA, OP_STATISTICS, OP_DATA_END, OP_FOOTER = 6, 7, 3, 11, 15, 2
+MAGIC = 8
+
+
+@pytest.fixture(scope="module")
+def trial() -> Messages:
+    msgs, _, _ = synthetic_messages(imitation_program(WORLD), 0.5)
+    scene, _ = recorder.BagScene(WORLD).messages(msgs, contract.RECORDED, 0.5,
+                                                 int(CUSTOM["weightlift_ros.not_before_ns"]), None)
+    return [*scene, *msgs]
+
+
+@pytest.fixture(scope="module")
+def sound(trial: Messages, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return bag_writer.write_bag(tmp_path_factory.mktemp("sound") / "trial_00000", trial,
+                                custom_data=CUSTOM)
+
+
+def records(data: bytes) -> list[tuple[int, int, int]]:
+    """(opcode, offset, length of the whole record) of the file's top-level records."""
+    out, at = [], MAGIC
+    while at < len(data) - MAGIC:
+        op, n = struct.unpack_from("<BQ", data, at)
+        out.append((op, at, 9 + n))
+        at += 9 + n
+    return out
+
+
+def damaged(src: Path, tmp: Path, name: str, at: int | None = None,
+            metadata: str | None = None) -> Path:
+    """A copy of the bag ``src`` with the byte at ``at`` of its MCAP file flipped, or with
+    ``metadata`` as its metadata.yaml."""
+    d = tmp / name / src.name
+    d.mkdir(parents=True)
+    (d / "metadata.yaml").write_text(metadata if metadata is not None else
+                                     (src / "metadata.yaml").read_text())
+    b = bytearray((src / f"{src.name}_0.mcap").read_bytes())
+    if at is not None:
+        b[at] ^= 0x5A
+    (d / f"{src.name}_0.mcap").write_bytes(bytes(b))
+    return d
+
+
+def test_a_sound_bag_passes_and_independent_readers_agree(sound: Path) -> None:
+    from mcap.reader import make_reader
+    from mcap.stream_reader import StreamReader
+
+    found = bag_reader.Bag.open(sound).check()
+    with open(sound / "trial_00000_0.mcap", "rb") as f:
+        reader = make_reader(f, validate_crcs=True)       # the indexed (seeking) reader
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        n = sum(1 for _ in reader.iter_messages())
+    with open(sound / "trial_00000_0.mcap", "rb") as f:
+        assert list(StreamReader(f, validate_crcs=True).records)
+    assert n == sum(found.counts.values()) == summary.statistics.message_count
+    # a count for every channel, and no channel without messages
+    assert set(summary.statistics.channel_message_counts) == set(summary.channels)
+    assert all(k > 0 for k in summary.statistics.channel_message_counts.values())
+
+
+def test_a_topic_without_messages_registers_no_channel(trial: Messages, tmp_path: Path) -> None:
+    """The imitation bag has no /learner/trials record, a trial without an event no /diagnostics:
+    metadata.yaml lists them with 0 messages, the MCAP file has no channel for them."""
+    from mcap.reader import make_reader
+
+    msgs = [m for m in trial if m[0] not in (contract.TRIALS, contract.DIAGNOSTICS)]
+    path = bag_writer.write_bag(tmp_path / "imitation", msgs, custom_data=CUSTOM)
+    bag = bag_reader.Bag.open(path)
+    bag.check()
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in bag.info["topics_with_message_count"]}
+    assert counts[contract.TRIALS] == counts[contract.DIAGNOSTICS] == 0
+    assert set(counts) == set(contract.RECORDED)
+    with open(path / "imitation_0.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    topics = {c.topic for c in summary.channels.values()}
+    assert contract.TRIALS not in topics and contract.DIAGNOSTICS not in topics
+    assert set(summary.statistics.channel_message_counts) == set(summary.channels)
+
+
+def test_a_channel_without_a_count_is_refused(tmp_path: Path) -> None:
+    """What the writer did before (and what the mcap package's Writer does with a channel that
+    gets no message): Statistics without that channel's count."""
+    from mcap.writer import Writer
+
+    d = tmp_path / "old"
+    d.mkdir()
+    with open(d / "old_0.mcap", "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        schema = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        used = w.register_channel("/a", "cdr", schema)
+        w.register_channel("/b", "cdr", schema)
+        w.add_message(used, log_time=1, data=b"\x00\x01\x00\x00\x01\x00\x00\x00\x00", publish_time=1)
+        w.finish()
+    with pytest.raises(BagError, match=r"Statistics has no count for channel 2$"):
+        bag_reader.check_mcap(d / "old_0.mcap")
+
+
+def one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    with pytest.raises(SystemExit) as e:
+        cli_main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+def section_damage(sound: Path) -> dict[str, tuple[int | None, str | None, str]]:
+    """Each section's damage: (byte to flip, metadata.yaml text, what the one line names)."""
+    data = (sound / "trial_00000_0.mcap").read_bytes()
+    recs = records(data)
+    chunk = next((at, n) for op, at, n in recs if op == OP_CHUNK)
+    index = next((at, n) for op, at, n in recs if op == OP_MESSAGE_INDEX)
+    data_end = next(at for op, at, _ in recs if op == OP_DATA_END)
+    summary_schema = next(at for op, at, _ in recs if op == OP_SCHEMA and at > data_end)
+    stats = next(at for op, at, _ in recs if op == OP_STATISTICS)
+    footer = next(at for op, at, _ in recs if op == OP_FOOTER)
+    meta = (sound / "metadata.yaml").read_text()
+    count_line = next(line for line in meta.splitlines() if "message_count: " in line
+                      and line.startswith("  message_count"))
+    return {
+        "data chunk (compressed bytes)": (chunk[0] + chunk[1] // 2, None, "chunk at byte"),
+        "data chunk (its CRC field)": (chunk[0] + 9 + 16 + 4 + 1, None, "chunk"),
+        "message index": (index[0] + index[1] - 3, None, "data section CRC mismatch"),
+        "summary (a schema's copy)": (summary_schema + 40, None, "summary CRC mismatch"),
+        "summary (Statistics)": (stats + 12, None, "summary CRC mismatch"),
+        "footer (summary start)": (footer + 9, None, "summary start"),
+        "footer (its CRC)": (footer + 9 + 16, None, "summary CRC mismatch"),
+        "end magic": (len(data) - 2, None, "no trailing magic"),
+        "metadata.yaml (not YAML)": (None, meta.replace("storage_identifier: mcap",
+                                                        "storage_identifier: [mcap"), "not YAML"),
+        "metadata.yaml (a count)": (None, meta.replace(count_line, "  message_count: 7"),
+                                    "message_count/starting_time/duration"),
+        "metadata.yaml (a topic's count)": (None, meta.replace("message_count: 1\n",
+                                                               "message_count: 2\n", 1),
+                                            "messages, the MCAP file"),
+    }
+
+
+def test_damage_in_each_section_is_refused_in_one_line(sound: Path, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap.stream_reader import StreamReader
+
+    assert cli_main(["evaluate", str(sound)]) == 0
+    capsys.readouterr()
+    figures = []
+    for i, (section, (at, meta, names)) in enumerate(section_damage(sound).items()):
+        d = damaged(sound, tmp_path, f"d{i}", at, meta)
+        with pytest.raises(BagError, match=names) as e:
+            bag_reader.Bag.open(d).check()
+        assert "\n" not in str(e.value)
+        err = one_line_error(capsys, ["evaluate", str(d)])
+        assert names in err, (section, err)
+        # replay refuses it before anything is published (exit 2, one line)
+        assert replay_node.main([str(d)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and names in err, (section, err)
+        # the mcap package's own readers on the same file (validating what they can)
+        independent = "reads it" if at is not None else "do not read metadata.yaml"
+        if at is not None:
+            try:
+                with open(d / "trial_00000_0.mcap", "rb") as f:
+                    list(StreamReader(f, validate_crcs=True).records)
+                with open(d / "trial_00000_0.mcap", "rb") as f:
+                    list(make_reader(f, validate_crcs=True).iter_messages())
+            except (McapError, ValueError, struct.error, EOFError, Exception) as x:  # noqa: BLE001
+                independent = f"refuses it ({type(x).__name__})"
+        figures.append(f"{section}: refused ({names}); mcap's readers {independent}")
+    print("\n".join(figures))
+    # a schema's copy in the summary: the mcap package reads it without a word - the damage
+    # issue 10 found; only the summary CRC sees it
+    assert "summary (a schema's copy): refused (summary CRC mismatch); mcap's readers reads it" \
+        in figures
+
+
+def test_bags_check_covers_a_run_folder(sound: Path, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "out" / "run_000"
+    (run / "bags").mkdir(parents=True)
+    for k in range(3):
+        dst = run / "bags" / f"trial_{k:05d}"
+        dst.mkdir()
+        for f in sound.iterdir():
+            name = f.name.replace("trial_00000", dst.name)
+            text = f.read_bytes()
+            if f.name == "metadata.yaml":
+                text = text.replace(b"trial_00000_0.mcap", f"{dst.name}_0.mcap".encode())
+            (dst / name).write_bytes(text)
+    assert cli_main(["bags", "check", str(tmp_path / "out")]) == 0
+    assert "3 bags checked whole" in capsys.readouterr().out
+    mcap = run / "bags" / "trial_00001" / "trial_00001_0.mcap"
+    b = bytearray(mcap.read_bytes())
+    footer = next(at for op, at, _ in records(bytes(b)) if op == OP_FOOTER)
+    b[footer + 9 + 16] ^= 1
+    mcap.write_bytes(bytes(b))
+    assert cli_main(["bags", "check", str(run), "--json"]) == 1
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["damage"] is not None for r in rows] == [False, True, False]
+    assert cli_main(["bags", "check", str(run)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("DAMAGED ") and "trial_00001" in out[0] and "summary CRC" in out[0]
+    assert out[-1].endswith("2 sound, 1 damaged")
+    err = one_line_error(capsys, ["bags", "check", str(tmp_path / "nothing")])
+    assert "not a folder" in err
+
+
+FULL_DISK = r"""
+import os, resource, signal, sys
+sys.path.insert(0, {repo!r})
+import numpy as np
+from test.test_bag import joint_state
+from weightlift_ros.rosio import bag_writer, contract
+out = {out!r}
+rng = np.random.default_rng(0)
+def messages(n):
+    return [(contract.JOINT_STATES, k, joint_state(k, *rng.normal(size=(3, 3)))) for k in range(n)]
+bag_writer.write_bag(out + "/trial_00000", messages(10))
+# A file may not grow past 64 KiB from here on: what a full disk does to the next write.
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (65536, resource.RLIM_INFINITY))
+w = bag_writer.BagWriter(out + "/trial_00001")
+for topic, t, data in messages(5000):     # < 1 MiB: held in the open chunk until close()
+    w.write(topic, t, data)
+try:
+    w.close()
+except OSError as e:
+    print("close:", e.strerror)
+"""
+
+
+def test_close_that_fails_leaves_no_partial(tmp_path: Path) -> None:
+    repo = str(Path(__file__).resolve().parent.parent)
+    p = subprocess.run([sys.executable, "-c", FULL_DISK.format(repo=repo, out=str(tmp_path))],
+                       capture_output=True, text=True, cwd=repo, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("close: File too large"), p.stdout
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["trial_00000"]   # no .partial
+    bag = bag_reader.Bag.open(tmp_path / "trial_00000")
+    bag.check()
+    assert len(list(bag.messages())) == 10
+
+
+def test_metadata_yaml_damage_is_one_line(sound: Path, tmp_path: Path) -> None:
+    for text, names in (("rosbag2_bagfile_information: [1, 2", "not YAML (expected ',' or ']'"),
+                        ("- a\n- b\n", "no rosbag2_bagfile_information map"),
+                        ("\xff\xfe", "not rosbag2 metadata"),
+                        ("rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n",
+                         "expected one MCAP file")):
+        d = damaged(sound, tmp_path, f"m{abs(zlib.crc32(text.encode()))}", None, text)
+        with pytest.raises(BagError) as e:
+            bag_reader.Bag.open(d)
+        assert names in str(e.value) and "\n" not in str(e.value), str(e.value)
