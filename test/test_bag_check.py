@@ -6,6 +6,8 @@ on a full file system leaves no ``.partial``."""
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import struct
 import subprocess
 import sys
@@ -147,7 +149,7 @@ def section_damage(sound: Path) -> dict[str, tuple[int | None, str | None, str]]
                       and line.startswith("  message_count"))
     return {
         "data chunk (compressed bytes)": (chunk[0] + chunk[1] // 2, None, "chunk at byte"),
-        "data chunk (its CRC field)": (chunk[0] + 9 + 16 + 4 + 1, None, "chunk"),
+        "data chunk (its CRC field)": (chunk[0] + 9 + 24 + 1, None, "chunk CRC mismatch"),
         "message index": (index[0] + index[1] - 3, None, "data section CRC mismatch"),
         "summary (a schema's copy)": (summary_schema + 40, None, "summary CRC mismatch"),
         "summary (Statistics)": (stats + 12, None, "summary CRC mismatch"),
@@ -164,6 +166,15 @@ def section_damage(sound: Path) -> dict[str, tuple[int | None, str | None, str]]
     }
 
 
+def test_check_names_the_damage_in_each_section(sound: Path, tmp_path: Path) -> None:
+    for i, (section, (at, meta, names)) in enumerate(section_damage(sound).items()):
+        d = damaged(sound, tmp_path, f"d{i}", at, meta)
+        with pytest.raises(BagError, match=names) as e:
+            bag_reader.Bag.open(d).check()
+        assert "\n" not in str(e.value), section
+
+
+@pytest.mark.slow
 def test_damage_in_each_section_is_refused_in_one_line(sound: Path, tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     from mcap.exceptions import McapError
@@ -257,6 +268,7 @@ except OSError as e:
 """
 
 
+@pytest.mark.slow
 def test_close_that_fails_leaves_no_partial(tmp_path: Path) -> None:
     repo = str(Path(__file__).resolve().parent.parent)
     p = subprocess.run([sys.executable, "-c", FULL_DISK.format(repo=repo, out=str(tmp_path))],
@@ -279,3 +291,42 @@ def test_metadata_yaml_damage_is_one_line(sound: Path, tmp_path: Path) -> None:
         with pytest.raises(BagError) as e:
             bag_reader.Bag.open(d)
         assert names in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+JS = Path(__file__).resolve().parent / "js"
+
+
+def foxglove_reader() -> dict[str, str] | None:
+    """The environment in which node finds @mcap/core and fzstd (test/js/README.md), or None."""
+    modules = Path(os.environ.get("WEIGHTLIFT_MCAP_JS", JS / "node_modules"))
+    if shutil.which("node") is None or not (modules / "@mcap" / "core").is_dir():
+        return None
+    return {**os.environ, "NODE_PATH": str(modules)}
+
+
+@pytest.mark.slow
+def test_foxglove_reader_sees_the_summary_damage_too(sound: Path, tmp_path: Path) -> None:
+    """An independent reader, Foxglove's own @mcap/core: it reads the sound bag whole and refuses
+    the summary damage that the mcap package's readers let through - as Bag.check does."""
+    env = foxglove_reader()
+    if env is None:
+        pytest.skip("node with @mcap/core and fzstd not installed (npm install --prefix test/js)")
+
+    def read(d: Path) -> dict[str, object]:
+        p = subprocess.run(["node", str(JS / "mcap_check.js"), str(d / f"{d.name}_0.mcap")],
+                           env=env, capture_output=True, text=True, timeout=60)
+        out: dict[str, object] = json.loads(p.stdout.strip().splitlines()[-1])
+        return out
+
+    ok = read(sound)
+    assert ok["ok"] is True
+    assert ok["messages"] == sum(bag_reader.Bag.open(sound).check().counts.values())
+    for section, (at, meta, _) in section_damage(sound).items():
+        if at is None:
+            continue
+        d = damaged(sound, tmp_path, section.replace(" ", "_").replace("'", ""), at, meta)
+        got = read(d)
+        print(f"{section}: @mcap/core {'reads it' if got['ok'] else got['error']}")
+        assert got["ok"] is False, section           # it refuses every one, as Bag.check does
+        if section.startswith(("summary", "footer")):
+            assert "Incorrect summary CRC" in str(got["error"]), got

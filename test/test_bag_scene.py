@@ -122,6 +122,28 @@ def test_tf_is_forward_kinematics_of_the_recorded_q_read_with_rosbags(bag: Path,
                                                    strict=True)) < TOL
 
 
+def assert_scene_is_the_recorded_arm(bag: Path, world: Any = WORLD) -> str:
+    """A bag from any writer (a real graph's too): checked whole, each /tf tree and the markers'
+    arm the forward kinematics of the /joint_states sample with its stamp; returns its
+    /robot_description text."""
+    b = bag_reader.Bag.open(bag)
+    b.check()
+    msgs = [(m.topic, m.log_time_ns, m.data) for m in b.messages()]
+    q_at = samples_of(msgs)
+    static: dict[str, tf.Transform] = {}
+    n = 0
+    for topic, _, data in msgs:
+        if topic == contract.TF_STATIC:
+            static = {t.child: t for _, t in tf.read_tf(data)}
+        elif topic == contract.TF:
+            moving = tf.read_tf(data)
+            check_tree(static, [t for _, t in moving], q_at[moving[0][0]])
+            n += 1
+    assert n >= 0.9 * (max(q_at) - min(q_at)) / recorder.TF_PERIOD_NS
+    (d,) = [data for topic, _, data in msgs if topic == contract.ROBOT_DESCRIPTION]
+    return str(typestore.decode("std_msgs/msg/String", d).data)
+
+
 def test_tf_read_with_mcap_ros2_equals(bag: Path, trial: Messages) -> None:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -228,6 +250,7 @@ def test_decimation() -> None:
     assert recorder.decimated([0, 3, 7], 0, 10) == [0, 2]
 
 
+@pytest.mark.slow
 def test_picture_is_drawn_from_the_bags_own_tf(bag: Path, trial: Messages, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "arm.png"

@@ -21,10 +21,12 @@ import numpy as np
 import pytest
 
 from test.conftest import REPO, Processes
+from test.test_bag_scene import assert_scene_is_the_recorded_arm
 from weightlift_ros.app.bagtools import evaluate
 from weightlift_ros.engine.imitation import imitate, imitation_program
 from weightlift_ros.model.world import World
 from weightlift_ros.rosio import bag_reader, contract, typestore
+from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.run.learn import learn_run
 from weightlift_ros.run.records import RunFolder
 from weightlift_ros.search.schedule import ShapingSchedule
@@ -164,6 +166,9 @@ def test_learner_graph_records_resumes_after_sigkill_and_matches_in_process(
     assert judged["outcome"] == "goal" and judged["cost"] == info["cost"]
     for t in (0, killed_at, TRIALS - 1):
         read_back_with_both_readers(folder.bag_path(t))
+        text = assert_scene_is_the_recorded_arm(folder.bag_path(t))
+        assert text == robot_description(WORLD, folder.records()[t].payload)
+    assert "bags: /robot_description as the driver published it" in log    # not generated
     # replay --verify against the graph's (idle, lockstep) simulator reproduces a recorded trial
     replay = node_cmd("weightlift_ros.nodes.replay")[:3]
     r = subprocess.run([*replay, str(folder.bag_path(killed_at)), "--verify", "--no-spawn", "--json"],

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from weightlift_ros.rosio.errors import BagError
@@ -137,6 +138,22 @@ def _yaml_problem(e: yaml.YAMLError) -> str:
 # --- checking a bag whole -------------------------------------------------------------------
 _MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
+_MESSAGE_HEAD = struct.Struct("<HIQQ")      # channel id, sequence, log time, publish time
+
+
+_INDEX_HEAD = struct.Struct("<HI")          # channel id, bytes of (log time, offset) pairs
+
+
+@dataclass(frozen=True)
+class _MessageIndex:
+    channel_id: int
+    records: list[tuple[int, int]]
+
+
+@dataclass(frozen=True)
+class _Message:
+    channel_id: int
+    log_time: int
 
 
 def _record_types() -> dict[int, Any]:
@@ -175,15 +192,29 @@ def _records(data: bytes, start: int, end: int, where: str) -> list[_Record]:
             raise BagError(f"{where}: the record at byte {at} (opcode 0x{opcode:02x}) claims "
                            f"{length} bytes, {end - body} are left")
         cls = types.get(opcode)
-        rec = None
-        if cls is not None:
+        rec: Any = None
+        if opcode == Opcode.MESSAGE:
+            # the bulk of a bag: read the two fields checked here, without mcap's record object
+            if length < _MESSAGE_HEAD.size:
+                raise BagError(f"{where}: the Message record at byte {at} is malformed "
+                               f"({length} bytes)")
+            channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(data, body)
+            rec = _Message(channel_id, log_time)
+        elif opcode == Opcode.MESSAGE_INDEX:
+            # thousands of (log time, offset) pairs: read as one array
+            channel_id, n = _INDEX_HEAD.unpack_from(data, body) if length >= 6 else (0, -1)
+            if n < 0 or n % 16 or 6 + n != length:
+                raise BagError(f"{where}: the MessageIndex record at byte {at} is malformed")
+            pairs = np.frombuffer(data, "<u8", n // 8, body + 6).reshape(-1, 2)
+            rec = _MessageIndex(channel_id, [tuple(p) for p in pairs.tolist()])
+        elif cls is not None:
             stream = ReadDataStream(io.BytesIO(data[body:body + length]))
             try:
-                rec = cls.read(stream, length) if opcode == Opcode.MESSAGE else cls.read(stream)
+                rec = cls.read(stream)
             except Exception as e:  # noqa: BLE001 - struct, unicode, end of data: "malformed"
                 raise BagError(f"{where}: the {cls.__name__} record at byte {at} is malformed "
                                f"({type(e).__name__})") from None
-            if stream.count != length and opcode != Opcode.MESSAGE:
+            if stream.count != length:
                 raise BagError(f"{where}: the {cls.__name__} record at byte {at} is "
                                f"{stream.count} bytes, its header says {length}")
         out.append(_Record(at, body + length, opcode, rec))
