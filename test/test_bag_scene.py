@@ -295,3 +295,23 @@ def test_picture_refuses_a_bag_without_tf(trial: Messages, tmp_path: Path,
 
 def bag_reader_messages(bag: Path) -> list[tuple[str, int, bytes]]:
     return [(m.topic, m.log_time_ns, m.data) for m in bag_reader.Bag.open(bag).messages()]
+
+
+@pytest.mark.ros
+def test_replay_plays_the_recorded_scene(bag: Path, ros_env: dict[str, str]) -> None:
+    """The bag's own /arm/markers are played (none drawn over them); /tf and /tf_static, whose
+    tf2_msgs the PyPI wheels lack, are named as not played instead of failing the replay."""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", "import sys; from weightlift_ros.nodes.replay import "
+                        "main; sys.exit(main())", str(bag), "--rate", "20", "--json"],
+                       env=ros_env, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    counts = json.loads(r.stdout.strip().splitlines()[-1])
+    recorded = bag_reader.Bag.open(bag).counts
+    assert counts[contract.MARKERS] == recorded[contract.MARKERS]
+    assert counts[contract.ROBOT_DESCRIPTION] == 1
+    assert contract.TF not in counts and contract.TF_STATIC not in counts
+    assert "not played: /tf_static, /tf (no Python messages of tf2_msgs/msg/TFMessage" in r.stderr

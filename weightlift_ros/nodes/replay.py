@@ -118,7 +118,19 @@ def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequ
     (``/arm/markers`` included when ``markers`` draws them)."""
     types = bag.topics
     wanted = [t for t in types if topics is None or t in topics]
-    pubs = {t: node.create_publisher(msg_class(types[t]), t, qos_of(bag, t)) for t in wanted}
+    classes: dict[str, Any] = {}
+    for t in wanted:
+        try:
+            classes[t] = msg_class(types[t])
+        except ImportError:
+            pass        # tf2_msgs: not among the PyPI wheels (a ROS install has it)
+    unplayable = [t for t in wanted if t not in classes]
+    if unplayable:
+        node.get_logger().warning(
+            f"not played: {', '.join(unplayable)} (no Python messages of "
+            f"{', '.join(sorted({types[t] for t in unplayable}))} here; a ROS install has them)")
+    wanted = [t for t in wanted if t in classes]
+    pubs = {t: node.create_publisher(classes[t], t, qos_of(bag, t)) for t in wanted}
     clock_pub = node.create_publisher(Clock, "/clock", qos.CLOCK_QOS) if clock else None
     if markers is not None and contract.JOINT_STATES not in types:
         markers = None
@@ -309,7 +321,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     world = None
     # A bag that recorded /arm/markers plays them; one without gets them drawn from its samples.
-    if not (args.verify or args.no_markers or contract.MARKERS in bag.topics):
+    if not (args.verify or args.no_markers or bag.counts.get(contract.MARKERS, 0) > 0):
         try:
             world = World.load(args.arm_file, args.arena_file)
         except ConfigError as e:

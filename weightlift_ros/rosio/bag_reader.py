@@ -106,6 +106,12 @@ class Bag:
         return {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
                 for t in self.info["topics_with_message_count"]}
 
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages per topic, as metadata.yaml says (:meth:`check` holds it to the file)."""
+        return {t["topic_metadata"]["name"]: int(t["message_count"])
+                for t in self.info["topics_with_message_count"]}
+
     def messages(self, topics: Sequence[str] | None = None) -> Iterator[RawMessage]:
         """Every message in file order, with the chunk and data-section CRCs checked."""
         from mcap.records import Channel, Message
