@@ -242,6 +242,8 @@ def test_bags_check_covers_a_run_folder(sound: Path, tmp_path: Path,
     assert out[-1].endswith("2 sound, 1 damaged")
     err = one_line_error(capsys, ["bags", "check", str(tmp_path / "nothing")])
     assert "not a folder" in err
+    assert "expected PATH" in one_line_error(capsys, ["bags", "check"])
+    assert "expected RUN_DIR" in one_line_error(capsys, ["bags", str(run), str(run)])
 
 
 FULL_DISK = r"""
