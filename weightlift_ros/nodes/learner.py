@@ -51,14 +51,14 @@ from weightlift_ros.nodes import descriptors, qos
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults, graph_world
 from weightlift_ros.nodes.errors import CallError, Interrupted, LearnerError, Unrepeatable
-from weightlift_ros.nodes.graph_trial import GraphTrial, GraphTrials, LostMessages
+from weightlift_ros.nodes.graph_trial import GraphTrial, GraphTrials
 from weightlift_ros.nodes.recorder import Recorder, warm_up
 from weightlift_ros.policy.imitation import imitation_switch_times, untimed_program
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import bag_writer, contract
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.run.learn import Progress, learn_run, run_config
-from weightlift_ros.run.records import RunFolder
+from weightlift_ros.run.records import RunFolder, check_writable, is_output_error, output_error
 from weightlift_ros.search.schedule import PAPER_SCHEDULE, SCHEDULE_PARAMETERS, ShapingSchedule
 from weightlift_ros.search.shaping import TrialRequest
 from weightlift_ros.search.trial_record import TrialRecord
@@ -66,6 +66,8 @@ from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
 
 IMITATION_MODES = ("graph", "in_process")
+# The learner's exit codes, one meaning each (docs/running.md; `weightlift graph` passes them on).
+EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_OUTPUT = 0, 1, 2, 4
 
 
 # --- parameters -------------------------------------------------------------------------------
@@ -209,14 +211,9 @@ class Learner(Node):
 
     # the learning loop's evaluator and on_trial hook
     def evaluate(self, req: TrialRequest) -> TrialResult:
-        def run(last: bool) -> GraphTrial:
-            try:
-                return self.trials.run(f"trial {req.trial}", req.payload, self.trial_noise(req.trial),
-                                  req.program)
-            except LostMessages as e:
-                if last:
-                    return e.trial
-                raise
+        def run() -> GraphTrial:
+            return self.trials.run(f"trial {req.trial}", req.payload, self.trial_noise(req.trial),
+                                   req.program)
 
         self.last = self.trials.with_retries(f"trial {req.trial}", run)
         return self.last.result
@@ -262,13 +259,8 @@ class Learner(Node):
         untimed = untimed_program(self.world)
         stages = untimed.n_controllers
 
-        def run(last: bool) -> tuple[GraphTrial, list[float]]:
-            try:
-                t = self.trials.run("the imitation trial", 0.0, SensorNoise(), untimed, imitation=True)
-            except LostMessages as e:
-                if not last:
-                    raise
-                t = e.trial                 # judged as recorded
+        def run() -> tuple[GraphTrial, list[float]]:
+            t = self.trials.run("the imitation trial", 0.0, SensorNoise(), untimed, imitation=True)
             if t.stop is None or t.stop.switch_times is None:
                 raise Unrepeatable("imitation: the controller's stop answer names no switch times")
             times = imitation_switch_times(t.stop.switch_times, stages, t.result)
@@ -312,6 +304,8 @@ class Learner(Node):
     # the run
     def learn(self) -> dict[str, Any]:
         log = self.get_logger()
+        # An output that cannot be written is refused now, not after the imitation trial.
+        check_writable(self.folder.path)
         program = self._initial_program()
         noise = self.noise if self.noise.enabled else None
         config_extra = {"evaluator": "ros_graph"}
@@ -359,7 +353,7 @@ def main(args: list[str] | None = None) -> int:
     node: Learner | None = None
     executor = SingleThreadedExecutor()
     spinner: threading.Thread | None = None
-    code = 0
+    code = EXIT_DONE
     try:
         try:
             node = Learner(stop)
@@ -369,13 +363,26 @@ def main(args: list[str] | None = None) -> int:
             node.learn()
         except (ConfigError, ValueError, ParameterException) as e:
             print(f"learner: error: {e}", file=sys.stderr)
-            code = 2
+            code = EXIT_BAD_INPUT
     except Interrupted:
         pass
     except (LearnerError, CallError, BagError) as e:
         if node is not None:
             node.get_logger().error(str(e))
-        code = 1
+        code = EXIT_FAILED
+    except OSError as e:
+        # Disk full or an unwritable folder: one line, no traceback; what the writer left aside
+        # goes, every finished trial (its record and bag) stays readable. Any other OSError is
+        # unexpected and keeps its traceback.
+        if not is_output_error(e):
+            raise
+        print(f"learner: error: {output_error(e)}", file=sys.stderr, flush=True)
+        if node is not None:
+            try:
+                bag_writer.remove_partials(node.folder.path / "bags")
+            except OSError:
+                pass                    # removed at the next start (before_resume)
+        code = EXIT_OUTPUT
     finally:
         if node is not None and stop.is_set():
             node.get_logger().info("interrupted; finished trials are in "
