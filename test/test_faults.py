@@ -186,8 +186,6 @@ def _summary_offset(data: bytes) -> int:
     return int(start)
 
 
-@pytest.mark.xfail(strict=True, reason="whole-bag validation (summary CRC, schemas, statistics) is "
-                   "the bags helper's part of issue 10 and has not landed on main")
 def test_a_flipped_byte_in_the_summary_is_refused_by_evaluate(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = _a_real_bag(tmp_path)
@@ -207,8 +205,6 @@ def test_a_flipped_byte_in_the_summary_is_refused_by_evaluate(
     assert_one_line(err, "summary")
 
 
-@pytest.mark.xfail(strict=True, reason="the bag reader's one-line metadata.yaml error is the bags "
-                   "helper's part of issue 10 (today the YAML error's 8-line dump)")
 def test_a_damaged_metadata_yaml_is_one_line(tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     bag = _a_real_bag(tmp_path)
