@@ -77,7 +77,7 @@ def qos_of(bag: bag_reader.Bag, topic: str) -> QoSProfile:
 
 # --- playing ------------------------------------------------------------------------------------
 class MarkerTrack:
-    """``/arm/markers`` drawn from the bag's ``/joint_states`` (markers are not recorded): the arm
+    """``/arm/markers`` drawn from the bag's ``/joint_states``, for a bag without them: the arm
     at the recorded q every ``period_ns`` of sample time and at the last sample, with the trial's
     payload, from the same geometry the simulator draws."""
 
@@ -118,9 +118,20 @@ def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequ
     (``/arm/markers`` included when ``markers`` draws them)."""
     types = bag.topics
     wanted = [t for t in types if topics is None or t in topics]
+    classes: dict[str, Any] = {}
+    for t in wanted:
+        try:
+            classes[t] = msg_class(types[t])
+        except ImportError:
+            pass        # tf2_msgs: not among the PyPI wheels (a ROS install has it)
+    unplayable = [t for t in wanted if t not in classes]
+    if unplayable:
+        node.get_logger().warning(
+            f"not played: {', '.join(unplayable)} (no Python messages of "
+            f"{', '.join(sorted({types[t] for t in unplayable}))} here; a ROS install has them)")
+    wanted = [t for t in wanted if t in classes]
     # in the replay node's namespace: a bag names its topics canonically (docs/bags.md)
-    pubs = {t: node.create_publisher(msg_class(types[t]), t.lstrip("/"), qos_of(bag, t))
-            for t in wanted}
+    pubs = {t: node.create_publisher(classes[t], t.lstrip("/"), qos_of(bag, t)) for t in wanted}
     clock_pub = (node.create_publisher(Clock, contract.relative(contract.CLOCK), qos.CLOCK_QOS)
                  if clock else None)
     if markers is not None and contract.JOINT_STATES not in types:
@@ -307,11 +318,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(raw[:len(raw) - len(ros_args)])
     try:
         bag = bag_reader.Bag.open(args.bag)
+        bag.check()         # a damaged bag is refused whole, before anything is published
     except errors.BagError as e:
         print(f"replay: error: BAG: {e}", file=sys.stderr)
         return 2
     world = None
-    if not (args.verify or args.no_markers):
+    # A bag that recorded /arm/markers plays them; one without gets them drawn from its samples.
+    if not (args.verify or args.no_markers or bag.counts.get(contract.MARKERS, 0) > 0):
         try:
             world = World.load(args.arm_file, args.arena_file)
         except ConfigError as e:
