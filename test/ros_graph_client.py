@@ -60,7 +60,9 @@ class Stream:
 class GraphClient:
     TOPICS = (contract.JOINT_STATES, contract.DIAGNOSTICS, contract.TRIAL_START, contract.COMMANDS)
 
-    def __init__(self, domain: int, name: str = "test_client") -> None:
+    def __init__(self, domain: int, name: str = "test_client", publishers: bool = True) -> None:
+        """``publishers=False`` beside a learner: it refuses a second command or joint state
+        publisher (one graph per domain and namespace)."""
         self.started_with: dict[str, Any] = {}     # what a fixture read when the node came up
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -81,10 +83,11 @@ class GraphClient:
         self.hot = hot.HotSubscriptions(self.node, self.subs, self.group)
         self.lock = threading.Lock()
         self.messages: dict[str, list[tuple[int, bytes]]] = {t: [] for t in self.TOPICS}
-        self.cmd_pub = self.node.create_publisher(Float64MultiArray, contract.COMMANDS,
-                                                  qos.COMMANDS_QOS)
-        self.js_pub = self.node.create_publisher(JointState, contract.JOINT_STATES,
-                                                 qos.JOINT_STATES_QOS)
+        if publishers:
+            self.cmd_pub = self.node.create_publisher(Float64MultiArray, contract.COMMANDS,
+                                                      qos.COMMANDS_QOS)
+            self.js_pub = self.node.create_publisher(JointState, contract.JOINT_STATES,
+                                                     qos.JOINT_STATES_QOS)
         self._stop = threading.Event()
         self._spin = threading.Thread(target=self._spin_main, daemon=True)
         self._rec = threading.Thread(target=self._record_main, daemon=True)

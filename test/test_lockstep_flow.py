@@ -63,7 +63,7 @@ def _recorder_waits(graph: GraphClient) -> int:
 def test_a_frozen_recorder_holds_the_lockstep_driver_and_loses_nothing(
         processes: Processes, ros_domain: int, tmp_path: Path) -> None:
     learner, folder = _start_graph(processes, tmp_path)
-    graph = GraphClient(ros_domain)
+    graph = GraphClient(ros_domain, publishers=False)
     try:
         wait_for(lambda: n_records(folder) >= 1, 180, "the first trial", processes)
         # Freeze until the driver was seen holding a command for the recorder (a freeze can
@@ -87,7 +87,7 @@ def test_a_frozen_recorder_holds_the_lockstep_driver_and_loses_nothing(
 def test_a_recorder_frozen_past_the_timeout_fails_the_run_in_one_line(
         processes: Processes, ros_domain: int, tmp_path: Path) -> None:
     learner, folder = _start_graph(processes, tmp_path)
-    graph = GraphClient(ros_domain)
+    graph = GraphClient(ros_domain, publishers=False)
     try:
         wait_for(lambda: n_records(folder) >= 1, 180, "the first trial", processes)
         for _ in range(10):
