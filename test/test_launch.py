@@ -227,6 +227,8 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
         log.close()
     _no_process_left(p.pid)
     for name in contract.TOPICS:
+        if name in (contract.TF, contract.TF_STATIC):
+            continue        # only the bags carry them (docs/bags.md)
         assert contract.resolve(name, "/arm1") in listed, (name, listed)
         assert name not in listed, (name, listed)
     assert "/arm1/learner/trials" in listed and "/arm1/clock" in listed
