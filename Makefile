@@ -31,7 +31,7 @@ lint: $(STAMP)
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q test
 
-# The core alone: no ROS process, no process pool, no build (under 30 s); `make test` runs all.
+# The core alone: no ROS process, no process pool, no build (about a minute); `make test` runs all.
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not ros and not slow" test
 
