@@ -205,8 +205,8 @@ def test_a_live_lockstep_graph_seen_by_a_foxglove_client(processes: Processes,
     for s, q in in_trial:
         assert q == recorded[s].tolist()
     check_scene_follows_samples(got)
-    ball = next(e for e in got.messages[SCENE][-1][1]["entities"] if e["id"] == "arm")["spheres"][0]
-    assert math.isclose(ball["size"]["x"], payload_diameter(0.5), rel_tol=0, abs_tol=1e-12)
+    # The payload's sphere is checked from a bag (test above): live, the view learns the payload
+    # from the driver's once-a-second status, which a lockstep trial of 0.6 s may end before.
     records = [m for _, m in got.messages[TRIALS]]
     assert records[-1]["cost"] == result.cost and records[-1]["outcome"] == result.outcome
 

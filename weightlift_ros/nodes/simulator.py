@@ -70,6 +70,7 @@ MAX_LAG_NS = 1_000_000_000
 # s after start to look for another graph in this domain and namespace (discovery on localhost
 # takes well under a second; the learner checks again before every trial)
 STARTUP_LOOK = 2.0
+STARTUP_LOOKS = 15
 STATS_SIZE = 32768                # step times kept for the rate and jitter figures
 STATS_WINDOW = 16384              # at most this many are read, so the writer never laps the reader
 PRIORITY_RANGE = (0, 98)          # the other threads of the process run one below
@@ -224,6 +225,7 @@ class ArmSimulator(runner.HotLifecycleNode):
                 float(self.get_parameter("marker_period").value), self._publish_markers,
                 clock=steady), self.destroy_timer)
             # once discovery had time to find a graph already running here: refuse to join it
+            self._alone_looks = 0
             self._alone_timer = own(self.create_timer(STARTUP_LOOK, self._refuse_if_not_alone,
                                                       clock=steady), self.destroy_timer)
             self._drivers = presence.AliveWriters(self, contract.ROBOT_DESCRIPTION, String)
@@ -378,7 +380,11 @@ class ArmSimulator(runner.HotLifecycleNode):
         return other if other is not None and self._drivers.count > 1 else None
 
     def _refuse_if_not_alone(self) -> None:
-        self._alone_timer.cancel()
+        # Discovery on a loaded machine can take longer than one look: look again every
+        # STARTUP_LOOK s for STARTUP_LOOKS looks, then stop looking (resets still check).
+        self._alone_looks += 1
+        if self._alone_looks >= STARTUP_LOOKS:
+            self._alone_timer.cancel()
         # another live driver here: this one does not start (the running one refuses resets
         # while both are up)
         other = self._other_driver()
