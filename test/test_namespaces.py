@@ -115,8 +115,12 @@ def test_a_second_controller_or_simulator_is_refused(processes: Processes, tmp_p
     assert learner.wait(300) == 5, processes.log("learner")
     lines = [ln for ln in processes.log("learner").splitlines() if "ERROR" in ln]
     assert len(lines) == 1, processes.log("learner")
-    assert (f"not starting: 2 nodes named /motor_program in ROS_DOMAIN_ID="
-            f"{ros_env['ROS_DOMAIN_ID']}, namespace /") in lines[0]
+    # either sign of the second controller, whichever discovery showed first: its node name or
+    # its command publisher
+    where = f"in ROS_DOMAIN_ID={ros_env['ROS_DOMAIN_ID']}, namespace /"
+    assert (f"2 nodes named /motor_program {where}" in lines[0]
+            or ("2 command publishers on /effort_controller/commands" in lines[0]
+                and where in lines[0])), lines[0]
     assert "--namespace" in lines[0] and "ROS_DOMAIN_ID" in lines[0]
     assert not RunFolder(tmp_path / "out", 0).records()
     # A second simulator sees the first one and does not start.
