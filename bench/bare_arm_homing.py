@@ -1,7 +1,8 @@
 """What the adapter's homing changes, measured (docs/interfaces.md, "A bare arm and its adapter").
 
     .venv/bin/python bench/bare_arm_homing.py --run bags/run_000      # a run over bare + adapter
-    .venv/bin/python bench/bare_arm_homing.py --delays                # PD homing vs command delay
+    .venv/bin/python bench/bare_arm_homing.py --delays                # homing vs command delay
+    .venv/bin/python bench/bare_arm_homing.py --tolerances RUN        # what tighter homing buys
 
 ``--run``: for every trial bag of a learner run over the bare simulator and the adapter, the homed
 start (largest |q - start|, |qd|), the recorded cost, the in-process trial of the same program
@@ -11,6 +12,13 @@ driver's reset), and their difference: what homing changes.
 ``--delays``: steps the in-process Plant needs to home, with the adapter's gains and tolerances
 (config/nodes.yaml), from a few postures a trial ends in, when each command is applied d steps
 after the sample it answers (d = 0: lockstep; d >= 1: a realtime arm and a reader that lags).
+
+``--tolerances RUN``: for every ``--every``-th trial of an in-process run (``weightlift learn
+--out RUN``: programs and payloads in trials.jsonl), the previous trial run from the exact start,
+then the in-process homing move from where it ended (the Plant as the bare arm, lockstep) at
+position tolerances of 1 mrad, 0.1 mrad and 10 urad (speed tolerance 10x, per s), then the trial
+from the homed state against the same trial from the exact start: steps to home, outcomes
+changed, cost difference.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 from collections import deque
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +38,8 @@ from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio.bag_reader import Bag
 from weightlift_ros.rosio.contract import JUDGED, BagInfo
 from weightlift_ros.rosio.stream import TrialStream
-from weightlift_ros.sim.plant import Plant, saturate
+from weightlift_ros.sim.homing import HomingMove, HomingSpec
+from weightlift_ros.sim.plant import Plant
 
 POSTURES = {"goal, at rest": ((-np.pi, 0.0, 0.0), (0.0, 0.0, 0.0)),
             "folded, moving": ((-2.5, 2.6, -2.6), (3.0, -4.0, 5.0)),
@@ -64,39 +74,97 @@ def homed_starts(run: Path, world: World) -> list[dict[str, float | str | int]]:
     return rows
 
 
-def steps_to_home(world: World, q: tuple[float, ...], qd: tuple[float, ...], payload: float,
-                  delay: int, limit: int = 30000) -> int | None:
+def homing_spec() -> HomingSpec:
+    """The adapter's homing move as config/nodes.yaml sets it."""
     d = Defaults("driver_adapter")
-    kp, kv = float(d["homing_kp"]), float(d["homing_kv"])
-    tp, tv = float(d["homing_position_tolerance"]), float(d["homing_velocity_tolerance"])
-    start = np.array(world.task.start)
+    return HomingSpec(frequency=float(d["homing_frequency"]), damping=float(d["homing_damping"]),
+                      speed=float(d["homing_speed"]),
+                      position_tolerance=float(d["homing_position_tolerance"]),
+                      velocity_tolerance=float(d["homing_velocity_tolerance"]),
+                      hold_ns=round(float(d["homing_hold"]) * 1e9),
+                      timeout_ns=round(float(d["homing_timeout"]) * 1e9))
+
+
+def steps_to_home(world: World, q: tuple[float, ...], qd: tuple[float, ...], payload: float,
+                  delay: int) -> int | None:
+    """Steps of the adapter's homing move (the in-process Plant as the bare arm) until it ends on
+    a sample, each command applied ``delay`` steps after the sample it answers; None: it failed."""
     plant = Plant(world, payload, events=False)
     plant.q[:], plant.qd[:] = q, qd
+    move = HomingMove(world.arm, world.task.start, payload, homing_spec())
     pending: deque[np.ndarray] = deque(np.zeros(3) for _ in range(delay))
-    tau = np.zeros(3)
-    for k in range(limit):
-        if np.max(np.abs(plant.q - start)) <= tp and np.max(np.abs(plant.qd)) <= tv:
-            return k
-        saturate(kp * (start - plant.q) - kv * plant.qd, world.arm.torque_limit, tau)
+    while True:
+        tau = move.answer(plant.k * plant.step_ns, plant.q, plant.qd)
+        if tau is None:
+            return plant.k if move.homed_at is not None else None
         pending.append(tau.copy())
         plant.apply(pending.popleft())
-    return None
+
+
+def home_from(world: World, q: np.ndarray, qd: np.ndarray, payload: float,
+              spec: HomingSpec) -> tuple[int, np.ndarray, np.ndarray]:
+    """The homing move in lockstep from (q, qd): its steps and the homed state."""
+    plant = Plant(world, payload, events=False)
+    plant.q[:], plant.qd[:] = q, qd
+    move = HomingMove(world.arm, world.task.start, payload, spec)
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        plant.apply(tau)
+    return plant.k if move.homed_at is not None else -1, plant.q.copy(), plant.qd.copy()
+
+
+def tolerances(run: Path, world: World, every: int) -> None:
+    records = [json.loads(line) for line in (run / "trials.jsonl").read_text().splitlines()]
+    picked = [i for i in range(1, len(records), every)]
+    base = homing_spec()
+    print(f"{len(picked)} trials of {run} (every {every}th), payloads "
+          f"{min(float(records[i]['payload']) for i in picked):g}-"
+          f"{max(float(records[i]['payload']) for i in picked):g} kg")
+    for tol in (1e-3, 1e-4, 1e-5):
+        spec = replace(base, position_tolerance=tol, velocity_tolerance=10 * tol)
+        steps, changed, diffs, failed = [], 0, [], []
+        for i in picked:
+            prev, rec = records[i - 1], records[i]
+            end = run_trial(world, MotorProgram.from_json(prev["program"]),
+                            float(prev["payload"]), record=True).trajectory
+            assert end is not None
+            payload = float(rec["payload"])
+            k, q, qd = home_from(world, end.q[-1], end.qd[-1], payload, spec)
+            if k < 0:
+                failed.append(f"trial {i} ({payload:g} kg, from q {np.round(end.q[-1], 2)})")
+                continue
+            program = MotorProgram.from_json(rec["program"])
+            homed = run_trial(world, program, payload, start=(q, qd)).result
+            exact = run_trial(world, program, payload).result
+            steps.append(k)
+            changed += homed.outcome != exact.outcome
+            if homed.outcome == exact.outcome == "goal":
+                diffs.append(abs(homed.cost - exact.cost))
+        print(f"tolerance {tol:g} rad, {10 * tol:g} rad/s: steps to home median "
+              f"{int(np.median(steps))}, max {max(steps)}; outcome changed {changed}/{len(picked)}; "
+              f"|cost difference| where both lift ({len(diffs)}): median {np.median(diffs):.3g}, "
+              f"max {max(diffs):.3g} Nm*s; homing failed {len(failed)}"
+              + (f": {', '.join(failed)}" if failed else ""), flush=True)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", type=Path, help="run folder of a learner run over bare + adapter")
     ap.add_argument("--delays", action="store_true", help="homing steps vs command delay")
+    ap.add_argument("--tolerances", type=Path, metavar="RUN",
+                    help="run folder of `weightlift learn`: what a tighter homing tolerance buys")
+    ap.add_argument("--every", type=int, default=50, help="--tolerances: every k-th trial")
     args = ap.parse_args()
     world = World.load()
     if args.run:
         for row in homed_starts(args.run, world):
             print(json.dumps(row))
+    if args.tolerances:
+        tolerances(args.tolerances, world, args.every)
     if args.delays:
         for name, (q, qd) in POSTURES.items():
-            for payload in (0.0, 1.5):
-                steps = [steps_to_home(world, q, qd, payload, d) for d in (0, 1, 3, 10)]
-                print(f"{name:24s} {payload:4.1f} kg  steps to home at delay 0/1/3/10: "
+            for payload in (0.0, 1.5, 4.5):
+                steps = [steps_to_home(world, q, qd, payload, d) for d in (0, 1, 3, 10, 30)]
+                print(f"{name:24s} {payload:4.1f} kg  steps to home at delay 0/1/3/10/30: "
                       + " / ".join("none" if s is None else str(s) for s in steps))
 
 

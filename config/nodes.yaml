@@ -27,8 +27,9 @@ driver_adapter:
     noise_q_std: 0.0               # accepted and ignored
     noise_qd_std: 0.0
     noise_seed: 0
-    homing_kp: 200.0               # Nm/rad
-    homing_kv: 60.0                # Nm*s/rad
+    homing_frequency: 4.0          # rad/s, omega of the homing move's error dynamics
+    homing_damping: 1.0            # zeta (1: critically damped)
+    homing_speed: 2.0              # rad/s, the largest joint speed the homing move asks for
     homing_position_tolerance: 0.001   # rad
     homing_velocity_tolerance: 0.01    # rad/s
     homing_hold: 0.05              # s of arm time inside the tolerances

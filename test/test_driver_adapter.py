@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -27,13 +27,9 @@ pytestmark = [pytest.mark.ros]
 
 WORLD = World.load()
 START = np.array(WORLD.task.start)
-# A reset homes the arm: thousands of lockstep steps, each through the adapter's rclpy executor
-# (about 5 ms a step here): a bound for a loaded machine, not a speed
+# A reset homes the arm: a few thousand lockstep round trips: a bound for a loaded machine, not
+# a speed
 HOMING_WAIT = 300.0
-# Known not working (README "Missing"): after the merge with relative names and flow control, a
-# homing move over the bare arm in lockstep does not finish reliably (issue 9 stays open).
-HOMING_BROKEN = pytest.mark.skip(reason="driver_adapter homing over lockstep does not finish "
-                                        "reliably (README: Missing; issue 9 open)")
 TOL = 0.001        # config/nodes.yaml driver_adapter.homing_position_tolerance
 
 
@@ -49,13 +45,24 @@ def start_bare(processes: Processes, mode: str, payload_node: str = contract.BAR
                            *[a for p in adapter for a in ("-p", p)])
 
 
-@pytest.fixture
-def bare_lockstep(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
-    start_bare(processes, "lockstep")
-    client = GraphClient(ros_domain)
+def bare_client(processes: Processes, ros_domain: int, mode: str,
+                publishers: bool = True) -> Generator[GraphClient, None, None]:
+    start_bare(processes, mode)
+    client = GraphClient(ros_domain, publishers=publishers)
     client.wait_for(lambda: client.raw(contract.JOINT_STATES), 30, "the first sample")
     yield client
     client.close()
+
+
+@pytest.fixture
+def bare_lockstep(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+    yield from bare_client(processes, ros_domain, "lockstep")
+
+
+@pytest.fixture
+def bare_lockstep_watching(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+    """A client that only watches: the learner refuses a second command publisher."""
+    yield from bare_client(processes, ros_domain, "lockstep", publishers=False)
 
 
 def topics_of(c: GraphClient, node: str) -> set[str]:
@@ -65,7 +72,6 @@ def topics_of(c: GraphClient, node: str) -> set[str]:
     return (pubs | subs) - {"/rosout", "/parameter_events", f"/{node}/transition_event"}
 
 
-@HOMING_BROKEN
 def test_reset_homes_events_are_the_simulators_and_payload_goes_through(
         bare_lockstep: GraphClient, processes: Processes) -> None:
     from weightlift_ros.sim.plant import Plant
@@ -139,7 +145,6 @@ def test_a_real_arm_asks_an_operator_for_the_payload(processes: Processes,
         c.close()
 
 
-@HOMING_BROKEN
 def test_controller_trial_over_the_bare_arm_equals_the_in_process_trial_from_the_homed_state(
         bare_lockstep: GraphClient, processes: Processes) -> None:
     from weightlift_ros.engine.imitation import imitation_program
@@ -211,9 +216,8 @@ def homed_start(folder: Path, trial: int) -> tuple[np.ndarray, np.ndarray]:
     return q[i], qd[i]
 
 
-@HOMING_BROKEN
-def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep: GraphClient, processes: Processes,
-                                                  tmp_path: Path) -> None:
+def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep_watching: GraphClient,
+                                                  processes: Processes, tmp_path: Path) -> None:
     from weightlift_ros.engine.trial import run_trial
     from weightlift_ros.policy.motor_program import MotorProgram
 
@@ -227,3 +231,68 @@ def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep: GraphClient, pr
         ref = run_trial(WORLD, program, float(rec["payload"]), start=(q0, qd0)).result
         # What the full driver would give but for the start: the same trial, bit for bit.
         assert (rec["outcome"], rec["cost"]) == (ref.outcome, ref.cost), rec
+
+
+def test_a_realtime_bare_arm_homes_after_a_trial(processes: Processes, ros_domain: int) -> None:
+    """Realtime: the arm steps at 1 kHz whatever comes, so each homing command lags the sample it
+    answers by a step or more (the law tolerates it: sim/homing.py). A reset homes the arm at
+    rest, a controller trial moves it, and the next reset homes it from wherever the trial left
+    it. Outcomes in realtime depend on the machine's load: not asserted."""
+    gen = bare_client(processes, ros_domain, "realtime")
+    c = next(gen)
+    try:
+        processes.start_module("controller", "weightlift_ros.nodes.controller")
+        c.wait_for(lambda: c.node.count_subscribers(contract.JOINT_STATES) >= 3, 30,
+                   "the controller's subscription")
+        for _ in range(2):
+            assert c.trigger("/motor_program/stop").success
+            c.reset(HOMING_WAIT)
+            _, q, qd, _ = newest(c)
+            assert np.max(np.abs(q - START)) <= 10 * TOL and np.max(np.abs(qd)) <= 0.1, (q, qd)
+            done = c.statuses(contract.RESET_STATUS)
+            assert done and int(done[-1]["homing_steps"]) >= 0
+            c.clear()
+            assert c.trigger("/motor_program/start_trial").success
+            c.wait_for(lambda: c.judge(WORLD.task), 60, "the trial to be decided", 0.05)
+        assert c.trigger("/motor_program/stop").success
+        c.reset(HOMING_WAIT)
+        assert all(p.poll() is None for _, p, _ in processes.procs), processes.log("adapter")
+    finally:
+        gen.close()
+
+
+def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, str],
+                                                            tmp_path: Path) -> None:
+    """``weightlift graph --bare``: the simulator as a bare arm, made whole by the adapter; every
+    SRS trial equals the in-process trial of the same program from the state the bag recorded at
+    t0, and every bag agrees with the live run."""
+    import os
+    import subprocess
+
+    from test.conftest import REPO
+    from weightlift_ros.app.bagtools import evaluate
+    from weightlift_ros.engine.trial import run_trial
+    from weightlift_ros.policy.motor_program import MotorProgram
+    from weightlift_ros.run.records import RunFolder
+
+    schedule = tmp_path / "schedule.yaml"
+    schedule.write_text(LEARNER_SCHEDULE.replace("    max_trials: 6\n", ""))
+    out = tmp_path / "bags"
+    env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
+    r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--bare",
+                        "--schedule", str(schedule), "--out", str(out),
+                        "--check", "2", "--json"],
+                       env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+    info = json.loads(r.stdout.strip().splitlines()[-1])
+    assert info["finished"] is True and info["trials"] == 8
+    assert all(c["agrees"] for c in info["checks"])
+    folder = RunFolder(out, 0)
+    for rec in folder.records():
+        assert evaluate(folder.bag_path(rec.trial), WORLD.task)["agrees"] is True, rec.trial
+        assert rec.lost_messages == 0
+        q0, qd0 = homed_start(folder.path, rec.trial)
+        assert np.max(np.abs(q0 - START)) <= TOL and np.max(np.abs(qd0)) <= 0.01
+        program = MotorProgram.from_json(rec.program)
+        ref = run_trial(WORLD, program, rec.payload, start=(q0, qd0)).result
+        assert (rec.outcome, rec.steps, rec.cost) == (ref.outcome, ref.steps, ref.cost), rec.trial

@@ -347,9 +347,10 @@ def check_bags(folder: RunFolder, arm: str, count: int) -> list[dict[str, Any]]:
 def cmd_graph(args: argparse.Namespace) -> int:
 
     mode = args.mode
-    if args.bare and (mode == "realtime" or args.driver != "core"):
-        fail("--bare: the core driver in lockstep only (homing a realtime arm needs its own "
-             "position controller; docs/interfaces.md, \"A bare arm and its adapter\")")
+    if args.bare and args.driver != "core":
+        fail("--bare: the core driver only (the adapter's homing move goes straight to the start "
+             "posture, and on MuJoCo's arm the obstacles stop it; docs/interfaces.md, \"A bare "
+             "arm and its adapter\")")
     try:
         config = resolve(args.config or config_for(mode or "lockstep"))
         schedule = resolve(args.schedule)
@@ -389,9 +390,12 @@ def cmd_graph(args: argparse.Namespace) -> int:
     if args.no_record:
         learner_params["record"] = False
     drivers = ["simulator"]
+    bare_mode = str(mode or load_parameters(config, contract.DRIVER_NODE).get(contract.MODE,
+                                                                           "lockstep"))
     if args.bare:
         drivers.append("driver_adapter")
-        sim_params.update({"mode": "lockstep", contract.BARE: True})
+        # the bare arm and its adapter in the config's mode (the adapter reads it as arm_simulator)
+        sim_params.update({"mode": bare_mode, contract.BARE: True})
         learner_params.setdefault("service_timeout", 120.0)    # a reset homes the arm first
     tmp = tempfile.TemporaryDirectory(prefix="weightlift_graph_")
     overrides = Path(tmp.name)
@@ -418,11 +422,11 @@ def cmd_graph(args: argparse.Namespace) -> int:
     try:
         if args.bare:
             # The bare arm under its own name; the adapter is the driver the others talk to.
-            graph.start("simulator", [*node_argv("simulator", [overrides_file(
+            graph.start("simulator", [*node_argv(DRIVERS[args.driver], [overrides_file(
                 overrides, "simulator", sim_params, ns, contract.BARE_ARM_NODE)], ns),
                 "-r", f"__node:={contract.BARE_ARM_NODE}"])
             graph.start("driver_adapter", node_argv("driver_adapter", [config, overrides_file(
-                overrides, "driver_adapter", {"mode": "lockstep",
+                overrides, "driver_adapter", {"mode": bare_mode,
                                               "payload_node": contract.BARE_ARM_NODE}, ns)], ns))
         else:
             graph.start("simulator", node_argv(DRIVERS[args.driver], [
@@ -514,8 +518,8 @@ def register(sub: Any) -> None:
                    help="ROS namespace of the whole graph (nodes, topics, services: /NAME/...); "
                         "two graphs share a ROS domain under two namespaces (default: none)")
     p.add_argument("--bare", action="store_true",
-                   help="the simulator as a bare ros2_control arm (node bare_arm) made whole by "
-                        "driver_adapter (lockstep)")
+                   help="the driver (--driver) as a bare ros2_control arm (node bare_arm) made "
+                        "whole by driver_adapter, which homes it on each reset")
     p.add_argument("--driver", choices=list(DRIVERS), default="core",
                    help="the arm driver: core (the simulator) or mujoco (mujoco_driver, the same "
                         "node on MuJoCo's physics); default core")

@@ -48,7 +48,7 @@ def run_trial(world: World, policy: Policy, payload: float, noise: SensorNoise |
     a homing move that ended within its tolerance, docs/interfaces.md "A bare arm")."""
     plant = plant_factory(world, payload, noise)
     if start is not None:
-        plant.q[:], plant.qd[:] = start
+        plant.set_state(*start)
     judge = TrialJudge(world.task, 0)
     dt_ns = plant.step_ns           # dt / arm.substeps
     tau = np.zeros(3)

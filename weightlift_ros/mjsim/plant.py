@@ -167,6 +167,13 @@ class MujocoPlant(Plant):
         d.qvel[self._vadr] = 0.0
         mujoco.mj_step1(self._mj, d)         # positions and collisions of the start posture
 
+    def set_state(self, q: FloatArray, qd: FloatArray) -> None:
+        super().set_state(q, qd)
+        d = self._data
+        d.qpos[self._qadr] = self.q
+        d.qvel[self._vadr] = self.qd
+        mujoco.mj_step1(self._mj, d)         # positions and collisions of that state
+
     def apply(self, tau: FloatArray) -> str | None:
         if self.stop_event is None:
             saturate(tau, self.world.arm.torque_limit, self.applied)

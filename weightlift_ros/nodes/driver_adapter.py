@@ -3,9 +3,10 @@ makes an arm that offers only what ros2_control offers - ``/joint_states`` from 
 joint_state_broadcaster and ``/effort_controller/commands`` of an effort controller - into the
 full driver contract, beside it on the same topics:
 
-- ``~/reset``: a PD homing move to ``task.start`` (commands answering each new sample), done
-  when every joint has stayed within the homing tolerance for ``homing_hold`` s of arm time;
-  the answer names the sample at which it was done as t0. It answers ``success = false`` with
+- ``~/reset``: a homing move to ``task.start`` (:class:`weightlift_ros.sim.homing.HomingMove`:
+  a PD in joint acceleration through the arm's inverse dynamics, one command answering each new
+  sample), done when every joint has stayed within the homing tolerance for ``homing_hold`` s of
+  arm time; the answer names the sample at which it was done as t0. It answers ``success = false`` with
   why when the arm does not get there within ``homing_timeout`` s of arm time, when no sample
   comes for ``sample_timeout`` s, or when the payload asked for is not the one mounted.
 - the events: every new sample after a reset is judged against the one before it with the
@@ -17,11 +18,17 @@ full driver contract, beside it on the same topics:
   operator (the bare simulator, in tests), a reset after a change fails, telling the operator
   to mount it and set ``mounted_payload``. The noise parameters are accepted and ignored.
 - lockstep (``mode``): a bare lockstep arm steps once per command and re-publishes its newest
-  sample every 5 ms while nobody answers it. The homing move answers each sample newer than the
+  sample every 50 ms while nobody answers it. The homing move answers each sample newer than the
   last one it answered and seen after the reset began: the arm re-publishes only unanswered
   samples, so no sample is answered twice (two answers to one sample would keep two commands in
   flight for good: a one-step delay, under which this PD diverges). t0 is the sample homing
-  ended on, left unanswered for the controller.
+  ended on, left unanswered for the controller. In realtime each new sample is answered as it
+  comes (the command then lags it by a step or more, which this law tolerates).
+
+The samples are served by a thread of its own (:class:`~weightlift_ros.nodes.hot.HotSubscriptions`,
+as the controller's): a homing move is thousands of lockstep round trips, and through an rclpy
+executor each cost about 5 ms here (a reset took minutes); services and parameters stay on the
+executor.
 """
 
 from __future__ import annotations
@@ -38,7 +45,6 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -51,7 +57,7 @@ from weightlift_ros.model.units import (
     PAYLOAD_RANGE,
     range_error,
 )
-from weightlift_ros.nodes import descriptors, qos, runner
+from weightlift_ros.nodes import descriptors, hot, qos, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.markers import time_msg
@@ -59,7 +65,7 @@ from weightlift_ros.nodes.simulator import _kv
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import step_event
-from weightlift_ros.sim.plant import saturate
+from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
 
 ADAPTER = "driver_adapter"          # its section in config/nodes.yaml; the node is the driver
 
@@ -70,8 +76,9 @@ FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
                                         "after mounting one; set by the adapter with payload_node)"),
     contract.NOISE_Q_STD: (*NOISE_STD_RANGE, "rad; accepted and ignored (a real arm's own)"),
     contract.NOISE_QD_STD: (*NOISE_STD_RANGE, "rad/s; accepted and ignored"),
-    "homing_kp": (0.0, 1e5, "Nm/rad, the homing move's PD stiffness"),
-    "homing_kv": (0.0, 1e5, "Nm*s/rad, the homing move's PD damping"),
+    "homing_frequency": (0.1, 100.0, "rad/s, omega of the homing move's error dynamics"),
+    "homing_damping": (0.1, 10.0, "zeta of the homing move's error dynamics (1: critical)"),
+    "homing_speed": (0.01, 20.0, "rad/s, the largest joint speed the homing move asks for"),
     "homing_position_tolerance": (1e-6, 1.0, "rad, every |q_j - start_j| within it at the end"),
     "homing_velocity_tolerance": (1e-6, 10.0, "rad/s, every |qd_j| within it at the end"),
     "homing_hold": (0.0, 10.0, "s of arm time the arm stays inside the tolerances before t0"),
@@ -84,7 +91,7 @@ FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
 IDLE, HOMING = "idle", "homing"
 
 
-class DriverAdapter(Node):
+class DriverAdapter(runner.HotNode):
     def __init__(self) -> None:
         super().__init__(contract.DRIVER_NODE)
         try:
@@ -125,15 +132,15 @@ class DriverAdapter(Node):
         self._scratch = np.zeros(3)
         self._reader = cdr.JointStateReader(arm.joint_names)
         self._command = cdr.CommandWriter()
-        self._tau = np.zeros(3)
-        # Compiled now, not in the first sample's callback (seconds on a loaded machine, longer
-        # than sample_timeout): the formulas the samples use, on the arrays they get.
+        # Compiled now, not in the first sample's loop (seconds on a loaded machine, longer than
+        # sample_timeout): the formulas the samples use, on the arrays they get.
         step_event(self._model, self._arena, self._start, self._start, self._scratch)
-        saturate(self._tau, arm.torque_limit, self._command.data)
+        homing_torque(self._model, self._start, self._start, self._scratch, 1.0, 1.0, 1.0, 0.0,
+                      arm.torque_limit, self._command.data)
 
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()       # the sample thread's state, against ~/reset's
         self._phase = IDLE
-        self._t0: int | None = None         # the sample the last homing move ended on
+        self._move: HomingMove | None = None
         self._last_stamp = -1
         self._last_q = np.zeros(3)
         self._last_wall = 0.0               # wall time of the newest sample or copy
@@ -143,25 +150,27 @@ class DriverAdapter(Node):
         self._stops = 0                     # protective-stop events sent
         self._resets = 0
         self._answered = -1                 # stamp of the newest sample the homing answered
-        self._home_from: int | None = None  # stamp of the homing move's first sample
-        self._inside_since: int | None = None
         self._homed = threading.Event()
-        self._why = ""
 
-        samples = MutuallyExclusiveCallbackGroup()
         rel = contract.relative
         self.cmd_pub = self.create_publisher(Float64MultiArray, rel(contract.COMMANDS),
                                              qos.COMMANDS_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS),
                                               qos.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, rel(contract.JOINT_STATES), self._on_sample,
-                                 qos.JOINT_STATES_QOS, callback_group=samples, raw=True)
+        self.hot_group = hot.HotCallbackGroup()
+        self.js_sub = self.create_subscription(JointState, rel(contract.JOINT_STATES),
+                                               lambda _m: None, qos.JOINT_STATES_QOS,
+                                               callback_group=self.hot_group, raw=True)
+        self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group)
         self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.payload_node = str(self.get_parameter("payload_node").value)
         self._payload_cli = self.create_client(
             SetParameters, contract.parameter_service(self.payload_node, "set_parameters"),
             callback_group=MutuallyExclusiveCallbackGroup()) if self.payload_node else None
+        self.loop = hot.HotThread("driver_adapter sample loop", self._loop, self.hot,
+                                  self.get_logger())
+        self.loop.start(0)
         self.get_logger().info(
             f"adapter up ({self.mode}): homing to {list(self._start)}, payload "
             f"{'through ' + self.payload_node if self.payload_node else 'by an operator'}")
@@ -183,7 +192,14 @@ class DriverAdapter(Node):
                     return descriptors.rejected(err)
         return descriptors.accepted()
 
-    # --- samples (one callback group: the sample callback and the re-publishing timer) --------
+    # --- samples (the sample thread) ------------------------------------------------------
+    def _loop(self) -> None:
+        hot, stop = self.hot, self.loop.stop
+        while not stop.is_set():
+            hot.wait(200_000_000)
+            while (b := hot.take(0)) is not None:
+                self._on_sample(b)
+
     def _on_sample(self, b: bytes) -> None:
         try:
             stamp = self._reader.read(b)
@@ -196,15 +212,24 @@ class DriverAdapter(Node):
             q, qd = self._reader.q, self._reader.qd
             if stamp > self._last_stamp:
                 self._new_wall = now
-            if self._phase == HOMING:
+            move = self._move
+            if self._phase == HOMING and move is not None:
                 # lockstep: the first answer only once the arm has waited on its newest sample
                 # for homing_quiet (it re-publishes it meanwhile): a command the controller sent
                 # before its stop is applied first, and the sample is not answered twice.
                 if stamp > self._answered and (
-                        self._home_from is not None or self.mode != "lockstep"
+                        move.first is not None or self.mode != "lockstep"
                         or (stamp == self._last_stamp
                             and now - self._new_wall >= self.p("homing_quiet"))):
-                    self._home(stamp, q, qd)
+                    tau = move.answer(stamp, q, qd)
+                    if tau is None:
+                        self._phase = IDLE
+                        self._latched = None
+                        self._homed.set()
+                    else:
+                        self._command.data[:] = tau
+                        self.cmd_pub.publish(self._command.serialized())
+                        self._answered = stamp
             elif stamp <= self._last_stamp:
                 return      # a re-published copy: judged once
             elif self._have_prev and self._latched is None:
@@ -221,58 +246,32 @@ class DriverAdapter(Node):
             self._last_wall = now
             self._have_prev = self._phase == IDLE
 
-    def _home(self, stamp: int, q: np.ndarray, qd: np.ndarray) -> None:
-        """One sample of the homing move: done, failed, or answered with the PD command."""
-        if self._home_from is None:
-            self._home_from = stamp
-        err = self._start - q
-        inside = (float(np.max(np.abs(err))) <= self.p("homing_position_tolerance")
-                  and float(np.max(np.abs(qd))) <= self.p("homing_velocity_tolerance"))
-        if not inside:
-            self._inside_since = None
-        elif self._inside_since is None:
-            self._inside_since = stamp
-        if (self._inside_since is not None
-                and stamp - self._inside_since >= round(self.p("homing_hold") * 1e9)):
-            self._done(stamp, "")
-            return
-        if stamp - self._home_from >= round(self.p("homing_timeout") * 1e9):
-            self._done(None, (
-                f"homing did not hold the start posture within {self.p('homing_timeout'):g} s "
-                f"of arm time: largest joint error {float(np.max(np.abs(err))):.3g} rad, "
-                f"largest speed {float(np.max(np.abs(qd))):.3g} rad/s (tolerances "
-                f"{self.p('homing_position_tolerance'):g} rad, "
-                f"{self.p('homing_velocity_tolerance'):g} rad/s)"))
-            return
-        self._tau[:] = self.p("homing_kp") * err - self.p("homing_kv") * qd
-        saturate(self._tau, self.world.arm.torque_limit, self._command.data)
-        self.cmd_pub.publish(self._command.serialized())
-        self._answered = stamp
-
-    def _done(self, t0: int | None, why: str) -> None:
-        self._phase = IDLE
-        self._t0 = t0
-        self._why = why
-        self._latched = None
-        self._homed.set()
-
     # --- ~/reset --------------------------------------------------------------------------
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        wall = time.monotonic()
         why = self._mount_payload()
+        move: HomingMove | None = None
+        mounted = time.monotonic()
         if not why:
-            t0, why = self._home_now()
+            move, why = self._home_now()
+        homed = time.monotonic()
         if why:
             res.success, res.message = False, f"reset failed: {why}"
             self.get_logger().warn(res.message)
             return res
-        assert t0 is not None
+        assert move is not None and move.homed_at is not None and move.first is not None
+        t0 = move.homed_at
         # Every homing command delivered before the answer: none lands in the next trial's
         # recording (the learner counts one command per sample from t0 on).
         if not self.cmd_pub.wait_for_all_acked(Duration(seconds=self.p("sample_timeout"))):
             self.get_logger().warn("homing commands not acknowledged by every reader in time")
         self._resets += 1
+        homing = {"homing_steps": move.answered, "homing_arm_s": round((t0 - move.first) * 1e-9, 3),
+                  "homing_wall_s": round(homed - mounted, 3),
+                  "reset_wall_s": round(time.monotonic() - wall, 3)}
+        self.get_logger().debug(f"homed: {homing}")
         self._event(contract.RESET_STATUS, DiagnosticStatus.OK, "reset",
-                    {"t0_ns": t0, "resets": self._resets}, t0)
+                    {"t0_ns": t0, "resets": self._resets, **homing}, t0)
         res.success, res.message = True, contract.reset_answer(t0)
         return res
 
@@ -302,23 +301,38 @@ class DriverAdapter(Node):
         self.set_parameters([Parameter("mounted_payload", Parameter.Type.DOUBLE, want)])
         return ""
 
-    def _home_now(self) -> tuple[int | None, str]:
+    def _spec(self) -> HomingSpec:
+        p = self.p
+        return HomingSpec(frequency=p("homing_frequency"), damping=p("homing_damping"),
+                          speed=p("homing_speed"),
+                          position_tolerance=p("homing_position_tolerance"),
+                          velocity_tolerance=p("homing_velocity_tolerance"),
+                          hold_ns=round(p("homing_hold") * 1e9),
+                          timeout_ns=round(p("homing_timeout") * 1e9))
+
+    def _home_now(self) -> tuple[HomingMove, str]:
+        # The law's model carries the payload on the arm (the one just mounted).
+        move = HomingMove(self.world.arm, self.world.task.start, self.p("mounted_payload"),
+                          self._spec())
         with self._lock:
             self._homed.clear()
+            self._move = move
             self._phase = HOMING
-            self._home_from = self._inside_since = None
-            self._t0 = None
             self._have_prev = False
         limit = self.p("sample_timeout")
         since = time.monotonic()
         while not self._homed.wait(0.05):
             with self._lock:
+                if move.ended:
+                    break
                 quiet = time.monotonic() - max(self._last_wall, since)
                 if quiet > limit:
                     self._phase = IDLE
-                    return None, f"no /joint_states sample for {limit:g} s while homing"
+                    self._move = None
+                    return move, f"no /joint_states sample for {limit:g} s while homing"
         with self._lock:
-            return self._t0, self._why
+            self._move = None
+            return move, move.why
 
     def _event(self, name: str, level: int, message: str, values: dict[str, Any],
                stamp: int) -> None:
@@ -331,7 +345,9 @@ class DriverAdapter(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    # The reset waits for the samples' callbacks and for the payload node's answer.
+    # The hot thread must get the GIL within 0.2 ms of a sample, not CPython's 5 ms; the reset
+    # waits for the samples and for the payload node's answer on other executor threads.
+    sys.setswitchinterval(0.0002)
     return runner.run_node(DriverAdapter, args, lambda _n: MultiThreadedExecutor(num_threads=3))
 
 

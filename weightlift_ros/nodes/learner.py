@@ -161,7 +161,7 @@ class Learner(Node):
         self.controller = ControllerClient(self, self.caller)
         self.trials = GraphTrials(self.world, self.record, self.driver, self.controller,
                                   self.recorder, self.stop_event, self.p, self.get_logger())
-        self.trials.clash = lambda: presence.clash(self)
+        self.trials.clash = lambda: presence.lasting_clash(self)
         self.trials.vanished = self.liveliness.vanished
         self.trials.recover = self.recover
         self._imitation_pending = False
@@ -227,7 +227,7 @@ class Learner(Node):
             if time.monotonic() > deadline:
                 raise LearnerError(f"no publisher on {', '.join(missing)} within {within:g} s")
             time.sleep(0.05)
-        if (other := presence.clash(self)) is not None:
+        if (other := presence.lasting_clash(self)) is not None:
             raise GraphClash(f"not starting: {other}")
 
     def prepare(self) -> None:

@@ -68,6 +68,23 @@ def clash(node: Node, names: Sequence[str] = GRAPH_NODES,
     return None
 
 
+# s a clash must last before a node acts on it: discovery can show a publisher before its node's
+# name (as _NODE_NAME_UNKNOWN_: seen for the adapter's commands 2 s after it started, on a loaded
+# machine), which would look like a second one
+CLASH_HOLD = 3.0
+
+
+def lasting_clash(node: Node, hold: float = CLASH_HOLD) -> str | None:
+    """:func:`clash` seen on every look (every 0.2 s) for ``hold`` s; None as soon as one look
+    finds none."""
+    other = clash(node)
+    deadline = time.monotonic() + hold
+    while other is not None and time.monotonic() < deadline:
+        time.sleep(0.2)
+        other = clash(node)
+    return other
+
+
 class AliveWriters:
     """How many writers of a leased topic are alive, as a reader with that lease sees them (a
     node's reader counts the node's own writer too): unlike the node list, a killed process

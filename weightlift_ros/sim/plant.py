@@ -56,6 +56,10 @@ class Plant:
         self.stop_event: str | None = None
         self._noise = NoiseStream(self.noise) if self.noise is not None else None
 
+    def set_state(self, q: FloatArray, qd: FloatArray) -> None:
+        """Put the arm at (q, qd) now (a trial that starts where a homing move left the arm)."""
+        self.q[:], self.qd[:] = q, qd
+
     def measured(self) -> tuple[FloatArray, FloatArray]:
         """What the joint encoders report for the current step (a copy)."""
         if self._noise is None:
