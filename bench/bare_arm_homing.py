@@ -90,7 +90,7 @@ def steps_to_home(world: World, q: tuple[float, ...], qd: tuple[float, ...], pay
     """Steps of the adapter's homing move (the in-process Plant as the bare arm) until it ends on
     a sample, each command applied ``delay`` steps after the sample it answers; None: it failed."""
     plant = Plant(world, payload, events=False)
-    plant.q[:], plant.qd[:] = q, qd
+    plant.set_state(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
     move = HomingMove(world.arm, world.task.start, payload, homing_spec())
     pending: deque[np.ndarray] = deque(np.zeros(3) for _ in range(delay))
     while True:
@@ -105,7 +105,7 @@ def home_from(world: World, q: np.ndarray, qd: np.ndarray, payload: float,
               spec: HomingSpec) -> tuple[int, np.ndarray, np.ndarray]:
     """The homing move in lockstep from (q, qd): its steps and the homed state."""
     plant = Plant(world, payload, events=False)
-    plant.q[:], plant.qd[:] = q, qd
+    plant.set_state(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
     move = HomingMove(world.arm, world.task.start, payload, spec)
     while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
         plant.apply(tau)
