@@ -20,8 +20,8 @@ full driver contract, beside it on the same topics:
 - lockstep (``mode``): a bare lockstep arm steps once per command and re-publishes its newest
   sample every 50 ms while nobody answers it. The homing move answers each sample newer than the
   last one it answered and seen after the reset began: the arm re-publishes only unanswered
-  samples, so no sample is answered twice (two answers to one sample would keep two commands in
-  flight for good: a one-step delay, under which this PD diverges). t0 is the sample homing
+  samples, so no sample is answered twice (two answers to one sample would keep a second command
+  in flight, which would step the arm past t0 after the move ended). t0 is the sample homing
   ended on, left unanswered for the controller. In realtime each new sample is answered as it
   comes (the command then lags it by a step or more, which this law tolerates).
 
