@@ -1,7 +1,7 @@
 """The weightlifter graph for a ROS 2 Jazzy install:
 
     ros2 launch weightlift_ros weightlift.launch.py [mode:=lockstep|realtime] [driver:=core|mujoco]
-        [schedule:=learning_short.yaml] [output_dir:=bags] [namespace:=] [rsp:=false]
+        [schedule:=learning_short.yaml] [output_dir:=bags] [namespace:=] [bare:=false] [rsp:=false]
 
 The same three nodes and parameter files as ``weightlift graph``: ``config/graph_<mode>.yaml`` for
 every node, the schedule file for the learner (it overrides config/learning.yaml, the paper's
@@ -80,17 +80,34 @@ def _graph(context: LaunchContext) -> list[Action]:
     with open(os.path.join(share, "urdf", "weightlifter.urdf")) as f:
         description = f.read()
 
-    simulator = Node(package=PACKAGE, executable=driver, name=contract.DRIVER_NODE,
-                     namespace=namespace, output="screen",
-                     parameters=[*_params([graph_file], contract.DRIVER_NODE, namespace),
-                                 {contract.MODE: mode}])
+    bare = IfCondition(LaunchConfiguration("bare")).evaluate(context)
+    if bare and driver != DRIVERS["core"]:
+        raise ConfigError("bare:=true: the core driver only (the adapter's homing move goes "
+                          "straight to the start posture, and on MuJoCo's arm the obstacles stop "
+                          "it; docs/interfaces.md, \"A bare arm and its adapter\")")
+    driver_params = [*_params([graph_file], contract.DRIVER_NODE, namespace), {contract.MODE: mode}]
+    adapter: list[Action] = []
+    if bare:
+        # The bare arm under its own name; the adapter is the driver the others talk to.
+        simulator = Node(package=PACKAGE, executable=driver, name=contract.BARE_ARM_NODE,
+                         namespace=namespace, output="screen",
+                         parameters=[{contract.MODE: mode, contract.BARE: True}])
+        adapter.append(Node(package=PACKAGE, executable="driver_adapter",
+                            name=contract.DRIVER_NODE, namespace=namespace, output="screen",
+                            parameters=[*driver_params,
+                                        {"payload_node": contract.BARE_ARM_NODE}]))
+    else:
+        simulator = Node(package=PACKAGE, executable=driver, name=contract.DRIVER_NODE,
+                         namespace=namespace, output="screen", parameters=driver_params)
     controller = Node(package=PACKAGE, executable="controller", name=contract.CONTROLLER_NODE,
                       namespace=namespace, output="screen",
                       parameters=_params([graph_file], contract.CONTROLLER_NODE, namespace))
     learner = Node(package=PACKAGE, executable="learner", name=contract.LEARNER_NODE,
                    namespace=namespace, output="screen",
                    parameters=[*_params([graph_file, schedule_file], contract.LEARNER_NODE,
-                                        namespace), {"output_dir": output_dir}])
+                                        namespace), {"output_dir": output_dir},
+                               # a reset over a bare arm homes it first: seconds
+                               *([{"service_timeout": 120.0}] if bare else [])])
     rsp: list[Action] = []
     if IfCondition(LaunchConfiguration("rsp")).evaluate(context):
         # Checked before any node starts: a Node whose package is missing fails only when it is
@@ -109,10 +126,12 @@ def _graph(context: LaunchContext) -> list[Action]:
     handlers = [RegisterEventHandler(OnProcessExit(target_action=action,
                                                    on_exit=_on_exit(name, name == "learner")))
                 for name, action in (("learner", learner), ("simulator", simulator),
-                                     ("controller", controller))]
-    return [LogInfo(msg=f"weightlift: {driver} in mode {mode}, namespace {namespace}, schedule "
-                        f"{schedule_file}, output {output_dir}/run_NNN"),
-            simulator, controller, learner, *rsp, *handlers]
+                                     ("controller", controller),
+                                     *(("driver_adapter", a) for a in adapter))]
+    return [LogInfo(msg=f"weightlift: {driver}{' (bare, with driver_adapter)' if bare else ''} "
+                        f"in mode {mode}, namespace {namespace}, schedule {schedule_file}, "
+                        f"output {output_dir}/run_NNN"),
+            simulator, *adapter, controller, learner, *rsp, *handlers]
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -137,6 +156,11 @@ def generate_launch_description() -> LaunchDescription:
                                           "topics and services move below /NAME (two graphs "
                                           "share a ROS domain under two namespaces; empty: the "
                                           "root)"),
+        DeclareLaunchArgument("bare", default_value="false", choices=["true", "false"],
+                              description="the driver as a bare ros2_control arm (node bare_arm: "
+                                          "/joint_states and the command topic only) made whole "
+                                          "by driver_adapter, which homes it on each reset "
+                                          "(core driver only)"),
         DeclareLaunchArgument("rsp", default_value="false", choices=["true", "false"],
                               description="also start robot_state_publisher with the arm's URDF "
                                           "(TF of world, link1..3, payload from /joint_states); "

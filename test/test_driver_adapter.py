@@ -60,6 +60,11 @@ def bare_lockstep(processes: Processes, ros_domain: int) -> Iterator[GraphClient
 
 
 @pytest.fixture
+def bare_realtime(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
+    yield from bare_client(processes, ros_domain, "realtime")
+
+
+@pytest.fixture
 def bare_lockstep_watching(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
     """A client that only watches: the learner refuses a second command publisher."""
     yield from bare_client(processes, ros_domain, "lockstep", publishers=False)
@@ -233,32 +238,29 @@ def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep_watching: GraphC
         assert (rec["outcome"], rec["cost"]) == (ref.outcome, ref.cost), rec
 
 
-def test_a_realtime_bare_arm_homes_after_a_trial(processes: Processes, ros_domain: int) -> None:
+def test_a_realtime_bare_arm_homes_after_a_trial(bare_realtime: GraphClient,
+                                                 processes: Processes) -> None:
     """Realtime: the arm steps at 1 kHz whatever comes, so each homing command lags the sample it
     answers by a step or more (the law tolerates it: sim/homing.py). A reset homes the arm at
     rest, a controller trial moves it, and the next reset homes it from wherever the trial left
     it. Outcomes in realtime depend on the machine's load: not asserted."""
-    gen = bare_client(processes, ros_domain, "realtime")
-    c = next(gen)
-    try:
-        processes.start_module("controller", "weightlift_ros.nodes.controller")
-        c.wait_for(lambda: c.node.count_subscribers(contract.JOINT_STATES) >= 3, 30,
-                   "the controller's subscription")
-        for _ in range(2):
-            assert c.trigger("/motor_program/stop").success
-            c.reset(HOMING_WAIT)
-            _, q, qd, _ = newest(c)
-            assert np.max(np.abs(q - START)) <= 10 * TOL and np.max(np.abs(qd)) <= 0.1, (q, qd)
-            done = c.statuses(contract.RESET_STATUS)
-            assert done and int(done[-1]["homing_steps"]) >= 0
-            c.clear()
-            assert c.trigger("/motor_program/start_trial").success
-            c.wait_for(lambda: c.judge(WORLD.task), 60, "the trial to be decided", 0.05)
+    c = bare_realtime
+    processes.start_module("controller", "weightlift_ros.nodes.controller")
+    c.wait_for(lambda: c.node.count_subscribers(contract.JOINT_STATES) >= 3, 30,
+               "the controller's subscription")
+    for _ in range(2):
         assert c.trigger("/motor_program/stop").success
         c.reset(HOMING_WAIT)
-        assert all(p.poll() is None for _, p, _ in processes.procs), processes.log("adapter")
-    finally:
-        gen.close()
+        _, q, qd, _ = newest(c)
+        assert np.max(np.abs(q - START)) <= 10 * TOL and np.max(np.abs(qd)) <= 0.1, (q, qd)
+        done = c.statuses(contract.RESET_STATUS)
+        assert done and int(done[-1]["homing_steps"]) >= 0
+        c.clear()
+        assert c.trigger("/motor_program/start_trial").success
+        c.wait_for(lambda: c.judge(WORLD.task), 60, "the trial to be decided", 0.05)
+    assert c.trigger("/motor_program/stop").success
+    c.reset(HOMING_WAIT)
+    assert all(p.poll() is None for _, p, _ in processes.procs), processes.log("adapter")
 
 
 def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, str],

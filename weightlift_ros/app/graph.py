@@ -390,9 +390,13 @@ def cmd_graph(args: argparse.Namespace) -> int:
     if args.no_record:
         learner_params["record"] = False
     drivers = ["simulator"]
-    bare_mode = str(mode or load_parameters(config, contract.DRIVER_NODE).get(contract.MODE,
-                                                                           "lockstep"))
+    bare_mode = "lockstep"
     if args.bare:
+        try:
+            bare_mode = str(mode or load_parameters(config, contract.DRIVER_NODE).get(
+                contract.MODE, bare_mode))
+        except ConfigError as e:
+            fail(f"--config: {e}")
         drivers.append("driver_adapter")
         # the bare arm and its adapter in the config's mode (the adapter reads it as arm_simulator)
         sim_params.update({"mode": bare_mode, contract.BARE: True})
