@@ -156,16 +156,19 @@ def test_launch_file_names_what_is_installed(install: Path, tmp_path: Path) -> N
                    if isinstance(st, ast.Assign) and getattr(st.targets[0], "id", "") == "DRIVERS")
     assert drivers == {"core": "simulator", "mujoco": "mujoco_driver"}
     driver_calls = [c for c in calls if c["executable"] is None]
-    assert [c["name"] for c in driver_calls] == [contract.DRIVER_NODE]
-    assert {c["executable"] for c in calls} - {None} == set(NODE_NAMES) - {"simulator"}
+    # bare:=true starts the driver as bare_arm and driver_adapter as the driver, else the driver
+    assert [c["name"] for c in driver_calls] == [contract.BARE_ARM_NODE, contract.DRIVER_NODE]
+    assert {c["executable"] for c in calls} - {None} == \
+        set(NODE_NAMES) - {"simulator"} | {"driver_adapter"}
     for c in calls:
         assert c["package"] == "weightlift_ros"
         for exe in drivers.values() if c["executable"] is None else [str(c["executable"])]:
-            assert c["name"] == contract.EXECUTABLES[exe]
+            if c["name"] != contract.BARE_ARM_NODE:
+                assert c["name"] == contract.EXECUTABLES[exe]
             assert (install / PACKAGE / "lib" / PACKAGE / exe).is_file()
     text = launch.read_text()
     assert "get_package_share_directory" in text and "LaunchDescription" in text
-    for arg in ("mode", "driver", "schedule", "output_dir", "namespace", "rsp"):
+    for arg in ("mode", "driver", "schedule", "output_dir", "namespace", "bare", "rsp"):
         assert f'DeclareLaunchArgument("{arg}"' in text
     # The files its defaults resolve to are installed, and name the nodes it starts.
     for mode in ("lockstep", "realtime"):

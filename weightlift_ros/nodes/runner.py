@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import rclpy
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
@@ -50,7 +50,13 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
         executor = executor_factory(node) if executor_factory else SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.25)
+            try:
+                executor.spin_once(timeout_sec=0.25)
+            except InvalidHandle:
+                # rclpy's multi-threaded executor: an entity destroyed in a callback on another
+                # thread (a lifecycle cleanup) while this one built its wait set; the next spin
+                # builds it from the node's entities as they are now
+                continue
     except StartupError as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
         code = 2
