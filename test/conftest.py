@@ -1,50 +1,52 @@
 """Shared test fixtures. ROS traffic stays on loopback: every process a test starts gets
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID that no other running test holds."""
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID that no other running test holds.
+What the fixtures stand on is in ``test/support/``; test modules import from there, not from here."""
 
 from __future__ import annotations
 
-import fcntl
 import os
-import signal
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO
 
 import pytest
+
+from test.support.procs import Processes, allocate_domain, ros_environment
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
 
-REPO = Path(__file__).resolve().parent.parent
-_LOCK_DIR = Path("/tmp/weightlift_ros_test_domains")
-# FastDDS maps a domain to UDP ports 7400 + 250 * id + ...; ids up to 232 stay below 65535.
-_DOMAINS = range(120, 232)
+# The marker a test needs when it uses a fixture (directly or through another fixture): `ros` for
+# one that joins a ROS domain or starts ROS processes, `slow` for a colcon build or a Ray cluster,
+# so that `make test-fast` (-m "not ros and not slow") never starts one.
+MARKER_OF_FIXTURE = {"ros_domain": "ros", "ros_env": "ros", "processes": "ros", "module_graph": "ros",
+                     "install": "slow", "local_ray": "slow"}
 
 
-def _allocate_domain() -> tuple[int, IO[str]]:
-    """An exclusive domain id, held (by an flock) until the returned file is closed; a test
-    process that dies releases it."""
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    start = os.getpid() % len(_DOMAINS)
-    for i in range(len(_DOMAINS)):
-        d = _DOMAINS[(start + i) % len(_DOMAINS)]
-        f = open(_LOCK_DIR / f"{d}.lock", "w")  # held for the test's life
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            continue
-        return d, f
-    raise RuntimeError("no free ROS_DOMAIN_ID for this test")
+def missing_markers(item: pytest.Item) -> dict[str, list[str]]:
+    """The markers ``item`` lacks, each with the fixtures that need it."""
+    fixtures = getattr(item, "fixturenames", ())
+    out: dict[str, list[str]] = {}
+    for fixture in fixtures:
+        marker = MARKER_OF_FIXTURE.get(fixture)
+        if marker is not None and item.get_closest_marker(marker) is None:
+            out.setdefault(marker, []).append(fixture)
+    return out
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    # before any fixture is set up: an unmarked test fails without starting anything
+    missing = missing_markers(item)
+    if missing:
+        pytest.fail(f"{item.nodeid} uses " + "; ".join(
+            f"{', '.join(fixtures)} but is not marked `{marker}` (@pytest.mark.{marker})"
+            for marker, fixtures in sorted(missing.items())), pytrace=False)
 
 
 @pytest.fixture
 def ros_domain() -> Iterator[int]:
     """A fresh ROS_DOMAIN_ID, also set in this process's environment for in-process rclpy."""
-    d, f = _allocate_domain()
+    d, f = allocate_domain()
     old = os.environ.get("ROS_DOMAIN_ID")
     os.environ["ROS_DOMAIN_ID"] = str(d)
     try:
@@ -59,59 +61,15 @@ def ros_domain() -> Iterator[int]:
 
 @pytest.fixture
 def ros_env(ros_domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(ros_domain)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
-class Processes:
-    """Real processes started by a test, each logged to a file, all stopped at teardown."""
-
-    def __init__(self, env: dict[str, str], logdir: Path) -> None:
-        self.env = env
-        self.logdir = logdir
-        self.procs: list[tuple[str, subprocess.Popen[bytes], Path]] = []
-
-    def start(self, name: str, argv: list[str], cwd: Path | None = None) -> subprocess.Popen[bytes]:
-        log = self.logdir / f"{name}.log"
-        with open(log, "wb") as out:
-            p = subprocess.Popen(argv, env=self.env, cwd=cwd or REPO, stdout=out,
-                                 stderr=subprocess.STDOUT, start_new_session=True)
-        self.procs.append((name, p, log))
-        return p
-
-    def start_module(self, name: str, module: str, *args: str) -> subprocess.Popen[bytes]:
-        return self.start(name, [sys.executable, "-m", module, *args])
-
-    def log(self, name: str) -> str:
-        for n, _, path in self.procs:
-            if n == name:
-                return path.read_text(errors="replace")
-        raise KeyError(name)
-
-    def stop_all(self, timeout: float = 10.0) -> None:
-        for _, p, _ in self.procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        deadline = time.monotonic() + timeout
-        for _, p, _ in self.procs:
-            try:
-                p.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+    return ros_environment(ros_domain)
 
 
 @pytest.fixture(scope="module")
 def module_graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[int, Processes]]:
     """A ROS domain of its own and processes started in it, shared by a module's tests (for a
     node that each test can put back into a known state)."""
-    d, f = _allocate_domain()
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(d),
-               PYTHONUNBUFFERED="1")
-    procs = Processes(env, tmp_path_factory.mktemp("module_graph"))
+    d, f = allocate_domain()
+    procs = Processes(ros_environment(d), tmp_path_factory.mktemp("module_graph"))
     try:
         yield d, procs
     finally:

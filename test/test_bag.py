@@ -11,7 +11,6 @@ import subprocess
 import sys
 import time
 import zlib
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,108 +20,25 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from test.support.messages import (
+    CUSTOM,
+    DT,
+    T0,
+    WORLD,
+    command,
+    joint_state,
+    record_of,
+    synthetic_messages,
+)
 from weightlift_ros.app.cli import main as cli_main
 from weightlift_ros.engine.imitation import imitation_program
-from weightlift_ros.engine.trial import run_trial
-from weightlift_ros.model.world import World
 from weightlift_ros.nodes import qos
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import bag_reader, bag_writer, cdr, contract, errors, stream, typestore
 from weightlift_ros.run.records import RunFolder
-from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
 
-WORLD = World.load()
-DT = WORLD.arm.dt_ns
-T0 = 7_000_000_000      # a trial that does not start at 0 ns
-
-
-def _t(ns: int) -> Any:
-    return typestore.typestore().types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
-
-
-def _header(ns: int) -> Any:
-    return typestore.typestore().types["std_msgs/msg/Header"](stamp=_t(ns), frame_id="")
-
-
-def joint_state(ns: int, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> bytes:
-    T = typestore.typestore().types
-    m = T["sensor_msgs/msg/JointState"](header=_header(ns), name=list(WORLD.arm.joint_names),
-                                        position=np.asarray(q, dtype=np.float64),
-                                        velocity=np.asarray(qd, dtype=np.float64),
-                                        effort=np.asarray(tau, dtype=np.float64))
-    return typestore.encode("sensor_msgs/msg/JointState", m)
-
-
-def command(tau: np.ndarray) -> bytes:
-    T = typestore.typestore().types
-    layout = T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
-    return typestore.encode("std_msgs/msg/Float64MultiArray", T["std_msgs/msg/Float64MultiArray"](
-        layout=layout, data=np.asarray(tau, dtype=np.float64)))
-
-
-def key_values(d: dict[str, str]) -> list[Any]:
-    KV = typestore.typestore().types["diagnostic_msgs/msg/KeyValue"]
-    return [KV(key=k, value=v) for k, v in d.items()]
-
-
-def event_array(ns: int, event: str) -> bytes:
-    T = typestore.typestore().types
-    st = T["diagnostic_msgs/msg/DiagnosticStatus"](
-        level=2, name="arm_simulator: driver", message=f"protective stop: {event}",
-        hardware_id="", values=key_values({"event": event, "stamp_ns": str(ns)}))
-    return typestore.encode("diagnostic_msgs/msg/DiagnosticArray",
-                      T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(ns), status=[st]))
-
-
-def record_of(program: MotorProgram, payload: float, r: TrialResult, cost: float) -> TrialRecord:
-    """The learner's record of trial 0 (a timing phase's initial point) with ``cost``."""
-    return TrialRecord.of(0, 0, payload, "timing", 0, 0.1, replace(r, cost=cost), cost,
-                          program.timing_vector(), program)
-
-
-def trial_record(record: TrialRecord) -> bytes:
-    T = typestore.typestore().types
-    return typestore.encode("diagnostic_msgs/msg/DiagnosticStatus", T["diagnostic_msgs/msg/DiagnosticStatus"](
-        level=0, name=record.status_name(), message=record.status_message(), hardware_id="",
-        values=key_values(record.key_values())))
-
-
-Messages = list[tuple[str, int, bytes]]
 Fixture = tuple[Path, TrialResult, Any]
-
-
-def synthetic_messages(program: MotorProgram, payload: float, resend_first: int = 3,
-                       record_cost: float | None = None) -> tuple[Messages, TrialResult, Any]:
-    """The messages a lockstep trial of ``program`` would leave, built from the in-process trial:
-    sample 0 re-sent a few times (as the lockstep driver does until it is answered), one command
-    per sample, the driver's event if the trial ended in one, t = 0 and the learner's record."""
-    trial = run_trial(WORLD, program, payload, record=True)
-    r, tr = trial.result, trial.trajectory
-    assert tr is not None
-    msgs: list[tuple[str, int, bytes]] = []
-    n = len(tr.t)
-    for _ in range(resend_first):
-        msgs.append((contract.JOINT_STATES, T0, joint_state(T0, tr.q[0], tr.qd[0], tr.tau[0])))
-    msgs.append((contract.TRIAL_START, T0, typestore.encode("std_msgs/msg/Header", _header(T0))))
-    for k in range(n):
-        s = T0 + k * DT
-        if k > 0:
-            msgs.append((contract.JOINT_STATES, s, joint_state(s, tr.q[k], tr.qd[k], tr.tau[k])))
-        if k + 1 < n:
-            msgs.append((contract.COMMANDS, s, command(program.command(k * DT * 1e-9, tr.q[k], tr.qd[k]))))
-    if r.outcome not in ("goal", "timeout"):
-        s = T0 + r.steps * DT
-        msgs.append((contract.DIAGNOSTICS, s, event_array(s, r.outcome)))
-    cost = r.cost if record_cost is None else record_cost
-    msgs.append((contract.TRIALS, T0 + (n - 1) * DT, trial_record(record_of(program, payload, r, cost))))
-    return msgs, r, tr
-
-
-CUSTOM = {"weightlift_ros.run": "0", "weightlift_ros.trial": "0", "weightlift_ros.payload": "0.5",
-          "weightlift_ros.mode": '"lockstep"', "weightlift_ros.not_before_ns": str(T0),
-          "weightlift_ros.noise_q_std": "0.0", "weightlift_ros.noise_qd_std": "0.0",
-          "weightlift_ros.noise_seed": "0"}
 
 
 @pytest.fixture(scope="module")
@@ -356,7 +272,7 @@ def test_corruption_is_detected(goal_bag: Fixture, tmp_path: Path) -> None:
 CRASH_SCRIPT = r"""
 import sys, time, numpy as np
 sys.path.insert(0, {repo!r})
-from test.test_bag import joint_state
+from test.support.messages import joint_state
 from weightlift_ros.rosio import bag_writer, contract
 out = {out!r}
 z = np.zeros(3)
@@ -478,6 +394,7 @@ def test_topic_qos_is_the_contracts() -> None:
 @pytest.mark.ros
 def test_type_hashes_are_the_ones_rclpy_announces(ros_domain: int) -> None:
     import importlib
+    import importlib.util
 
     import rclpy
 
@@ -487,12 +404,12 @@ def test_type_hashes_are_the_ones_rclpy_announces(ros_domain: int) -> None:
         pubs = {}
         for i, spec in enumerate(contract.TOPICS.values()):
             pkg, _, name = spec.msgtype.split("/")
-            try:
-                module = importlib.import_module(f"{pkg}.msg")
-            except ImportError:
+            if importlib.util.find_spec(pkg) is None:
                 # tf2_msgs has no PyPI wheel: its hash is rosbags' computation, the same one
-                # checked here against rclpy for every other type
+                # checked here against rclpy for every other type (an installed package that
+                # fails to import fails this test)
                 continue
+            module = importlib.import_module(f"{pkg}.msg")
             cls = getattr(module, name)
             pubs[spec.msgtype] = (f"/hash_probe_{i}", node.create_publisher(cls, f"/hash_probe_{i}", 1))
         deadline = time.monotonic() + 10

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from test.test_bag import CUSTOM, WORLD, Messages, synthetic_messages
+from test.support.messages import CUSTOM, WORLD, Messages, synthetic_messages
 from weightlift_ros.app.cli import main as cli_main
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.nodes import recorder
@@ -250,7 +250,7 @@ FULL_DISK = r"""
 import os, resource, signal, sys
 sys.path.insert(0, {repo!r})
 import numpy as np
-from test.test_bag import joint_state
+from test.support.messages import joint_state
 from weightlift_ros.rosio import bag_writer, contract
 out = {out!r}
 rng = np.random.default_rng(0)

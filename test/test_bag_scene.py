@@ -14,19 +14,23 @@ import pytest
 import yaml
 from rclpy.serialization import serialize_message
 
-from test.test_bag import CUSTOM, T0, WORLD, Messages, synthetic_messages
+from test.support.messages import CUSTOM, T0, WORLD, Messages, synthetic_messages
+from test.support.scene import (
+    TOL,
+    check_tree,
+    forward_kinematics,
+    samples_of,
+)
 from weightlift_ros.app import bagpicture
 from weightlift_ros.app.cli import main as cli_main
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.nodes import recorder
 from weightlift_ros.nodes.markers import ArmMarkers
-from weightlift_ros.rosio import bag_reader, bag_writer, cdr, contract, tf, typestore
-from weightlift_ros.rosio.frames import rotation_quaternion, to_world
+from weightlift_ros.rosio import bag_reader, bag_writer, contract, tf, typestore
+from weightlift_ros.rosio.frames import rotation_quaternion
 from weightlift_ros.rosio.urdf import robot_description
-from weightlift_ros.sim.geometry import joint_points
 
 PAYLOAD = 0.5
-TOL = 1e-9
 UNSCENED = tuple(t for t in contract.RECORDED if t not in contract.SCENE)
 
 
@@ -46,33 +50,6 @@ def trial() -> Messages:
 @pytest.fixture(scope="module")
 def bag(trial: Messages, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return scene_bag(tmp_path_factory.mktemp("scene") / "trial_00000", trial)[0]
-
-
-def samples_of(msgs: Messages) -> dict[int, np.ndarray]:
-    reader = cdr.JointStateReader(WORLD.arm.joint_names)
-    return {reader.read(d): reader.q.copy() for t, _, d in msgs if t == contract.JOINT_STATES}
-
-
-def forward_kinematics(q: np.ndarray) -> dict[str, tuple[tuple[float, ...], float]]:
-    """Each frame's world origin and absolute angle, from the core's geometry and the one mapping."""
-    x1, y1, x2, y2, x3, y3 = joint_points(WORLD.arm.packed(), q)
-    phi = np.cumsum(q)
-    return {"link1": (to_world(0.0, 0.0), phi[0]), "link2": (to_world(x1, y1), phi[1]),
-            "link3": (to_world(x2, y2), phi[2]), "payload": (to_world(x3, y3), phi[2])}
-
-
-def same_rotation(a: tuple[float, ...], b: tuple[float, ...]) -> float:
-    """Distance between two unit quaternions, either sign."""
-    return min(max(abs(x - y) for x, y in zip(a, b, strict=True)),
-               max(abs(x + y) for x, y in zip(a, b, strict=True)))
-
-
-def check_tree(static: dict[str, tf.Transform], moving: list[tf.Transform], q: np.ndarray) -> None:
-    tree = tf.compose_to(contract.WORLD_FRAME, {**static, **{t.child: t for t in moving}})
-    for frame, (origin, phi) in forward_kinematics(q).items():
-        got = tree[frame]
-        assert max(abs(a - b) for a, b in zip(got.translation, origin, strict=True)) < TOL, frame
-        assert same_rotation(got.rotation, rotation_quaternion(phi)) < TOL, frame
 
 
 def test_tf_is_forward_kinematics_of_the_recorded_q_read_with_rosbags(bag: Path,
@@ -120,28 +97,6 @@ def test_tf_is_forward_kinematics_of_the_recorded_q_read_with_rosbags(bag: Path,
         for p, frame in zip(arm.points, ("link1", "link2", "link3", "payload"), strict=True):
             assert max(abs(a - b) for a, b in zip((p.x, p.y, p.z), fk[frame][0],
                                                    strict=True)) < TOL
-
-
-def assert_scene_is_the_recorded_arm(bag: Path, world: Any = WORLD) -> str:
-    """A bag from any writer (a real graph's too): checked whole, each /tf tree and the markers'
-    arm the forward kinematics of the /joint_states sample with its stamp; returns its
-    /robot_description text."""
-    b = bag_reader.Bag.open(bag)
-    b.check()
-    msgs = [(m.topic, m.log_time_ns, m.data) for m in b.messages()]
-    q_at = samples_of(msgs)
-    static: dict[str, tf.Transform] = {}
-    n = 0
-    for topic, _, data in msgs:
-        if topic == contract.TF_STATIC:
-            static = {t.child: t for _, t in tf.read_tf(data)}
-        elif topic == contract.TF:
-            moving = tf.read_tf(data)
-            check_tree(static, [t for _, t in moving], q_at[moving[0][0]])
-            n += 1
-    assert n >= 0.9 * (max(q_at) - min(q_at)) / recorder.TF_PERIOD_NS
-    (d,) = [data for topic, _, data in msgs if topic == contract.ROBOT_DESCRIPTION]
-    return str(typestore.decode("std_msgs/msg/String", d).data)
 
 
 def test_tf_read_with_mcap_ros2_equals(bag: Path, trial: Messages) -> None:

@@ -12,8 +12,8 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from test.conftest import Processes
 from test.ros_graph_client import GraphClient
+from test.support.procs import Processes
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.units import seconds
 from weightlift_ros.model.world import World

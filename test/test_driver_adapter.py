@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from test.conftest import Processes
 from test.ros_graph_client import GraphClient, run_graph_trial
-from test.test_simulator_node import DT, newest, step
+from test.support.driver import DT, newest, step
+from test.support.procs import Processes
 from weightlift_ros.model.world import World
 from weightlift_ros.rosio import contract
 
@@ -271,7 +271,7 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
     import os
     import subprocess
 
-    from test.conftest import REPO
+    from test.support.procs import REPO
     from weightlift_ros.app.bagtools import evaluate
     from weightlift_ros.engine.trial import run_trial
     from weightlift_ros.policy.motor_program import MotorProgram

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test.conftest import Processes
+from test.support.procs import Processes
 from weightlift_ros.model.world import World
 
 pytestmark = [pytest.mark.ros]
@@ -168,10 +168,6 @@ def test_learner_runs_a_trial_against_a_driver_written_from_the_contract(
     from weightlift_ros.engine.trial import run_trial
     from weightlift_ros.policy.motor_program import MotorProgram
 
-    try:
-        import weightlift_ros.nodes.learner  # noqa: F401
-    except ImportError:
-        pytest.skip("the learner node is not there yet")
     params = tmp_path / "learner.yaml"
     params.write_text(LEARNER_SCHEDULE)
     out = tmp_path / "out"

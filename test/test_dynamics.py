@@ -48,7 +48,8 @@ def test_config_is_the_spec_arm() -> None:
 
 # --- Pinocchio --------------------------------------------------------------------------------
 def pinocchio_model(payload: float):  # type: ignore[no-untyped-def]
-    pin = pytest.importorskip("pinocchio")
+    import pinocchio as pin
+
     model = pin.Model()
     model.gravity.linear = np.array([0.0, -G, 0.0])
     rod = np.diag([M * L * L / 12.0, 0.0, M * L * L / 12.0])     # slender rod along y
@@ -65,7 +66,8 @@ def pinocchio_model(payload: float):  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize("case", range(len(CASES)))
 def test_forward_dynamics_matches_pinocchio(case: int) -> None:
-    pin = pytest.importorskip("pinocchio")
+    import pinocchio as pin
+
     q, qd, tau, payload = CASES[case]
     model = pinocchio_model(payload)
     data = model.createData()
@@ -97,7 +99,8 @@ def mujoco_xml(payload: float) -> str:
 
 @pytest.mark.parametrize("case", range(len(CASES)))
 def test_forward_dynamics_matches_mujoco(case: int) -> None:
-    mujoco = pytest.importorskip("mujoco")
+    import mujoco
+
     q, qd, tau, payload = CASES[case]
     model = mujoco.MjModel.from_xml_string(mujoco_xml(payload))
     data = mujoco.MjData(model)
@@ -112,7 +115,8 @@ def test_forward_dynamics_matches_mujoco(case: int) -> None:
 def test_mujoco_reference_is_sensitive() -> None:
     """The comparison above could not pass with a wrong payload or a sign error: a guard against a
     reference that agrees with anything."""
-    mujoco = pytest.importorskip("mujoco")
+    import mujoco
+
     q, qd, tau, payload = CASES[1]
     model = mujoco.MjModel.from_xml_string(mujoco_xml(payload + 0.1))
     data = mujoco.MjData(model)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from test.support.extras import optional_extra
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.kernel import Kernel
 from weightlift_ros.engine.trial import run_trial
@@ -20,7 +21,7 @@ from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.sim.judge import effort_increment
 from weightlift_ros.sim.noise import SensorNoise
 
-gym = pytest.importorskip("gymnasium", reason="the envs need the rl extra: pip install .[rl]")
+gym = optional_extra("gymnasium", "gymnasium", "rl")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import weightlift_ros.envs as envs  # noqa: E402

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test.conftest import REPO, Processes
 from test.ros_graph_client import GraphClient
+from test.support.procs import REPO, Processes
 from weightlift_ros.app.bagtools import evaluate
 from weightlift_ros.app.cli import main as cli_main
 from weightlift_ros.app.graph import EXIT_BAD_INPUT, EXIT_OUTPUT
@@ -167,7 +167,7 @@ def test_bad_cli_input_is_one_line_and_exit_2(tmp_path: Path, argv: list[str], w
 
 # --- damaged bags (the bags helper's whole-bag validation) -------------------------------------
 def _a_real_bag(tmp_path: Path) -> Path:
-    from test.test_bag import CUSTOM, synthetic_messages
+    from test.support.messages import CUSTOM, synthetic_messages
     from weightlift_ros.engine.imitation import imitation_program
 
     msgs, r, _ = synthetic_messages(imitation_program(WORLD), 0.5)

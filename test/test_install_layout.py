@@ -7,7 +7,6 @@ from __future__ import annotations
 import ast
 import os
 import py_compile
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from test.support.install import copy_sources
 from weightlift_ros.rosio import contract
 
 pytestmark = [pytest.mark.slow]   # processes, pools or a build: not in make test-fast
@@ -26,23 +26,12 @@ NODE_NAMES = {"simulator": "arm_simulator", "controller": "motor_program", "lear
 COLCON = Path(sys.executable).parent / "colcon"
 
 
-def _copy_sources(dst: Path) -> None:
-    """The files a checkout has (no venv, no build output, no bags)."""
-    skip = {".venv", ".git", "build", "install", "log", "bags", "out", ".pytest_cache",
-            ".mypy_cache", ".ruff_cache", ".hypothesis", "__pycache__"}
-
-    def ignore(_d: str, names: list[str]) -> set[str]:
-        return {n for n in names if n in skip or n.endswith((".egg-info", ".nbi", ".nbc", ".pyc"))}
-
-    shutil.copytree(REPO, dst, ignore=ignore)
-
-
 @pytest.fixture(scope="module")
 def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     if not COLCON.exists():
         pytest.fail(f"{COLCON} missing: install requirements-dev.txt (colcon-core, colcon-ros)")
     ws = tmp_path_factory.mktemp("ws")
-    _copy_sources(ws / "src" / PACKAGE)
+    copy_sources(ws / "src" / PACKAGE)
     env = dict(os.environ)
     env.pop("AMENT_PREFIX_PATH", None)
     r = subprocess.run(

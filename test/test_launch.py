@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from test.test_install_layout import _copy_sources
+from test.support.install import copy_sources
 
 ENV_VAR = "WEIGHTLIFT_ROS2_ENV"
 ROS2_ENV = os.environ.get(ENV_VAR, "")
@@ -67,7 +67,7 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     if not (Path(ROS2_ENV) / "ACTIVATE.sh").is_file():
         pytest.fail(f"{ENV_VAR}={ROS2_ENV}: no ACTIVATE.sh there")
     ws = tmp_path_factory.mktemp("launch_ws")
-    _copy_sources(ws / "src" / PACKAGE)
+    copy_sources(ws / "src" / PACKAGE)
     r = subprocess.run(_in_env(None, ["colcon", "build", "--packages-select", PACKAGE]), cwd=ws,
                        env=_clean_env(dict(os.environ)), capture_output=True, text=True,
                        timeout=600)

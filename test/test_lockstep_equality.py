@@ -13,8 +13,8 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from test.conftest import Processes
 from test.ros_graph_client import GraphClient, run_graph_trial
+from test.support.procs import Processes
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.model.world import World

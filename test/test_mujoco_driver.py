@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test.conftest import REPO
-from test.test_learner_graph import TINY, TRIALS
+from test.support.graph import TINY, TRIALS
+from test.support.procs import REPO
 from weightlift_ros.app.bagtools import evaluate
 from weightlift_ros.engine.imitation import imitate, imitation_program
 from weightlift_ros.mjsim.plant import MujocoPlant

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from test.conftest import Processes
-from test.test_learner_graph import GRAPH_CONFIG, TINY, TRIALS, WORLD, node_cmd, wait_for
+from test.support.graph import GRAPH_CONFIG, TINY, TRIALS, WORLD, node_cmd, wait_for
+from test.support.procs import Processes
 from weightlift_ros.rosio import bag_reader, contract
 from weightlift_ros.run.learn import learn_run
 from weightlift_ros.run.records import RunFolder

@@ -13,13 +13,14 @@ from typing import Any
 
 import pytest
 
+from test.support.extras import optional_extra
 from weightlift_ros.app.cli import main
 from weightlift_ros.model.world import World
 from weightlift_ros.run import batch, parallel
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.noise import SensorNoise
 
-ray = pytest.importorskip("ray", reason="the Ray backend needs the ray extra: pip install .[ray]")
+ray = optional_extra("ray", "ray", "ray")
 from weightlift_ros.run import ray_backend  # noqa: E402
 
 pytestmark = [pytest.mark.slow]   # starts Ray: not in make test-fast

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from test.test_bag import CUSTOM, WORLD, synthetic_messages
+from test.support.messages import CUSTOM, WORLD, synthetic_messages
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.nodes import qos
 from weightlift_ros.rosio import bag_writer, contract, typestore

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from test.test_bag import CUSTOM, synthetic_messages
+from test.support.messages import CUSTOM, synthetic_messages
 from weightlift_ros.app.cli import main
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.trial import run_trial

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from test.conftest import Processes
-from test.test_learner_graph import GRAPH_CONFIG, TINY, TRIALS, check_run, n_records, node_cmd, wait_for
+from test.support.graph import GRAPH_CONFIG, TINY, TRIALS, check_run, n_records, node_cmd, wait_for
+from test.support.procs import Processes
 from weightlift_ros.run.records import RunFolder
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

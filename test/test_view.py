@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from test.conftest import Processes
 from test.foxglove_client import SUBPROTOCOLS, Received, collect, connect_when_up
-from test.test_bag import CUSTOM, synthetic_messages
+from test.support.messages import CUSTOM, synthetic_messages
+from test.support.procs import Processes
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.world import World
 from weightlift_ros.rosio import bag_writer, contract
@@ -215,8 +215,8 @@ def test_a_live_lockstep_graph_seen_by_a_foxglove_client(processes: Processes,
 @pytest.mark.slow           # a whole (tiny) learning run: 1-4 min
 def test_weightlift_graph_with_view_serves_the_learners_records(ros_env: dict[str, str],
                                                                  tmp_path: Path) -> None:
-    from test.test_learner_graph import TINY
-    from test.test_learner_graph import TRIALS as N_TRIALS
+    from test.support.graph import TINY
+    from test.support.graph import TRIALS as N_TRIALS
     from weightlift_ros.run.records import RunFolder
 
     schedule = tmp_path / "tiny.yaml"
