@@ -343,6 +343,7 @@ def test_the_learner_refuses_an_unwritable_output_dir_in_one_line(
     figure("unwritable output_dir (learner node)", f"exit {r.returncode} before waiting for the graph")
 
 
+@pytest.mark.timeout(600)   # a graph run
 @NEEDS_ROOT
 @pytest.mark.ros
 @pytest.mark.slow
@@ -388,6 +389,7 @@ def test_a_refused_schedule_is_refused_before_any_node_starts(
                                       f"{line}")
 
 
+@pytest.mark.timeout(600)   # a graph run
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_parameter_the_learner_refuses_ends_the_graph_with_exit_2_and_its_line(

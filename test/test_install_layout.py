@@ -17,7 +17,8 @@ import yaml
 from test.support.install import copy_sources
 from weightlift_ros.rosio import contract
 
-pytestmark = [pytest.mark.slow]   # processes, pools or a build: not in make test-fast
+pytestmark = [pytest.mark.slow,   # processes, pools or a build: not in make test-fast
+              pytest.mark.timeout(600)]   # the first test also waits for the colcon build (300 s budget)
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "weightlift_ros"

@@ -32,6 +32,7 @@ ARGUMENTS = ("mode", "driver", "schedule", "output_dir", "namespace", "bare", "r
 
 pytestmark = [
     pytest.mark.ros, pytest.mark.slow,
+    pytest.mark.timeout(900),       # a colcon build (600 s budget) before the first, launches of a graph
     pytest.mark.skipif(not ROS2_ENV, reason=f"{ENV_VAR} is not set: it names the folder of the "
                        "ACTIVATE.sh that shared/tools/ros2cli/build.sh builds (the upstream ros2 "
                        "CLI and launch)"),

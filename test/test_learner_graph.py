@@ -59,6 +59,7 @@ def read_back_with_both_readers(path: Path) -> None:
     assert q_mcap == q_rosbags and len(q_mcap) == counts[contract.JOINT_STATES] > 100
 
 
+@pytest.mark.timeout(600)   # a graph run, twice
 def test_learner_graph_records_resumes_after_sigkill_and_matches_in_process(
         processes: Processes, tmp_path: Path) -> None:
     schedule = tmp_path / "tiny.yaml"
@@ -120,6 +121,7 @@ def _children_gone(pids: list[int], timeout: float) -> bool:
     return False
 
 
+@pytest.mark.timeout(600)   # a graph run, twice
 def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Path) -> None:
     schedule = tmp_path / "tiny.yaml"
     schedule.write_text(TINY)

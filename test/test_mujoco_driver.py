@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test.support.graph import TINY, TRIALS
+from test.support.graph import SHORT, SHORT_TRIALS
 from test.support.procs import REPO
 from weightlift_ros.app.bagtools import evaluate
 from weightlift_ros.engine.imitation import imitate, imitation_program
@@ -30,10 +30,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 WORLD = World.load()
 
 
+@pytest.mark.timeout(600)   # a graph run
 def test_graph_over_the_mujoco_driver_learns_and_equals_in_process(
         ros_env: dict[str, str], tmp_path: Path) -> None:
     schedule = tmp_path / "tiny.yaml"
-    schedule.write_text(TINY)
+    schedule.write_text(SHORT)
     out = tmp_path / "bags"
     env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--driver", "mujoco",
@@ -42,7 +43,7 @@ def test_graph_over_the_mujoco_driver_learns_and_equals_in_process(
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     assert "driver mujoco_driver" in r.stdout and "(mujoco physics)" in r.stdout
     info = json.loads(r.stdout.strip().splitlines()[-1])
-    assert info["finished"] is True and info["trials"] == TRIALS
+    assert info["finished"] is True and info["trials"] == SHORT_TRIALS
     assert len(info["checks"]) == 3 and all(c["agrees"] for c in info["checks"])
     folder = RunFolder(out, 0)
     recs = folder.records()
@@ -61,7 +62,7 @@ def test_graph_over_the_mujoco_driver_learns_and_equals_in_process(
     learn_run(WORLD, ShapingSchedule.load(str(schedule)), seed=3, out=ref_out, program=program,
               evaluator=python_evaluator(WORLD, plant_factory=MujocoPlant))
     ref = RunFolder(ref_out, 0).records()
-    assert len(ref) == len(recs) == TRIALS
+    assert len(ref) == len(recs) == SHORT_TRIALS
     for a, b in zip(recs, ref, strict=True):
         assert (a.outcome, a.steps) == (b.outcome, b.steps), a.trial
         assert abs(a.cost - b.cost) <= 1e-9, (a.trial, a.cost, b.cost)

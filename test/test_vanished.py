@@ -36,6 +36,7 @@ def start(processes: Processes, tmp_path: Path, vanished_wait: float, suffix: st
     return RunFolder(out, 0), schedule
 
 
+@pytest.mark.timeout(900)   # a graph run and a driver restart
 def test_a_killed_driver_is_named_and_a_restarted_one_lets_the_run_go_on(
         processes: Processes, tmp_path: Path) -> None:
     folder, schedule = start(processes, tmp_path, vanished_wait=300.0)

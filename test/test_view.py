@@ -211,16 +211,17 @@ def test_a_live_lockstep_graph_seen_by_a_foxglove_client(processes: Processes,
     assert records[-1]["cost"] == result.cost and records[-1]["outcome"] == result.outcome
 
 
+@pytest.mark.timeout(600)   # a graph run
 @pytest.mark.ros
 @pytest.mark.slow           # a whole (tiny) learning run: 1-4 min
 def test_weightlift_graph_with_view_serves_the_learners_records(ros_env: dict[str, str],
                                                                  tmp_path: Path) -> None:
-    from test.support.graph import TINY
-    from test.support.graph import TRIALS as N_TRIALS
+    from test.support.graph import SHORT
+    from test.support.graph import SHORT_TRIALS as N_TRIALS
     from weightlift_ros.run.records import RunFolder
 
     schedule = tmp_path / "tiny.yaml"
-    schedule.write_text(TINY)
+    schedule.write_text(SHORT)
     out = tmp_path / "bags"
     log = tmp_path / "graph.log"
     argv = [sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--schedule", str(schedule),

@@ -34,6 +34,22 @@ learner:
       pd_trials: 6
 """
 TRIALS = 18
+# One payload, 2 timing + 3 PD trials: 5 trials, for the graph tests whose assertions hold for
+# a run of any length (a run equal to its in-process twin, each record served or judged as the
+# live run had it); TINY where a run is interrupted part-way and must still have trials to go.
+SHORT = """\
+learner:
+  ros__parameters:
+    seed: 3
+    optimizer: srs
+    schedule:
+      payload_start: 0.0
+      payload_step: 0.25
+      max_payload: 0.0
+      timing_trials: 2
+      pd_trials: 3
+"""
+SHORT_TRIALS = 5
 GRAPH_CONFIG = REPO / "config" / "graph_lockstep.yaml"
 
 
