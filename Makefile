@@ -10,6 +10,19 @@ export ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 90) + 10 )))
 
 .PHONY: setup run test test-fast lint bench clean
 
+define WARM_JIT
+import numpy as np
+from weightlift_ros.dynamics import forward_dynamics, inverse_dynamics
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.kernel import Kernel
+from weightlift_ros.model.world import World
+from weightlift_ros.sim.geometry import joint_points
+w, z = World.load(), np.zeros(3)
+Kernel(w).evaluate(imitation_program(w), 0.5)
+forward_dynamics(z, z, z, 0.0), inverse_dynamics(z, z, z, 0.0), joint_points(w.arm.packed(), z)
+endef
+export WARM_JIT
+
 setup: $(STAMP)
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml pyproject.toml
@@ -19,6 +32,10 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml p
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -r requirements-dev.txt
 	$(BIN)/pip install --quiet --no-deps -e .
+	@# Compile the core's formulas once into numba's on-disk cache (weightlift_ros/**/__pycache__,
+	@# keyed on their sources: weightlift_ros/jit.py), as pip compiles bytecode: the trial kernel
+	@# alone takes 15-20 s to compile, which the first test run or graph would otherwise pay.
+	$(BIN)/python -c "$$WARM_JIT"
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -60,6 +60,7 @@ def test_homes_from_where_trials_end_also_with_a_late_command(
     assert move.inside_since is not None and move.homed_at - move.inside_since >= SPEC.hold_ns
 
 
+@pytest.mark.slow      # 30 s of arm time stepped sample by sample, as the adapter would (5-15 s)
 def test_a_move_that_cannot_home_fails_and_says_why() -> None:
     # A heavy arm whose continuous shoulder went a half turn past the top: 50 Nm cannot lift
     # it back over the top.
