@@ -3,13 +3,12 @@ namespace; a bad namespace is one line naming the rule; parameter files renamed 
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
+from weightlift_ros.app.cli import main as cli_main
 from weightlift_ros.app.graph import namespaced_file
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
@@ -36,12 +35,14 @@ def test_a_bad_namespace_is_refused(text: str) -> None:
         contract.namespace(text)
 
 
-def test_graph_refuses_a_bad_namespace_in_one_line(tmp_path: Path) -> None:
-    r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--namespace",
-                        "arm-1", "--out", str(tmp_path / "out")], capture_output=True, text=True,
-                       timeout=120)
-    assert r.returncode == 2 and "--namespace" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+def test_graph_refuses_a_bad_namespace_in_one_line(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    # in this process: the command's own code path, refused while parsing its arguments
+    with pytest.raises(SystemExit) as e:
+        cli_main(["graph", "--namespace", "arm-1", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "--namespace" in err
+    assert len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "out").exists()
 
 
