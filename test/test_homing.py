@@ -46,8 +46,11 @@ def test_the_torque_is_the_inverse_dynamics_of_the_law_while_unsaturated() -> No
 
 @pytest.mark.parametrize("delay", [0, 10])
 @pytest.mark.parametrize(("q", "qd", "payload"), [
-    ((-np.pi, 0.0, 0.0), (0.0, 0.0, 0.0), 1.5),             # at the goal: falls and is caught
-    ((-2.5, 2.6, -2.6), (3.0, -4.0, 5.0), 4.5),             # folded, moving, heavy
+    # the moves of several seconds of arm time, stepped sample by sample (2-5 s each): slow
+    pytest.param((-np.pi, 0.0, 0.0), (0.0, 0.0, 0.0), 1.5,  # at the goal: falls and is caught
+                 marks=pytest.mark.slow),
+    pytest.param((-2.5, 2.6, -2.6), (3.0, -4.0, 5.0), 4.5,  # folded, moving, heavy
+                 marks=pytest.mark.slow),
     ((1.0, 1.0, 1.0), (0.0, 0.0, 0.0), 0.0)])
 def test_homes_from_where_trials_end_also_with_a_late_command(
         q: tuple[float, ...], qd: tuple[float, ...], payload: float, delay: int) -> None:

@@ -6,6 +6,7 @@ layers above it in the architecture's table, and that table naming every module 
 from __future__ import annotations
 
 import ast
+import functools
 import importlib.metadata
 import re
 import xml.etree.ElementTree as ET
@@ -63,6 +64,7 @@ def imports(name: str, path: Path) -> set[str]:
     return found
 
 
+@functools.cache
 def graph() -> dict[str, set[str]]:
     mods = modules()
     return {name: {m for m in imports(name, p) if m in mods and m != name}
@@ -108,7 +110,8 @@ def test_each_layer_imports_only_the_layers_below() -> None:
     assert not bad, bad
 
 
-def ros_packages() -> set[str]:
+@functools.cache
+def ros_packages() -> frozenset[str]:
     """Every Python package a ROS install provides that the project could import: the top-level
     packages of the installed ROS wheels (distributions ``ros-<distro>-*``), the ROS packages
     package.xml depends on, and the message packages of every type in the ROS contract (tf2_msgs
@@ -120,7 +123,7 @@ def ros_packages() -> set[str]:
     declared = {d for d in depends if d.isidentifier()}         # ROS keys, not python3-* / pip keys
     types = [t.msgtype for t in contract.TOPICS.values()]
     messages = {t.split("/")[0] for t in types}
-    return wheels | declared | messages
+    return frozenset(wheels | declared | messages)
 
 
 def test_the_ros_packages_come_from_the_wheels_and_package_xml() -> None:
