@@ -36,7 +36,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROLES = HERE / "floor_roles.py"
 XML = HERE / "fastdds"
-PATHS = ("socket", "public", "hot", "callback")
+PATHS = ("socket", "zenoh", "public", "hot", "callback")
 
 # Fast DDS settings under test, as environment variables of every process of a configuration.
 VARIANTS: dict[str, dict[str, str]] = {
@@ -75,7 +75,7 @@ def run_one(path: str, variant: str, writes: int, readers: int, seconds: float,
                PYTHONUNBUFFERED="1", **VARIANTS[variant])
     common = ["--seconds", str(seconds), "--writes", str(writes), "--readers", str(readers)]
     sock_dir = Path(tempfile.mkdtemp(prefix="floor_sock_", dir=logdir))
-    if path == "socket":
+    if path in ("socket", "zenoh"):
         common += ["--sock-dir", str(sock_dir)]
     name = f"{path}_{variant}_w{writes}_r{readers}"
 
@@ -85,7 +85,8 @@ def run_one(path: str, variant: str, writes: int, readers: int, seconds: float,
                                 stdout=subprocess.PIPE if role == "ping" else log, stderr=log,
                                 start_new_session=True)
 
-    others = [start("pong")] + [start("listen") for _ in range(readers if path != "socket" else 0)]
+    ros = path not in ("socket", "zenoh")
+    others = [start("pong")] + [start("listen") for _ in range(readers if ros else 0)]
     try:
         ping = start("ping")
         try:
@@ -118,7 +119,8 @@ def lockstep(seconds: float, variant: str, domain: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=4.0, help="measuring window per run (s)")
-    ap.add_argument("--paths", default="socket,public,hot,callback")
+    ap.add_argument("--paths", default="socket,public,hot,callback",
+                    help=f"comma list of {', '.join(PATHS)} (zenoh needs eclipse-zenoh installed)")
     ap.add_argument("--variants", default="default", help=f"comma list of {', '.join(VARIANTS)}")
     ap.add_argument("--writes", default="1", help="comma list of 1, 2")
     ap.add_argument("--readers", default="0", help="comma list of 0, 1")
@@ -137,24 +139,34 @@ def main() -> None:
     if not 0 < args.seconds <= 120 or not 1 <= args.repeat <= 20:
         sys.exit("error: --seconds must be in (0, 120] and --repeat in [1, 20]")
     configs = [c for c in itertools.product(paths, variants, writes, readers)
-               if c[0] != "socket" or (c[1], c[2], c[3]) == (variants[0], 1, 0)]
+               if c[0] not in ("socket", "zenoh") or (c[1], c[2], c[3]) == (variants[0], 1, 0)]
     logdir = Path(tempfile.mkdtemp(prefix="bench_floor_"))
     print(f"cores {os.cpu_count()}, load average {_loadavg()}, domain {args.domain}, logs {logdir}")
     results: dict[tuple[str, str, int, int], list[dict[str, float]]] = {c: [] for c in configs}
     steps: dict[str, list[float]] = {v: [] for v in variants}
     for rnd in range(args.repeat):
         for c in configs:
-            r = run_one(*c, args.seconds, args.domain, logdir)
+            try:
+                r = run_one(*c, args.seconds, args.domain, logdir)
+            except RuntimeError as e:          # say so and go on: the other configurations stand
+                print(f"round {rnd + 1} {c}: FAILED: {e}", flush=True)
+                continue
             results[c].append(r)
             print(f"round {rnd + 1} {c[0]:8s} {c[1]:11s} writes {c[2]} readers {c[3]}: "
                   f"median {r['median_us']:7.1f} us, p90 {r['p90_us']:7.1f} us, "
                   f"{int(r['n'])} round trips, load {_loadavg()}", flush=True)
         if args.with_lockstep and rnd == 0:
             for v in variants:
-                steps[v].append(lockstep(args.lockstep_seconds, v, args.domain))
+                try:
+                    steps[v].append(lockstep(args.lockstep_seconds, v, args.domain))
+                except (RuntimeError, subprocess.TimeoutExpired) as e:
+                    print(f"  bench_ros ({v}): FAILED: {e}", flush=True)
             time.sleep(1.0)
     print(f"summary (median of the rounds' medians / p90s), load average {_loadavg()}:")
     for c, rs in results.items():
+        if not rs:
+            print(f"  {c}: no result")
+            continue
         med = float(np.median([r["median_us"] for r in rs]))
         p90 = float(np.median([r["p90_us"] for r in rs]))
         line = (f"  {c[0]:8s} {c[1]:11s} writes {c[2]} readers {c[3]}: round trip median "

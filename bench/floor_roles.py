@@ -8,6 +8,9 @@ The paths (how a process gets a message from DDS to its Python code and back):
 
 - ``socket``: no ROS at all - a Unix datagram socket per process, the kernel's floor for two
   Python processes waking each other;
+- ``zenoh``: no ROS either - eclipse-zenoh (what rmw_zenoh is built on) peer to peer over a Unix
+  socket, answered in zenoh's callback threads (``pip install eclipse-zenoh==1.10.2``; not a
+  project dependency);
 - ``public``: rclpy's public API - the subscription's callback run by a ``SingleThreadedExecutor``
   (serialized messages, answered inside the callback; the project's fallback adds a hand-off);
 - ``hot``: the project's hot path, :class:`weightlift_ros.nodes.hot.HotSubscriptions` on its rcl
@@ -153,6 +156,37 @@ def socket_role(role: str, sock_dir: Path, seconds: float) -> dict[str, float] |
             ping.on_answer(int(cdr.read_command(s.recv(4096))[0]))
         except TimeoutError:
             ping.kick()
+    return ping.result()
+
+
+# --- the zenoh path -------------------------------------------------------------------------
+def zenoh_role(role: str, sock_dir: Path, seconds: float) -> dict[str, float] | None:
+    """The same ping-pong over a zenoh session (eclipse-zenoh, what rmw_zenoh is built on; not
+    an RMW here): peer to peer over a Unix socket, subscribers' callbacks run by zenoh's threads
+    answer at once, as the ``callback`` path."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    where = json.dumps([f"unixsock-stream/{sock_dir / 'zenoh.sock'}"])
+    conf.insert_json5("listen/endpoints" if role == "pong" else "connect/endpoints", where)
+    session = zenoh.open(conf)
+    block = zenoh.CongestionControl.BLOCK
+    if role == "pong":
+        pub = session.declare_publisher("floor/commands", congestion_control=block)
+        pong = Ponger(pub.put)
+        session.declare_subscriber("floor/joint_states",
+                                   lambda s: pong.on_sample(s.payload.to_bytes()))
+        threading.Event().wait()
+    js = session.declare_publisher("floor/joint_states", congestion_control=block)
+    sample = _sample_writer()
+    ping = Pinger(lambda k: js.put(sample(k)), seconds)
+    session.declare_subscriber("floor/commands", lambda s: ping.on_answer(
+        int(cdr.read_command(s.payload.to_bytes())[0])))
+    ping.kick()
+    while not ping.done.wait(RESEND_NS * 1e-9):
+        ping.kick()
     return ping.result()
 
 
@@ -316,7 +350,7 @@ def ros_role(role: str, path: str, seconds: float, writes: int, readers: int) ->
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("role", choices=("ping", "pong", "listen"))
-    ap.add_argument("path", choices=("socket", "public", "hot", "callback"))
+    ap.add_argument("path", choices=("socket", "zenoh", "public", "hot", "callback"))
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--writes", type=int, default=1, choices=(1, 2))
     ap.add_argument("--readers", type=int, default=0, choices=(0, 1))
@@ -324,10 +358,11 @@ def main() -> None:
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
     signal.signal(signal.SIGINT, lambda *_: os._exit(0))
-    if args.path == "socket":
+    if args.path in ("socket", "zenoh"):
         if args.role == "listen" or args.sock_dir is None:
-            sys.exit("error: the socket path has ping and pong only, and needs --sock-dir")
-        out = socket_role(args.role, args.sock_dir, args.seconds)
+            sys.exit(f"error: the {args.path} path has ping and pong only, and needs --sock-dir")
+        out = (socket_role if args.path == "socket" else zenoh_role)(args.role, args.sock_dir,
+                                                                     args.seconds)
     else:
         out = ros_role(args.role, args.path, args.seconds, args.writes, args.readers)
     if out is not None:
