@@ -36,7 +36,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROLES = HERE / "floor_roles.py"
 XML = HERE / "fastdds"
-PATHS = ("socket", "zenoh", "public", "hot", "callback")
+PATHS = ("socket", "zenoh", "public", "hot", "callback", "callback-ts")
 
 # Fast DDS settings under test, as environment variables of every process of a configuration.
 VARIANTS: dict[str, dict[str, str]] = {

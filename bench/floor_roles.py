@@ -18,7 +18,8 @@ The paths (how a process gets a message from DDS to its Python code and back):
 - ``callback``: no wait set - ``rcl_subscription_set_on_new_message_callback`` (through ctypes on
   the subscription's rcl pointer; rclpy 7.1.6 does not expose it in Python) calls into Python from
   the DDS receive thread, which takes the message and writes the answer itself: one thread
-  hand-off fewer per message per process.
+  hand-off fewer per message per process; ``callback-ts`` the same with the DDS thread's Python
+  thread state kept between calls.
 
 ``--writes 2`` adds a ``/clock`` write after every sample, as the simulator does; the listener, if
 any, then reads ``/clock`` too.
@@ -202,15 +203,23 @@ def _rcl_lib() -> ctypes.CDLL:
 EVENT_CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_size_t)
 
 
-def on_new_message(sub: Any, fn: Callable[[], None]) -> Callable[[], None]:
+def on_new_message(sub: Any, fn: Callable[[], None], keep_tstate: bool = False) -> Callable[[], None]:
     """Have the DDS receive thread call ``fn`` (with the GIL) whenever ``sub`` has a new message;
-    returns the function that unsets it (call it before the subscription is destroyed)."""
+    returns the function that unsets it (call it before the subscription is destroyed).
+
+    ctypes gives a foreign thread a new Python thread state for every call and deletes it after;
+    ``keep_tstate`` takes one more reference on the first call (``PyGILState_Ensure``, never
+    released), so the DDS thread keeps its thread state, as a C extension would."""
     rcl = _rcl_lib()
     setter = rcl.rcl_subscription_set_on_new_message_callback
     setter.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     setter.restype = ctypes.c_int
+    kept: set[int] = set()
 
     def trampoline(_user: int | None, _n: int) -> None:
+        if keep_tstate and threading.get_ident() not in kept:
+            ctypes.pythonapi.PyGILState_Ensure()
+            kept.add(threading.get_ident())
         try:
             fn()
         except Exception as e:  # noqa: BLE001 - a raise would be lost in the DDS thread
@@ -335,7 +344,7 @@ def ros_role(role: str, path: str, seconds: float, writes: int, readers: int) ->
         ping.done.wait()
         return ping.result()
     # callback: the DDS receive thread serves the message; this thread only resends at start-up
-    unset = on_new_message(sub, take_all)
+    unset = on_new_message(sub, take_all, keep_tstate=path == "callback-ts")
     if role == "pong":
         executor.spin()
         return None
@@ -350,7 +359,7 @@ def ros_role(role: str, path: str, seconds: float, writes: int, readers: int) ->
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("role", choices=("ping", "pong", "listen"))
-    ap.add_argument("path", choices=("socket", "zenoh", "public", "hot", "callback"))
+    ap.add_argument("path", choices=("socket", "zenoh", "public", "hot", "callback", "callback-ts"))
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--writes", type=int, default=1, choices=(1, 2))
     ap.add_argument("--readers", type=int, default=0, choices=(0, 1))
