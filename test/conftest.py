@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import fcntl
 import os
-import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
 import pytest
+
+from weightlift_ros.run.processes import GRACE, Supervisor
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
@@ -67,20 +67,23 @@ def ros_env(ros_domain: int) -> dict[str, str]:
 
 
 class Processes:
-    """Real processes started by a test, each logged to a file, all stopped at teardown."""
+    """Real processes started by a test, each logged to a file, all stopped at teardown (by the
+    process supervisor: SIGINT, a grace period, SIGKILL)."""
 
     def __init__(self, env: dict[str, str], logdir: Path) -> None:
-        self.env = env
+        self.env = env              # read at each start: a test may change it before one
         self.logdir = logdir
-        self.procs: list[tuple[str, subprocess.Popen[bytes], Path]] = []
+        self.supervisor = Supervisor()
+
+    @property
+    def procs(self) -> list[tuple[str, subprocess.Popen[bytes], Path]]:
+        """(name, Popen, log file) of each process, in the order started."""
+        return [(c.name, c.popen, c.log or self.logdir / f"{c.name}.log")
+                for c in self.supervisor]
 
     def start(self, name: str, argv: list[str], cwd: Path | None = None) -> subprocess.Popen[bytes]:
-        log = self.logdir / f"{name}.log"
-        with open(log, "wb") as out:
-            p = subprocess.Popen(argv, env=self.env, cwd=cwd or REPO, stdout=out,
-                                 stderr=subprocess.STDOUT, start_new_session=True)
-        self.procs.append((name, p, log))
-        return p
+        return self.supervisor.start(name, argv, env=self.env, cwd=cwd or REPO,
+                                     log=self.logdir / f"{name}.log").popen
 
     def start_module(self, name: str, module: str, *args: str) -> subprocess.Popen[bytes]:
         return self.start(name, [sys.executable, "-m", module, *args])
@@ -91,17 +94,8 @@ class Processes:
                 return path.read_text(errors="replace")
         raise KeyError(name)
 
-    def stop_all(self, timeout: float = 10.0) -> None:
-        for _, p, _ in self.procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        deadline = time.monotonic() + timeout
-        for _, p, _ in self.procs:
-            try:
-                p.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+    def stop_all(self, timeout: float = GRACE) -> None:
+        self.supervisor.stop(grace=timeout)
 
 
 @pytest.fixture(scope="module")

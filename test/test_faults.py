@@ -25,9 +25,9 @@ from test.conftest import REPO, Processes
 from test.ros_graph_client import GraphClient
 from weightlift_ros.app.bagtools import evaluate
 from weightlift_ros.app.cli import main as cli_main
-from weightlift_ros.app.graph import EXIT_BAD_INPUT, EXIT_OUTPUT
 from weightlift_ros.model.world import World
 from weightlift_ros.rosio import bag_writer, contract
+from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.run.learn import learn_run
 from weightlift_ros.run.records import RunFolder
 from weightlift_ros.search.schedule import ShapingSchedule
@@ -91,7 +91,7 @@ def test_disk_full_ends_learn_in_one_line_and_the_run_resumes_equal(tmp_path: Pa
     argv = [*WEIGHTLIFT, "learn", "--schedule", str(schedule), "--out", str(mnt / "out")]
     with tmpfs(mnt, "24k"):
         r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
-        assert r.returncode == EXIT_OUTPUT, r.stdout + r.stderr
+        assert r.returncode == ExitCode.OUTPUT, r.stdout + r.stderr
         assert_one_line(r.stderr, "cannot write the output: disk full", progress=True)
         kept = RunFolder(mnt / "out", 0).records()
         figure("disk full (weightlift learn)", f"exit {r.returncode} after {len(kept)} trials "
@@ -129,10 +129,10 @@ def test_an_unwritable_output_folder_is_refused_before_anything_starts(
         code = cli_main(["graph", "--out", str(out)])
         wall = time.monotonic() - t0
         r = capsys.readouterr()
-        assert code == EXIT_OUTPUT, r.out + r.err
+        assert code == ExitCode.OUTPUT, r.out + r.err
         line = assert_one_line(r.err, "--out: cannot write the output", str(out.parent.name))
         assert "started" not in r.out                    # no node was started
-        assert cli_main(["learn", "--out", str(out), "--max-payload", "0"]) == EXIT_OUTPUT
+        assert cli_main(["learn", "--out", str(out), "--max-payload", "0"]) == ExitCode.OUTPUT
         assert_one_line(capsys.readouterr().err, "cannot write the output", progress=True)
     figure(f"unwritable output folder ({kind})", f"`weightlift graph` refused in {wall * 1e3:.0f} "
                                                  f"ms, exit {code}, no node started: {line}")
@@ -156,7 +156,7 @@ def test_bad_cli_input_is_one_line_and_exit_2(tmp_path: Path, argv: list[str], w
     with pytest.raises(SystemExit) as e:
         cli_main([*argv, *out])
     err = capsys.readouterr().err
-    assert e.value.code == EXIT_BAD_INPUT, err
+    assert e.value.code == ExitCode.BAD_INPUT, err
     # argparse prints its usage above the error; the error itself is one line.
     errors = [ln for ln in err.splitlines() if "error:" in ln]
     assert len(errors) == 1 and "Traceback" not in err, err
@@ -201,7 +201,7 @@ def test_a_flipped_byte_in_the_summary_is_refused_by_evaluate(
         code = int(e.code or 0)
     err = capsys.readouterr().err
     figure("damaged bag (summary byte)", f"evaluate exit {code}")
-    assert code == EXIT_BAD_INPUT, err
+    assert code == ExitCode.BAD_INPUT, err
     assert_one_line(err, "summary")
 
 
@@ -214,7 +214,7 @@ def test_a_damaged_metadata_yaml_is_one_line(tmp_path: Path,
     err = capsys.readouterr().err
     figure("damaged metadata.yaml", f"evaluate exit {e.value.code}, "
                                     f"{len(err.strip().splitlines())} error line(s)")
-    assert e.value.code == EXIT_BAD_INPUT
+    assert e.value.code == ExitCode.BAD_INPUT
     assert_one_line(err, "metadata.yaml")
 
 
@@ -338,7 +338,7 @@ def test_the_learner_refuses_an_unwritable_output_dir_in_one_line(
         ros_env: dict[str, str], tmp_path: Path) -> None:
     out = _not_a_folder(tmp_path)
     r = _learner(ros_env, tmp_path, out)
-    assert r.returncode == EXIT_OUTPUT, r.stdout + r.stderr
+    assert r.returncode == ExitCode.OUTPUT, r.stdout + r.stderr
     assert_one_line(r.stderr, "learner: error: cannot write the output", "a path component is a file")
     figure("unwritable output_dir (learner node)", f"exit {r.returncode} before waiting for the graph")
 
@@ -358,7 +358,7 @@ def test_disk_full_under_the_graph_ends_in_one_line_and_leaves_no_half_bag(
         r = subprocess.run([*WEIGHTLIFT, "graph", "--schedule", str(schedule), "--out", str(out),
                             "--check", "0", "--quiet"], capture_output=True, text=True,
                            timeout=600, env=ros_env, cwd=tmp_path)
-        assert r.returncode == EXIT_OUTPUT, r.stdout[-3000:] + r.stderr[-3000:]
+        assert r.returncode == ExitCode.OUTPUT, r.stdout[-3000:] + r.stderr[-3000:]
         assert "Traceback" not in r.stdout + r.stderr
         ends = [ln for ln in r.stdout.splitlines() if ln.startswith("graph: the learner could not")]
         assert len(ends) == 1 and "disk full" in ends[0], r.stdout[-3000:]
@@ -381,7 +381,7 @@ def test_a_refused_schedule_is_refused_before_any_node_starts(
     with pytest.raises(SystemExit) as e:
         cli_main(["graph", "--schedule", str(schedule), "--out", str(tmp_path / "out")])
     r = capsys.readouterr()
-    assert e.value.code == EXIT_BAD_INPUT
+    assert e.value.code == ExitCode.BAD_INPUT
     line = assert_one_line(r.err, "schedule.pd_trials", "[1, ")
     assert "started" not in r.out
     figure("a schedule out of range", f"`weightlift graph` exit {e.value.code}, no node started: "
@@ -408,7 +408,7 @@ def test_a_parameter_the_learner_refuses_ends_the_graph_with_exit_2_and_its_line
                         str(schedule), "--out", str(tmp_path / "out"), "--check", "0", "--quiet"],
                        capture_output=True, text=True, timeout=600, env=ros_env, cwd=tmp_path)
     wall = time.monotonic() - t0
-    assert r.returncode == EXIT_BAD_INPUT, r.stdout[-3000:] + r.stderr[-2000:]
+    assert r.returncode == ExitCode.BAD_INPUT, r.stdout[-3000:] + r.stderr[-2000:]
     ends = [ln for ln in r.stdout.splitlines() if ln.startswith("graph: the learner refused")]
     assert len(ends) == 1 and "record" in ends[0] and "/nope" in ends[0], r.stdout[-3000:]
     assert "graph: done" not in r.stdout and "Traceback" not in r.stdout + r.stderr

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from weightlift_ros.app.graph import pick_run
+from weightlift_ros.app.graph_report import pick_run
 from weightlift_ros.run.records import RunFolder
 from weightlift_ros.search.schedule import ShapingSchedule, schedule_file_parameters
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from weightlift_ros.app.graph import namespaced_file
+from weightlift_ros.app.graph_params import namespaced_file
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
 

@@ -36,6 +36,7 @@ from weightlift_ros.model.world import World
 from weightlift_ros.policy.coupling import coupling
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio.errors import BagError
+from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.run.records import is_output_error, output_error
 from weightlift_ros.search.schedule import schedule_file_parameters
 from weightlift_ros.sim.noise import SensorNoise
@@ -206,7 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not is_output_error(e):
             fail(f"{e.filename or ''}: {e.strerror or e}")     # e.g. an input file that is missing
         print(f"weightlift: error: {output_error(e)}", file=sys.stderr)
-        return graph.EXIT_OUTPUT
+        return ExitCode.OUTPUT
 
 
 if __name__ == "__main__":

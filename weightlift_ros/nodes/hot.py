@@ -33,6 +33,7 @@ from rclpy.qos import HistoryPolicy
 from rclpy.subscription import Subscription
 
 from weightlift_ros.nodes.errors import StartupError
+from weightlift_ros.run.exit_codes import ExitCode
 
 PUBLIC_ENV = "WEIGHTLIFT_RCLPY_PUBLIC"
 WAIT_SET = "rcl wait set (private rclpy API)"
@@ -332,7 +333,7 @@ class HotThread:
         self._subs = subscriptions
         self._logger = logger
         self.stop = threading.Event()
-        self.exit_code = 0
+        self.exit_code: int = ExitCode.DONE
         self.rt_priority = 0
         self._ready = threading.Event()
         self._priority = 0
@@ -355,7 +356,7 @@ class HotThread:
         except Exception:  # noqa: BLE001 - report, then take the whole node down
             if not self.stop.is_set():
                 self._logger.fatal(f"{self.name} failed:\n" + traceback.format_exc())
-                self.exit_code = 1
+                self.exit_code = ExitCode.FAILED
                 os.kill(os.getpid(), signal.SIGTERM)
 
     def close(self) -> None:

@@ -47,7 +47,7 @@ from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.config import nest
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
-from weightlift_ros.nodes import descriptors, presence, qos, runner
+from weightlift_ros.nodes import descriptors, presence, qos
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults, graph_world
 from weightlift_ros.nodes.errors import (
@@ -64,6 +64,7 @@ from weightlift_ros.policy.imitation import imitation_switch_times, untimed_prog
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio import bag_writer, contract
 from weightlift_ros.rosio.errors import BagError
+from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.run.learn import Progress, learn_run, run_config
 from weightlift_ros.run.records import RunFolder, check_writable, is_output_error, output_error
 from weightlift_ros.search.schedule import PAPER_SCHEDULE, SCHEDULE_PARAMETERS, ShapingSchedule
@@ -73,11 +74,6 @@ from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
 
 IMITATION_MODES = ("graph", "in_process")
-# The learner's exit codes, one meaning each (docs/running.md; `weightlift graph` passes them on):
-# 3 a driver or controller vanished and did not come back within vanished_wait, 5 another graph
-# holds this domain and namespace.
-EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NODE_VANISHED, EXIT_OUTPUT = 0, 1, 2, 3, 4
-EXIT_NOT_ALONE = runner.EXIT_NOT_ALONE
 
 
 # --- parameters -------------------------------------------------------------------------------
@@ -414,7 +410,7 @@ def main(args: list[str] | None = None) -> int:
     node: Learner | None = None
     executor = SingleThreadedExecutor()
     spinner: threading.Thread | None = None
-    code = EXIT_DONE
+    code = ExitCode.DONE
     try:
         try:
             node = Learner(stop)
@@ -424,21 +420,21 @@ def main(args: list[str] | None = None) -> int:
             node.learn()
         except (ConfigError, ValueError, ParameterException) as e:
             print(f"learner: error: {e}", file=sys.stderr)
-            code = EXIT_BAD_INPUT
+            code = ExitCode.BAD_INPUT
     except Interrupted:
         pass
     except NodeVanished as e:
         if node is not None:
             node.get_logger().error(str(e))
-        code = EXIT_NODE_VANISHED
+        code = ExitCode.NODE_GONE
     except GraphClash as e:
         if node is not None:
             node.get_logger().error(str(e))
-        code = EXIT_NOT_ALONE
+        code = ExitCode.NOT_ALONE
     except (LearnerError, CallError, BagError) as e:
         if node is not None:
             node.get_logger().error(str(e))
-        code = EXIT_FAILED
+        code = ExitCode.FAILED
     except OSError as e:
         # Disk full or an unwritable folder: one line, no traceback; what the writer left aside
         # goes, every finished trial (its record and bag) stays readable. Any other OSError is
@@ -451,7 +447,7 @@ def main(args: list[str] | None = None) -> int:
                 bag_writer.remove_partials(node.folder.path / "bags")
             except OSError:
                 pass                    # removed at the next start (before_resume)
-        code = EXIT_OUTPUT
+        code = ExitCode.OUTPUT
     finally:
         if node is not None and stop.is_set():
             node.get_logger().info("interrupted; finished trials are in "

@@ -22,7 +22,6 @@ import json
 import os
 import queue
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -48,6 +47,8 @@ from weightlift_ros.nodes.clients import Caller, DriverClient
 from weightlift_ros.nodes.errors import CallError, ReplayError
 from weightlift_ros.nodes.markers import ArmMarkers
 from weightlift_ros.rosio import bag_reader, cdr, contract, errors, stream, typestore
+from weightlift_ros.run import processes
+from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.sim.noise import SensorNoise
 
 
@@ -256,22 +257,12 @@ class Verifier:
                 "max_deviation_effort": dev["effort"]}
 
 
-def spawn_simulator(env: dict[str, str]) -> subprocess.Popen[bytes]:
+def spawn_simulator(env: dict[str, str]) -> processes.Child:
+    """A lockstep simulator of its own for ``--verify``, its output discarded."""
     argv = [sys.executable, "-c",
             "import sys; from weightlift_ros.nodes.simulator import main; sys.exit(main())",
             "--ros-args", "-p", "mode:=lockstep"]
-    return subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)
-
-
-def stop_process(p: subprocess.Popen[bytes], grace: float = 10.0) -> None:
-    if p.poll() is None:
-        os.killpg(p.pid, signal.SIGINT)
-        try:
-            p.wait(grace)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+    return processes.start("simulator", argv, env=env)
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -321,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         bag.check()         # a damaged bag is refused whole, before anything is published
     except errors.BagError as e:
         print(f"replay: error: BAG: {e}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     world = None
     # A bag that recorded /arm/markers plays them; one without gets them drawn from its samples.
     if not (args.verify or args.no_markers or bag.counts.get(contract.MARKERS, 0) > 0):
@@ -329,7 +320,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             world = World.load(args.arm_file, args.arena_file)
         except ConfigError as e:
             print(f"replay: error: --arm-file/--arena-file: {e}", file=sys.stderr)
-            return 2
+            return ExitCode.BAD_INPUT
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     sim = spawn_simulator(env) if args.verify and not args.no_spawn else None
@@ -342,13 +333,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    code = 0
+    code: int = ExitCode.DONE
     try:
         if args.verify:
             out = Verifier(node, args.timeout).run(bag)
             ok = out["max_deviation"] <= args.tolerance
             out["ok"] = ok
-            code = 0 if ok else 1
+            code = ExitCode.DONE if ok else ExitCode.FAILED
             print(json.dumps(out) if args.json else
                   f"verify {bag.path}: {out['steps']} lockstep steps re-simulated, largest deviation "
                   f"{out['max_deviation']:.3g} (q {out['max_deviation_q']:.3g} rad, qd "
@@ -364,14 +355,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "replayed " + ", ".join(f"{n} on {t}" for t, n in counts.items()), flush=True)
     except (ReplayError, errors.BagError, errors.ContractError) as e:
         print(f"replay: error: {e}", file=sys.stderr)
-        code = 2
+        code = ExitCode.BAD_INPUT
     finally:
         executor.shutdown(timeout_sec=1.0)
         spinner.join(timeout=2.0)
         node.destroy_node()
         rclpy.try_shutdown()
         if sim is not None:
-            stop_process(sim)
+            sim.stop()
     return code
 
 

@@ -18,21 +18,21 @@ from rclpy.signals import SignalHandlerOptions
 
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.hot import EXECUTOR, HotThread
+from weightlift_ros.run.exit_codes import ExitCode
 
 # --- main helper ----------------------------------------------------------------------------
 N = TypeVar("N", bound=Node)
-# A node's exit codes: 0 after SIGINT/SIGTERM, 1 its hot loop failed, 2 a bad parameter,
-# 5 another graph holds this domain and namespace (docs/running.md).
-EXIT_NOT_ALONE = 5
-
-
+# A node's exit codes (run/exit_codes.py): DONE after SIGINT/SIGTERM, FAILED its hot loop
+# failed, BAD_INPUT a bad parameter, NOT_ALONE another graph or driver holds this domain and
+# namespace. EXIT_NOT_ALONE: the simulator's name for the last.
+EXIT_NOT_ALONE = ExitCode.NOT_ALONE
 
 
 def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
              executor_factory: Callable[[N], Any] | None = None, **kwargs: Any) -> int:
     """Init rclpy, build the node, spin it until SIGINT/SIGTERM, then stop the node's own threads
     (its ``close()``, if it has one), destroy it and shut down. Returns the exit code: 0 after a
-    signal, 2 for a :class:`StartupError` (its message printed on one line)."""
+    signal, 2 (``BAD_INPUT``) for a :class:`StartupError` (its message printed on one line)."""
     argv = sys.argv if args is None else args
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
@@ -44,7 +44,7 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
     signal.signal(signal.SIGTERM, _on_signal)
     executor: Any = None
     node: N | None = None
-    code = 0
+    code: int = ExitCode.DONE
     try:
         node = node_cls(**kwargs)
         executor = executor_factory(node) if executor_factory else SingleThreadedExecutor()
@@ -59,10 +59,10 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
                 continue
     except StartupError as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
-        code = 2
+        code = ExitCode.BAD_INPUT
     except ParameterException as e:       # a value from a params file or -p out of its range
         print(f"error: {e}", file=sys.stderr, flush=True)
-        code = 2
+        code = ExitCode.BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
