@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -44,30 +43,13 @@ from weightlift_ros.model.world import World
 from weightlift_ros.nodes import hot, qos
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.rosio import cdr, contract
+from weightlift_ros.run import processes
 
 # the arm's joints, as config/arm.yaml names them
 JOINT_NAMES = World.load().arm.joint_names
 
 REPO = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
-
-
-def _start(name: str, argv: list[str], env: dict[str, str], logdir: Path) -> subprocess.Popen[bytes]:
-    out = open(logdir / f"{name}.log", "wb")
-    return subprocess.Popen(argv, env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
-                            start_new_session=True)
-
-
-def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
 
 
 def _loadavg() -> str:
@@ -194,8 +176,10 @@ def node_paths(logdir: Path, names: tuple[str, ...] = ("simulator", "controller"
 
 def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logdir: Path,
              priority: int) -> dict[str, Any]:
-    procs = [_start("simulator", [str(BIN / "simulator"), "--ros-args", "-p", f"mode:={mode}"], env, logdir),
-             _start("controller", [str(BIN / "controller")], env, logdir)]
+    procs = processes.Supervisor()
+    for name, argv in (("simulator", [str(BIN / "simulator"), "--ros-args", "-p", f"mode:={mode}"]),
+                       ("controller", [str(BIN / "controller")])):
+        procs.start(name, argv, env=env, cwd=REPO, log=logdir / f"{name}.log")
     out: dict[str, Any] = {"mode": mode}
     listener = Listener()
     try:
@@ -203,8 +187,9 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
         if learner:
             bags = logdir / f"learner_{mode}"
             params = REPO / "config" / f"graph_{mode}.yaml"
-            procs.append(_start("learner", [str(BIN / "learner"), "--ros-args", "--params-file",
-                                            str(params), "-p", f"output_dir:={bags}"], env, logdir))
+            procs.start("learner", [str(BIN / "learner"), "--ros-args", "--params-file",
+                                    str(params), "-p", f"output_dir:={bags}"],
+                        env=env, cwd=REPO, log=logdir / "learner.log")
             time.sleep(15.0)       # the learner runs its imitation trial, then drives trials
         else:
             listener.start_trial()
@@ -226,7 +211,7 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
             listener.stop_trial()
     finally:
         listener.close()
-        _stop(procs)
+        procs.stop()
     out["nodes"] = node_paths(logdir)
     return out
 
@@ -275,22 +260,20 @@ def load_graphs(n: int, hogs: int, domain: int, schedule: str, logdir: Path,
     print(f"load: {n} lockstep graphs + {hogs} busy processes; uptime before: "
           f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     hog = _hog(hogs)
-    procs = []
+    procs = processes.Supervisor()
     t0 = time.monotonic()
     try:
         for i in range(n):
             tree = code[i % len(code)]
             env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                        ROS_DOMAIN_ID=str(domain + i), PYTHONUNBUFFERED="1", PYTHONPATH=str(tree))
-            out = open(logdir / f"graph{i}.log", "wb")
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--config",
-                 "graph_lockstep.yaml", "--schedule", schedule, "--out", str(logdir / f"g{i}"),
-                 "--progress", "60"], env=env, cwd=tree, stdout=out, stderr=subprocess.STDOUT,
-                start_new_session=True))
-        codes = [p.wait() for p in procs]
+            procs.start(f"graph{i}", [
+                sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--config",
+                "graph_lockstep.yaml", "--schedule", schedule, "--out", str(logdir / f"g{i}"),
+                "--progress", "60"], env=env, cwd=tree, log=logdir / f"graph{i}.log")
+        codes = [c.wait() for c in procs]
     finally:
-        _stop(procs)
+        procs.stop()
         for h in hog:
             h.kill()
             h.wait()

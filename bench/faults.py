@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from weightlift_ros.model.world import World
+from weightlift_ros.run import processes
 from weightlift_ros.run.learn import learn_run
 from weightlift_ros.run.records import RunFolder
 from weightlift_ros.search.schedule import ShapingSchedule
@@ -56,11 +57,9 @@ class GraphRun:
     def __init__(self, out: Path, schedule: Path, domain: int, log: Path) -> None:
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain))
         self.log = log
-        with open(log, "wb") as f:
-            self.p = subprocess.Popen(
-                [sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--schedule",
-                 str(schedule), "--out", str(out), "--check", "0", "--quiet", "--progress", "3600"],
-                env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+        self.child = processes.start("graph", [
+            sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--schedule", str(schedule),
+            "--out", str(out), "--check", "0", "--quiet", "--progress", "3600"], env=env, log=log)
 
     def text(self) -> str:
         return self.log.read_text(errors="replace")
@@ -74,11 +73,9 @@ class GraphRun:
         raise RuntimeError(f"{node} not started:\n{self.text()[-2000:]}")
 
     def wait(self, timeout: float = 600.0) -> int:
-        try:
-            return self.p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.p.pid, signal.SIGINT)
-            return self.p.wait(60)
+        """Its exit code; past ``timeout`` s it is stopped (Ctrl-C, up to 60 s, then SIGKILL)."""
+        code = self.child.wait(timeout)
+        return self.child.stop(grace=60.0) if code is None else code
 
     def last_graph_line(self) -> str:
         lines = [ln for ln in self.text().splitlines() if ln.startswith("graph: ")
