@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from weightlift_ros.app.cli import main as cli_main
-from weightlift_ros.app.graph import namespaced_file
+from weightlift_ros.app.graph_params import namespaced_file
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
 
