@@ -9,7 +9,7 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "weightlift_ros"
 # A layer may import itself and the layers before it in this list.
-LAYERS = ["jit", "model", "sim", "policy", "engine", "search", "run", "rosio", "mjsim",
+LAYERS = ["jit", "model", "sim", "policy", "engine", "search", "run", "rosio", "driver", "mjsim",
           "experiments", "envs", "app", "nodes"]
 # The experiments are sub-commands of the command line: they take its argument types and error
 # line from app.args (which imports no experiment, so no module cycle).

@@ -39,7 +39,7 @@ import time
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -50,6 +50,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from weightlift_ros.driver import status
+from weightlift_ros.driver.status import Status
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import (
     DERIVED_SEED_RANGE,
@@ -57,11 +59,9 @@ from weightlift_ros.model.units import (
     PAYLOAD_RANGE,
     range_error,
 )
-from weightlift_ros.nodes import descriptors, hot, qos, runner
+from weightlift_ros.nodes import descriptors, diagnostics, hot, qos, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
-from weightlift_ros.nodes.markers import time_msg
-from weightlift_ros.nodes.simulator import _kv
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import step_event
@@ -237,10 +237,8 @@ class DriverAdapter(runner.HotNode):
                 if code != EVENT_NONE:
                     self._latched = event_name(code, self.world.arena.names)
                     self._stops += 1
-                    self._event(contract.PROTECTIVE_STOP_STATUS, DiagnosticStatus.ERROR,
-                                f"protective stop: {self._latched}",
-                                {**contract.event_values(self._latched, stamp),
-                                 "protective_stops": self._stops}, stamp)
+                    self._event(status.protective_stop_event(self._latched, stamp, self._stops),
+                                stamp)
             self._last_stamp = max(stamp, self._last_stamp)
             self._last_q[:] = q
             self._last_wall = now
@@ -270,8 +268,7 @@ class DriverAdapter(runner.HotNode):
                   "homing_wall_s": round(homed - mounted, 3),
                   "reset_wall_s": round(time.monotonic() - wall, 3)}
         self.get_logger().debug(f"homed: {homing}")
-        self._event(contract.RESET_STATUS, DiagnosticStatus.OK, "reset",
-                    {"t0_ns": t0, "resets": self._resets, **homing}, t0)
+        self._event(status.reset_event(t0, self._resets, **homing), t0)
         res.success, res.message = True, contract.reset_answer(t0)
         return res
 
@@ -283,8 +280,9 @@ class DriverAdapter(runner.HotNode):
         if self._payload_cli is None:
             why = (f"payload {want:g} kg requested, the arm carries {mounted:g} kg: an operator "
                    f"must mount it, then set {contract.DRIVER_NODE} mounted_payload:={want:g}")
-            self._event(contract.DRIVER_STATUS, DiagnosticStatus.WARN, f"operator: {why}",
-                        {"payload_mass": want, "mounted_payload": mounted}, self._last_stamp)
+            self._event(Status(contract.DRIVER_STATUS, status.WARN, f"operator: {why}",
+                               {"payload_mass": want, "mounted_payload": mounted}),
+                        self._last_stamp)
             return why
         if not self._payload_cli.wait_for_service(timeout_sec=self.p("sample_timeout")):
             return f"{self.payload_node}: no set_parameters service"
@@ -334,14 +332,9 @@ class DriverAdapter(runner.HotNode):
             self._move = None
             return move, move.why
 
-    def _event(self, name: str, level: int, message: str, values: dict[str, Any],
-               stamp: int) -> None:
-        """A status at once, under the simulator's names (contract.DRIVER_STATUSES)."""
-        msg = DiagnosticArray()
-        msg.header.stamp = time_msg(max(stamp, 0))
-        msg.status = [DiagnosticStatus(level=level, name=name, message=message,
-                                       hardware_id=contract.DRIVER_NODE, values=_kv(values))]
-        self.diag_pub.publish(msg)
+    def _event(self, event: Status, stamp: int) -> None:
+        """A status at once, as the simulator's core builds them (driver/status.py)."""
+        self.diag_pub.publish(diagnostics.array(stamp, [event]))
 
 
 def main(args: list[str] | None = None) -> int:

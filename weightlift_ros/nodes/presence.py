@@ -8,6 +8,7 @@ seconds (docs/interfaces.md, "One graph per domain and namespace"; docs/running.
   (:data:`~weightlift_ros.rosio.contract.LIVELINESS_LEASE`); a reader of each learns within the
   lease that its writer's process is gone, where the node list keeps a SIGKILLed node for the
   DDS participant lease (20 s) and a service call only times out.
+- :class:`SoleDriver`: a driver refuses to start, and to reset, beside another live driver.
 - :func:`probe` (``python -m weightlift_ros.nodes.presence``): the nodes seen in some domains, for
   ``weightlift graph`` to pick a free domain or check the one it is given.
 """
@@ -19,9 +20,10 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.clock import Clock
 from rclpy.context import Context
 from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -98,6 +100,44 @@ class AliveWriters:
 
     def _changed(self, info: QoSLivelinessChangedInfo) -> None:
         self.count = info.alive_count
+
+
+# s after a driver starts to look for another graph in its domain and namespace (discovery on
+# localhost takes well under a second; the learner checks again before every trial), and how many
+# looks: discovery on a loaded machine can take longer than one
+STARTUP_LOOK = 2.0
+STARTUP_LOOKS = 15
+
+
+class SoleDriver:
+    """A driver's rule that it is the only live one in its domain and namespace: :meth:`other`
+    names another on demand (at each reset: two drivers mixed, a trial would be neither one's),
+    and a timer on ``clock`` looks every STARTUP_LOOK s for STARTUP_LOOKS looks after the start,
+    calling ``refuse(why)`` if it finds one (the running one refuses resets while both are up).
+    A node whose process was killed stays in the node list for the DDS participant lease (20 s)
+    - a driver, or a learner, restarted after it must go on - so only a driver whose
+    /robot_description writer is alive counts (this one's own counts as one); the learner checks
+    the rest."""
+
+    def __init__(self, node: Node, refuse: Callable[[str], None], clock: Clock) -> None:
+        self._node, self._refuse, self._looks = node, refuse, 0
+        self._alive = AliveWriters(node, contract.ROBOT_DESCRIPTION, String)
+        self._timer = node.create_timer(STARTUP_LOOK, self._look, clock=clock)
+
+    def other(self) -> str | None:
+        other = clash(self._node, (contract.DRIVER_NODE,), (contract.JOINT_STATES,))
+        return other if other is not None and self._alive.count > 1 else None
+
+    def _look(self) -> None:
+        self._looks += 1
+        if self._looks >= STARTUP_LOOKS:
+            self._timer.cancel()
+        if (other := self.other()) is not None:
+            self._refuse(other)
+
+    def destroy(self) -> None:
+        self._node.destroy_timer(self._timer)
+        self._node.destroy_subscription(self._alive.subscription)
 
 
 class Liveliness:
