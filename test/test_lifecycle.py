@@ -1,8 +1,9 @@
 """The simulator as a managed (lifecycle) node, in a real process driven through its
 ``~/change_state`` and ``~/get_state`` services: configure publishes sample 0 and nothing steps,
 activate starts stepping, commands sent while inactive are never applied, deactivate zeroes the
-held command, cleanup removes the interfaces, configure again brings them back; ``autostart``
-(the default) comes up active."""
+held command, cleanup removes the interfaces, configure again brings them back. (``autostart``,
+the default, coming up active: test_simulator_node.py; the rules of each transition - commands
+dropped at activate, the held command zeroed at deactivate - in-process: test_driver_core.py.)"""
 
 from __future__ import annotations
 
@@ -113,15 +114,3 @@ def test_transitions_and_commands_ignored_while_inactive(managed: GraphClient,
     assert state(c) == "finalized"
     c.wait_for(lambda: not offered(c), 10, "the driver's topics released at shutdown")
     assert processes.procs[0][1].poll() is None     # finalized, not crashed
-
-
-def test_autostart_comes_up_active(processes: Processes, ros_domain: int) -> None:
-    processes.start_module("simulator", "weightlift_ros.nodes.simulator", "--ros-args",
-                           "-p", "mode:=lockstep")
-    c = GraphClient(ros_domain)
-    try:
-        assert c.wait_for(lambda: state(c), 30, "get_state") == "active"
-        t0 = c.reset()
-        assert step(c, [1.0, 0.0, 0.0], t0)[0] == t0 + DT
-    finally:
-        c.close()

@@ -1,29 +1,36 @@
 """The simulator node (``arm_simulator``) as a real process, driven from this test's rclpy node
-playing the controller: parameter validation, command rejection, the realtime rate, the watchdog,
-the latched protective stop, and lockstep's re-published sample 0 and determinism (bit for bit
-the in-process Plant's samples for the same commands)."""
+playing the controller. The driver's rules themselves - validation, saturation, the held command,
+the watchdog, the protective stop, reset, the flow window, the counters - are the driver core's
+and are tested in-process on a clock of ticks (test/test_driver_core.py). Here, what only a
+process shows: autostart, the parameter services refusing a bad value and keeping the old one,
+the markers and the robot description reaching a late subscriber, the re-published sample 0, the
+status arrays on /diagnostics, and in each mode that the node publishes exactly what the core
+computes for the same commands (every sample bit for bit)."""
 
 from __future__ import annotations
 
 import math
 import time
 import xml.etree.ElementTree as ET
+from collections import deque
 from collections.abc import Iterator
-from typing import Any
 
 import numpy as np
 import pytest
-from std_msgs.msg import String
+from lifecycle_msgs.srv import GetState
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 from test.conftest import Processes
 from test.ros_graph_client import GraphClient
+from weightlift_ros.driver.core import DriverCore
+from weightlift_ros.driver.status import Status
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import qos
 from weightlift_ros.rosio import cdr, contract, frames
 from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.sim.noise import SensorNoise
-from weightlift_ros.sim.plant import Plant
 
 # the arm's joints, as config/arm.yaml names them
 JOINT_NAMES = World.load().arm.joint_names
@@ -33,6 +40,7 @@ pytestmark = [pytest.mark.ros]
 WORLD = World.load()
 DT = WORLD.arm.dt_ns
 NODE = "arm_simulator"
+STAMP = slice(4, 12)        # a serialized JointState's header stamp (after the encapsulation)
 
 
 def start_sim(processes: Processes, ros_domain: int, *params: str) -> GraphClient:
@@ -82,35 +90,53 @@ def status_with(client: GraphClient, cond: object, timeout: float = 5.0) -> dict
                                         None), timeout, "a matching driver status", 0.05)
 
 
-def test_parameters_are_validated_and_rejections_keep_the_old_value(
+class Core:
+    """The driver core in this process, fed the commands the node was fed, on a clock of ticks:
+    what the node must have published (``samples``, serialized, and ``events``)."""
+
+    def __init__(self, mode: str) -> None:
+        self.now = 0
+        self.inbox: deque[bytes] = deque()
+        self.samples: list[bytes] = []
+        self.events: list[Status] = []
+        self.core = DriverCore(WORLD, mode, self, lambda: self.samples.append(
+            self.core.sample.serialized()), self.events.append, lambda _t, _th: None,
+            watchdog_ns=50_000_000, clock=lambda: self.now)
+
+    def take(self, i: int) -> bytes | None:
+        return self.inbox.popleft() if i == 0 and self.inbox else None
+
+
+def same_but_stamp(node: list[bytes], core: list[bytes], offset_ns: int) -> None:
+    """Every sample the same bytes but the stamp, which is the core's plus ``offset_ns``."""
+    assert len(node) == len(core)
+    for k, (a, b) in enumerate(zip(node, core, strict=True)):
+        assert a[STAMP.stop:] == b[STAMP.stop:], f"sample {k}"
+        assert cdr.read_header_stamp(a) == cdr.read_header_stamp(b) + offset_ns, f"sample {k}"
+
+
+def get_state(c: GraphClient) -> str:
+    res = c._call(GetState, contract.node_name(NODE, "get_state"), GetState.Request())
+    return str(res.current_state.label)
+
+
+def command_bytes(values: list[float]) -> bytes:
+    return bytes(serialize_message(Float64MultiArray(data=[float(v) for v in values])))
+
+
+def test_lockstep_node_serves_its_interfaces_and_publishes_what_the_core_computes(
         lockstep: GraphClient, processes: Processes) -> None:
     c = lockstep
-    bad = {"payload_mass": 120.0, "noise_q_std": -0.5, "noise_qd_std": 2.0, "noise_seed": -1,
-           "watchdog_timeout": 0.0, "marker_period": math.nan, "mode": "realtime",
-           "arm_file": "other.yaml"}
-    for name, value in bad.items():
-        [(ok, reason)] = c.set_params(NODE, {name: value})
-        assert not ok, name
-        assert name in reason, (name, reason)
-    [(ok, reason)] = c.set_params(NODE, {"payload_mass": 1})     # an int is not a double
-    assert not ok
-    assert c.get_params(NODE, bad) == {
-        "payload_mass": 0.0, "noise_q_std": 0.0, "noise_qd_std": 0.0, "noise_seed": 0,
-        "watchdog_timeout": 0.1, "marker_period": 0.1, "mode": "lockstep", "arm_file": "arm.yaml"}
-    # A valid payload is accepted, but only takes effect at the next reset.
-    assert c.set_params(NODE, {"payload_mass": 2.5}) == [(True, "")]
-    assert c.get_params(NODE, ["payload_mass"]) == {"payload_mass": 2.5}
-    assert status_with(c, lambda s: True)["payload_mass"] == "0"
-    t0 = c.reset()
-    assert status_with(c, lambda s: s["t0_ns"] == str(t0))["payload_mass"] == "2.5"
-    assert processes.procs[0][1].poll() is None                  # alive throughout
+    assert get_state(c) == "active"                  # autostart: configured and active
 
-
-def test_markers_reach_a_late_subscriber_with_the_arena(lockstep: GraphClient) -> None:
-    got: list[MarkerArray] = []
-    lockstep.node.create_subscription(MarkerArray, contract.MARKERS, got.append, qos.MARKERS_QOS)
-    lockstep.wait_for(lambda: got, 10, "/arm/markers")
-    arena = {m.text: m for m in got[0].markers if m.ns == "arena"}
+    # Markers and description reach a late subscriber (transient local).
+    markers: list[MarkerArray] = []
+    c.node.create_subscription(MarkerArray, contract.MARKERS, markers.append, qos.MARKERS_QOS)
+    described: list[String] = []
+    c.node.create_subscription(String, contract.ROBOT_DESCRIPTION, described.append,
+                               qos.ROBOT_DESCRIPTION_QOS)
+    c.wait_for(lambda: markers and described, 10, "/arm/markers and /robot_description")
+    arena = {m.text: m for m in markers[0].markers if m.ns == "arena"}
     assert set(arena) == set(WORLD.arena.names)
     for name, (x0, x1, y0, y1) in zip(WORLD.arena.names, WORLD.arena.rects, strict=True):
         m = arena[name]
@@ -119,215 +145,124 @@ def test_markers_reach_a_late_subscriber_with_the_arena(lockstep: GraphClient) -
         p = m.pose.position
         assert (p.x, p.y, p.z) == pytest.approx(frames.to_world((x0 + x1) / 2, (y0 + y1) / 2))
         assert (m.scale.x, m.scale.z) == pytest.approx((x1 - x0, y1 - y0))
-    arm = next(m for m in got[0].markers if m.ns == "arm")
+    arm = next(m for m in markers[0].markers if m.ns == "arm")
     # At rest at the start, hanging straight down from the shoulder: along world -z.
-    assert [c for p in arm.points for c in (p.x, p.y, p.z)] == pytest.approx(
+    assert [v for p in arm.points for v in (p.x, p.y, p.z)] == pytest.approx(
         [0, 0, 0, 0, 0, -1, 0, 0, -2, 0, 0, -3])
+    assert described[0].data == robot_description(WORLD, 0.0)
 
-
-def test_robot_description_reaches_a_late_subscriber_and_follows_the_payload(
-        lockstep: GraphClient) -> None:
-    """/robot_description (transient local): the URDF of the simulated World with the payload
-    applied; republished when a reset applies another payload, and only then."""
-    got: list[String] = []
-    lockstep.node.create_subscription(String, contract.ROBOT_DESCRIPTION, got.append,
-                                      qos.ROBOT_DESCRIPTION_QOS)
-    lockstep.wait_for(lambda: got, 10, "/robot_description")
-    assert got[0].data == robot_description(WORLD, 0.0)
-    assert lockstep.set_params(NODE, {"payload_mass": 2.5}) == [(True, "")]
-    assert len(got) == 1                          # the parameter alone changes nothing
-    lockstep.reset()
-    lockstep.wait_for(lambda: len(got) == 2, 10, "the description with 2.5 kg")
-    assert got[1].data == robot_description(WORLD, 2.5)
-    payload = ET.fromstring(got[1].data).find(f"link[@name='{contract.PAYLOAD_FRAME}']")
-    assert payload is not None and payload.find("inertial/mass").get("value") == "2.5"  # type: ignore[union-attr]
-    lockstep.reset()                              # the same payload: nothing new
-    t0 = lockstep.reset()
-    status_with(lockstep, lambda s: s["t0_ns"] == str(t0))
-    assert len(got) == 2
-
-
-def test_bad_commands_are_rejected_counted_and_the_last_valid_one_held(
-        lockstep: GraphClient, processes: Processes) -> None:
-    c = lockstep
-    t0 = c.reset()
-    stamp = c.wait_for(lambda: (s := newest(c))[0] == t0 and s, 5, "sample 0")[0]
-    sequence: list[tuple[list[float] | bytes, list[float]]] = [
-        ([1.0, 2.0, 3.0], [1.0, 2.0, 3.0]),
-        ([math.nan, 0.0, 0.0], [1.0, 2.0, 3.0]),           # non-finite: rejected, held
-        ([4.0, 5.0], [1.0, 2.0, 3.0]),                     # wrong length: rejected, held
-        ([math.inf, 0.0, 0.0], [1.0, 2.0, 3.0]),
-        (b"\x00\x01\x00\x00\x07", [1.0, 2.0, 3.0]),        # undecodable bytes
-        ([100.0, -100.0, 0.5], [50.0, -50.0, 0.5]),        # saturated at the arm's 50 Nm
-    ]
-    for command, effort in sequence:
-        stamp, _, _, applied = step(c, command, stamp)
-        np.testing.assert_array_equal(applied, effort, err_msg=str(command))
-    assert stamp == t0 + len(sequence) * DT
-    s = status_with(c, lambda s: s["rejected_commands"] == "4")
-    assert s["commands"] == "2" and s["steps"] == str(len(sequence))
-    assert "rejected command" in processes.log("simulator")
-    assert processes.procs[0][1].poll() is None
-
-
-def test_lockstep_republishes_sample_0_and_is_deterministic(lockstep: GraphClient) -> None:
-    c = lockstep
-    noise = (0.01, 0.02, 11)
-    assert all(ok for ok, _ in c.set_params(NODE, {"payload_mass": 0.75, "noise_q_std": noise[0],
+    # Parameters: a bad value is refused with its name, the old one kept.
+    bad = {"payload_mass": 120.0, "noise_q_std": -0.5, "noise_qd_std": 2.0, "noise_seed": -1,
+           "watchdog_timeout": 0.0, "marker_period": math.nan, "mode": "realtime",
+           "arm_file": "other.yaml"}
+    for name, value in bad.items():
+        [(ok, reason)] = c.set_params(NODE, {name: value})
+        assert not ok and name in reason, (name, reason)
+    [(ok, reason)] = c.set_params(NODE, {"payload_mass": 1})     # an int is not a double
+    assert not ok
+    assert c.get_params(NODE, bad) == {
+        "payload_mass": 0.0, "noise_q_std": 0.0, "noise_qd_std": 0.0, "noise_seed": 0,
+        "watchdog_timeout": 0.1, "marker_period": 0.1, "mode": "lockstep", "arm_file": "arm.yaml"}
+    # Valid ones are accepted and take effect at the next reset, which describes the new arm.
+    payload, noise = 0.75, (0.01, 0.02, 11)
+    assert all(ok for ok, _ in c.set_params(NODE, {"payload_mass": payload,
+                                                   "noise_q_std": noise[0],
                                                    "noise_qd_std": noise[1],
                                                    "noise_seed": noise[2]}))
+    assert status_with(c, lambda s: True)["payload_mass"] == "0"
+    assert len(described) == 1                        # the parameter alone changes nothing
+    c.clear()
+    t0 = c.reset()
+    c.wait_for(lambda: len(described) == 2, 10, "the description with 0.75 kg")
+    assert described[1].data == robot_description(WORLD, payload)
+    mass = ET.fromstring(described[1].data).find(f"link[@name='{contract.PAYLOAD_FRAME}']")
+    assert mass is not None and mass.find("inertial/mass").get("value") == "0.75"  # type: ignore[union-attr]
+
+    # Nobody answers yet: sample 0 comes again, the same bytes.
+    def copies() -> list[bytes]:
+        return [b for _, b in c.raw(contract.JOINT_STATES) if cdr.read_header_stamp(b) == t0]
+
+    c.wait_for(lambda: len(copies()) >= 3, 5, "re-published sample 0")
+    assert len(set(copies())) == 1
+
+    # The same commands - valid, rejected and saturated ones - into the node and into the core.
     rng = np.random.default_rng(3)
-    commands = rng.uniform(-60, 60, size=(150, 3))
-    runs = []
-    for _ in range(2):
-        c.clear()
-        t0 = c.reset()
-        # Nobody answers: sample 0 comes again every 5 ms, the same bytes.
-        def copies(t0: int = t0) -> list[tuple[int, bytes]]:
-            return [(t, b) for t, b in c.raw(contract.JOINT_STATES) if cdr.read_header_stamp(b) == t0]
-
-        c.wait_for(lambda: len(copies()) >= 5, 5, "re-published sample 0")
-        assert len({b for _, b in copies()}) == 1
-        gaps = np.diff([t for t, _ in copies()]) * 1e-6
-        # load only lengthens the gaps: a lower bound is the part that cannot flake
-        assert np.median(gaps) >= 2.5
-        stamp = t0
-        rows = [newest(c)]
-        for u in commands:
-            rows.append(step(c, list(u), stamp))
-            stamp = rows[-1][0]
-        runs.append(rows)
-    # The in-process Plant stepped with the same commands gives the same samples, bit for bit.
-    plant = Plant(WORLD, 0.75, SensorNoise(*noise))
-    expect = [(*plant.measured(), plant.applied.copy())]
-    for u in commands:
-        plant.apply(u)
-        expect.append((*plant.measured(), plant.applied.copy()))
-    for rows in runs:
-        assert [r[0] - rows[0][0] for r in rows] == [k * DT for k in range(len(rows))]
-        for (_, q, qd, eff), (eq, eqd, eeff) in zip(rows, expect, strict=True):
-            np.testing.assert_array_equal(q, eq)
-            np.testing.assert_array_equal(qd, eqd)
-            np.testing.assert_array_equal(eff, eeff)
-    assert runs[1][0][0] > runs[0][-1][0]         # sim time goes on across resets
+    commands = [command_bytes([1.0, 2.0, 3.0]), command_bytes([math.nan, 0.0, 0.0]),
+                command_bytes([4.0, 5.0]), b"\x00\x01\x00\x00\x07",
+                command_bytes([100.0, -100.0, 0.5])]
+    commands += [command_bytes(list(u)) for u in rng.uniform(-60, 60, size=(150, 3))]
+    stamp = t0
+    for b in commands:
+        stamp = step(c, b, stamp)[0]
+    s = status_with(c, lambda s: s["steps"] == str(len(commands)))
+    node = [copies()[0]] + [b for _, b in c.raw(contract.JOINT_STATES)
+                            if cdr.read_header_stamp(b) > t0]
+    ref = Core("lockstep")
+    ref.core.reset(payload, SensorNoise(*noise))
+    ref.core.activate()
+    for b in commands:
+        ref.inbox.append(b)
+        ref.core.lockstep_wake()
+    same_but_stamp(node, ref.samples, t0)
+    assert (s["rejected_commands"], s["commands"]) == (str(ref.core.rejected),
+                                                       str(ref.core.commands)) == ("3", "152")
+    assert "rejected command" in processes.log("simulator")
+    # Sim time goes on across resets: sample 0 of the next trial is one dt after the newest.
+    t1 = c.reset()
+    assert t1 == stamp + DT
+    status_with(c, lambda s: s["t0_ns"] == str(t1))
+    assert len(described) == 2                        # the same payload: described once
+    assert processes.procs[0][1].poll() is None      # alive throughout
 
 
-def test_realtime_publishes_at_1khz_with_exact_sim_time_stamps(realtime: GraphClient) -> None:
+def test_realtime_node_publishes_what_the_core_computes(realtime: GraphClient) -> None:
     c = realtime
-    time.sleep(0.5)
-    c.clear()
-    time.sleep(2.0)
-    msgs = c.raw(contract.JOINT_STATES)
-    reader = cdr.JointStateReader(JOINT_NAMES)
-    stamps = np.array([reader.read(b) for _, b in msgs])
-    wall = (msgs[-1][0] - msgs[0][0]) * 1e-9
-    rate = (len(msgs) - 1) / wall
-    # Loose: the machine is shared; bench/bench_ros.py measures the precise figures.
-    assert 700 < rate < 1300, rate
-    assert np.all(np.diff(stamps) == DT)           # no sample lost, sim time exact
-    s = status_with(c, lambda s: True, timeout=3)
-    assert s["mode"] == "realtime"
-    assert 700 < float(s["achieved_rate_hz"]) < 1300, s
-    assert float(s["period_mean_ms"]) == pytest.approx(1.0, rel=0.3), s
-
-
-def test_realtime_holds_the_command_and_the_watchdog_zeroes_a_stale_one(realtime: GraphClient) -> None:
-    c = realtime
-    c.reset()
-
-    def applied(value: list[float]) -> bool:
-        return bool(np.any(np.all(c.samples().effort == value, axis=1)))
-
-    c.clear()
-    for _ in range(5):                              # a few commands, then silence
-        c.send_command([1.5, 0.0, 0.0])
-        time.sleep(0.005)
-    c.wait_for(lambda: applied([1.5, 0.0, 0.0]), 2, "the held command", 0.05)
-    c.wait_for(lambda: np.array_equal(newest(c)[3], [0.0, 0.0, 0.0]), 2, "the watchdog's zero torque")
-    trips = c.wait_for(lambda: [s for s in c.statuses(contract.WATCHDOG_STATUS)
-                                if s["_message"].startswith("watchdog")], 2, "the watchdog event")
-    assert trips[0]["watchdog_trips"] == "1" and trips[0]["_level"] == "1"
-    # Zero-order hold: between commands 20 ms apart (< 50 ms timeout) the torque never drops.
-    c.clear()
-    for _ in range(10):
-        c.send_command([0.0, 2.0, 0.0])
-        time.sleep(0.02)
-    efforts = c.samples().effort
-    first = int(np.argmax(efforts[:, 1] == 2.0))
-    assert efforts[first:, 1].min() == 2.0 and len(efforts) - first > 100
-    # Silence again: the second trip, and the watchdog holds zero torque.
-    assert status_with(c, lambda s: s["watchdog_trips"] == "2")["watchdog_active"] == "true"
-
-
-def test_a_joint_limit_latches_a_protective_stop_until_reset(realtime: GraphClient) -> None:
-    c = realtime
-    c.reset()
-    push = [0.0, 50.0, 0.0]                          # the elbow alone, to its limit
-
-    def pushed_until(cond: object, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while not cond():                            # type: ignore[operator]
-            assert time.monotonic() < deadline, "timed out"
-            c.send_command(push)
-            time.sleep(0.01)
-
-    pushed_until(lambda: c.events(), 10)
-    [(event_stamp, event)] = c.events()
-    assert event == "joint_limit"
-    # Latched: the command keeps coming, the applied torque stays zero.
-    pushed_until(lambda: newest(c)[0] > event_stamp + 200 * DT, 5)
-    s = c.samples()
-    after = s.stamps > event_stamp
-    assert np.all(s.effort[after] == 0.0)
-    # Before it, the push was applied (the 50 ms watchdog may zero a few samples when this test
-    # process stalls under load, so only the applied values are checked, not their continuity).
-    before = s.effort[s.stamps < event_stamp][-100:, 1]
-    assert np.any(before == 50.0) and np.all((before == 50.0) | (before == 0.0))
-    status = status_with(c, lambda s: s["protective_stop"] == "joint_limit")
-    assert status["_level"] == "2" and status["_message"] == "protective stop: joint_limit"
-    # the stop's own stable status, from the same array: ERROR while latched, counted
-    latched = [s for s in c.statuses(contract.PROTECTIVE_STOP_STATUS) if "event" not in s][-1]
-    assert latched["_level"] == "2" and latched["protective_stop"] == "joint_limit"
-    assert latched["protective_stops"] == "1"
-    # After the reset a command is applied again. A gentle one: the full push would reach the limit
-    # a second time while this process waits up to a second for the next 1 Hz status under load.
-    c.reset()
-    c.clear()
-    push = [0.0, 0.5, 0.0]
-    pushed_until(lambda: np.array_equal(newest(c)[3], push), 2)
-    assert status_with(c, lambda s: True)["protective_stop"] == ""
-    assert c.events() == []
-
-
-def _level(s: Any) -> int:
-    return s.level[0] if isinstance(s.level, bytes) else int(s.level)
-
-
-def test_statuses_have_stable_names_and_levels_for_the_aggregator(realtime: GraphClient) -> None:
-    """Once a second all four named statuses, none with an ``event`` key; an event goes out at
-    once under its part's name with the level that part then has in the periodic status."""
-    c = realtime
-    c.reset()
-    for _ in range(5):                              # a few commands, then silence: a trip
-        c.send_command([1.5, 0.0, 0.0])
-        time.sleep(0.005)
-    c.wait_for(lambda: [s for s in c.statuses(contract.WATCHDOG_STATUS)
-                        if s["_message"].startswith("watchdog")], 3, "the watchdog event")
+    t0 = c.reset()
+    # A few commands (one rejected, one saturated), then silence until the watchdog zeroes.
+    for values in ([1.5, 0.0, 0.0], [math.nan, 0.0, 0.0], [100.0, -100.0, 0.5], [0.0, 2.0, -1.0]):
+        for _ in range(10):
+            c.send_command(values)
+            time.sleep(0.005)
+    trip = c.wait_for(lambda: [s for s in c.statuses(contract.WATCHDOG_STATUS)
+                               if s["_message"].startswith("watchdog")], 5, "the watchdog event")
+    assert int(trip[0]["watchdog_trips"]) >= 1 and trip[0]["_level"] == "1"
     n0 = len(c.diagnostics())
     periodic = c.wait_for(lambda: (a := [m for m in c.diagnostics()[n0:] if len(m.status) == 4])
-                          and len(a) >= 2 and a, 10, "two status arrays after the trip", 0.05)
-    for m in periodic:
-        assert [s.name for s in m.status] == list(contract.DRIVER_STATUSES)
-        assert all(s.hardware_id == contract.DRIVER_NODE for s in m.status)
-        assert not contract.events_in(m.status)     # events are read once, from their own status
+                          and a, 10, "a status array after the trip", 0.05)
+    msgs = c.raw(contract.JOINT_STATES)
+    node = [b for _, b in msgs if cdr.read_header_stamp(b) >= t0]
+    stamps = np.array([cdr.read_header_stamp(b) for b in node])
+    assert stamps[0] == t0 and np.all(np.diff(stamps) == DT)   # no sample lost, sim time exact
+    # Loose: the machine is shared; bench/bench_ros.py measures the precise figures.
+    wall = (msgs[-1][0] - msgs[0][0]) * 1e-9
+    assert 700 < (len(msgs) - 1) / wall < 1300
+    # The core ticked once per sample with the torque the node applied gives the same samples:
+    # the same arm, saturation and stamps (when each command reached the node is its clock's).
+    reader = cdr.JointStateReader(JOINT_NAMES)
+    ref = Core("realtime")
+    ref.core.reset(0.0, None)
+    ref.core.activate()
+    ref.core.start_ticks()
+    writer = cdr.CommandWriter()
+    for b in node[1:]:
+        reader.read(b)
+        writer.data[:] = reader.effort
+        ref.inbox.append(writer.serialized())
+        ref.now = ref.core.deadline
+        assert ref.core.until_deadline() == 0
+        ref.core.tick()
+    same_but_stamp(node, ref.samples, t0)
+    assert np.any(np.all(c.samples().effort == [50.0, -50.0, 0.5], axis=1))  # saturated
+    assert np.array_equal(reader.effort, [0.0, 0.0, 0.0])     # the watchdog's zero torque
+    # The 1 Hz array: the four stable names, none with an event key; the watchdog WARN.
     parts = {s.name: s for s in periodic[-1].status}
+    assert list(parts) == list(contract.DRIVER_STATUSES)
+    assert not contract.events_in(periodic[-1].status)
     wd = {v.key: v.value for v in parts[contract.WATCHDOG_STATUS].values}
-    assert _level(parts[contract.WATCHDOG_STATUS]) == 1 and wd["watchdog_active"] == "true"
-    assert wd["watchdog_trips"] == "1"
-    assert _level(parts[contract.PROTECTIVE_STOP_STATUS]) == 0
-    assert parts[contract.PROTECTIVE_STOP_STATUS].message == "clear"
-    rs = {v.key: v.value for v in parts[contract.RESET_STATUS].values}
-    assert int(rs["resets"]) >= 1 and _level(parts[contract.RESET_STATUS]) == 0
+    assert wd["watchdog_active"] == "true" and int(wd["watchdog_trips"]) >= 1
+    driver = {v.key: v.value for v in parts[contract.DRIVER_STATUS].values}
+    assert driver["mode"] == "realtime" and int(driver["rejected_commands"]) >= 1
+    assert 700 < float(driver["achieved_rate_hz"]) < 1300
     # every array that is not the periodic one is one event under a stable name
     events = [m.status for m in c.diagnostics() if len(m.status) != 4]
     assert events and all(len(st) == 1 and st[0].name in contract.DRIVER_STATUSES for st in events)

@@ -1,8 +1,9 @@
 """The arm driver on MuJoCo (executable ``mujoco_driver``, node ``arm_simulator``): the simulator
 node (nodes/simulator.py) and its driver core (driver/core.py) - the same services, parameters,
 diagnostics, protective stop, watchdog, realtime and lockstep modes - stepping
-:class:`weightlift_ros.mjsim.plant.MujocoPlant` instead of the core's plant. The controller and the learner cannot tell which driver runs except
-by its physics (the ``physics`` value of its status diagnostics)."""
+:class:`weightlift_ros.mjsim.plant.MujocoPlant` instead of the core's plant. The controller and
+the learner cannot tell which driver runs except by its physics (the ``physics`` value of its
+status diagnostics)."""
 
 from __future__ import annotations
 
