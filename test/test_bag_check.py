@@ -15,13 +15,15 @@ import zlib
 from pathlib import Path
 
 import pytest
+import yaml
 
 from test.test_bag import CUSTOM, WORLD, Messages, synthetic_messages
+from weightlift_ros.app.bagtools import check_rows
 from weightlift_ros.app.cli import main as cli_main
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.nodes import recorder
 from weightlift_ros.nodes import replay as replay_node
-from weightlift_ros.rosio import bag_reader, bag_writer, contract
+from weightlift_ros.rosio import bag_check, bag_reader, bag_writer, contract
 from weightlift_ros.rosio.errors import BagError
 
 OP_CHUNK, OP_MESSAGE_INDEX, OP_SCHEMA, OP_STATISTICS, OP_DATA_END, OP_FOOTER = 6, 7, 3, 11, 15, 2
@@ -80,30 +82,106 @@ def test_a_sound_bag_passes_and_independent_readers_agree(sound: Path) -> None:
     with open(sound / "trial_00000_0.mcap", "rb") as f:
         assert list(StreamReader(f, validate_crcs=True).records)
     assert n == sum(found.counts.values()) == summary.statistics.message_count
-    # a count for every channel, and no channel without messages
+    # a count for every channel (0 included), and a channel for every recorded topic
     assert set(summary.statistics.channel_message_counts) == set(summary.channels)
-    assert all(k > 0 for k in summary.statistics.channel_message_counts.values())
+    assert {c.topic for c in summary.channels.values()} == set(contract.RECORDED)
+    bag_reader.Bag.open(sound).check(rosbag2=True)
 
 
-def test_a_topic_without_messages_registers_no_channel(trial: Messages, tmp_path: Path) -> None:
+def test_every_recorded_topic_is_a_channel_from_the_start(trial: Messages, tmp_path: Path) -> None:
     """The imitation bag has no /learner/trials record, a trial without an event no /diagnostics:
-    metadata.yaml lists them with 0 messages, the MCAP file has no channel for them."""
+    as rosbag2 writes a bag, both are channels with their schemas before the first message, 0 is
+    their Statistics count, and metadata.yaml, the embedded rosbag2 metadata and the MCAP summary
+    list the same topics with the same counts - as the mcap package's reader and rosbags' own MCAP
+    reader see them."""
     from mcap.reader import make_reader
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from rosbags.rosbag2.storage_mcap import McapReader
 
     msgs = [m for m in trial if m[0] not in (contract.TRIALS, contract.DIAGNOSTICS)]
     path = bag_writer.write_bag(tmp_path / "imitation", msgs, custom_data=CUSTOM)
     bag = bag_reader.Bag.open(path)
-    bag.check()
-    counts = {t["topic_metadata"]["name"]: t["message_count"]
-              for t in bag.info["topics_with_message_count"]}
-    assert counts[contract.TRIALS] == counts[contract.DIAGNOSTICS] == 0
-    assert set(counts) == set(contract.RECORDED)
-    with open(path / "imitation_0.mcap", "rb") as f:
+    found = bag.check(rosbag2=True)
+    assert bag.counts[contract.TRIALS] == bag.counts[contract.DIAGNOSTICS] == 0
+    assert bag.counts == found.counts and set(bag.counts) == set(contract.RECORDED)
+    embedded = yaml.safe_load(found.metadata["rosbag2"]["serialized_metadata"])
+    assert {t["topic_metadata"]["name"]: t["message_count"]
+            for t in embedded["topics_with_message_count"]} == bag.counts
+    mcap = path / "imitation_0.mcap"
+    with open(mcap, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics is not None
-    topics = {c.topic for c in summary.channels.values()}
-    assert contract.TRIALS not in topics and contract.DIAGNOSTICS not in topics
-    assert set(summary.statistics.channel_message_counts) == set(summary.channels)
+    counts = {summary.channels[ch].topic: k
+              for ch, k in summary.statistics.channel_message_counts.items()}
+    assert counts == bag.counts                         # 0 is a count
+    assert {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()} \
+        == bag.topics
+    with open(mcap, "rb") as f:
+        kinds = [type(r) for r in StreamReader(f).records if isinstance(r, (Schema, Channel, Message))]
+    first = kinds.index(Message)
+    assert kinds[:first].count(Channel) == len(contract.RECORDED)      # all before the first message
+    assert kinds[:first].count(Schema) == len(set(bag.topics.values()))
+    r = McapReader(mcap)
+    r.open()
+    try:
+        assert {c.topic for c in r.channels.values()} == set(contract.RECORDED)
+        assert r.statistics is not None and sorted(r.statistics.channel_message_counts) == \
+            sorted(r.channels)
+    finally:
+        r.close()
+
+
+OLD = Path(__file__).resolve().parent / "fixtures" / "main_35b9592" / "trial_00000"
+
+
+def test_a_bag_written_before_reads_and_evaluates(capsys: pytest.CaptureFixture[str]) -> None:
+    """A trial bag as the learner wrote them before (commit 35b9592: a channel with a topic's
+    first message, so the goal trial's /diagnostics has none): sound, read and evaluated as
+    before; ``bags check`` says it is not laid out as rosbag2 lays a bag out, and why."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    bag = bag_reader.Bag.open(OLD)
+    found = bag.check()
+    assert bag.counts[contract.DIAGNOSTICS] == 0 and contract.DIAGNOSTICS not in found.counts
+    assert sum(1 for _ in bag.messages()) == sum(bag.counts.values())
+    r = McapReader(OLD / "trial_00000_0.mcap")
+    r.open()
+    try:
+        assert contract.DIAGNOSTICS not in {c.topic for c in r.channels.values()}
+    finally:
+        r.close()
+    with pytest.raises(BagError, match=r"metadata.yaml lists /diagnostics, the MCAP file has no "
+                                       r"channel for it$"):
+        bag.check(rosbag2=True)
+    assert cli_main(["evaluate", str(OLD), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["outcome"] == "goal" and out["agrees"] is True
+    assert cli_main(["bags", "check", str(OLD)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("NOT ROSBAG2 ") and "/diagnostics" in lines[0]
+    assert lines[-1].endswith("0 sound, 0 damaged, 1 readable but not as rosbag2 writes a bag "
+                              "(they still read and evaluate)")
+
+
+def test_an_embedded_metadata_that_differs_is_named(trial: Messages, tmp_path: Path) -> None:
+    """The rosbag2 metadata record inside the MCAP must list metadata.yaml's topics and counts."""
+    w = bag_writer.BagWriter(tmp_path / "trial_00000", custom_data=CUSTOM)
+    add = w._mcap.add_metadata
+
+    def other_counts(name: str, data: dict[str, str]) -> None:
+        text = data["serialized_metadata"].replace("message_count: 1\n", "message_count: 3\n", 1)
+        add(name, {**data, "serialized_metadata": text})
+
+    w._mcap.add_metadata = other_counts                # type: ignore[method-assign]
+    for topic, t, data in sorted(trial, key=lambda m: m[1]):
+        w.write(topic, t, data)
+    bag = bag_reader.Bag.open(w.close())
+    bag.check()                                        # sound
+    with pytest.raises(BagError, match="the embedded metadata's topics and counts"):
+        bag.check(rosbag2=True)
+    (row,) = check_rows(bag.path)
+    assert row["damage"] is None and "embedded metadata" in row["rosbag2"]
 
 
 def test_a_channel_without_a_count_is_refused(tmp_path: Path) -> None:
@@ -122,7 +200,7 @@ def test_a_channel_without_a_count_is_refused(tmp_path: Path) -> None:
         w.add_message(used, log_time=1, data=b"\x00\x01\x00\x00\x01\x00\x00\x00\x00", publish_time=1)
         w.finish()
     with pytest.raises(BagError, match=r"Statistics has no count for channel 2$"):
-        bag_reader.check_mcap(d / "old_0.mcap")
+        bag_check.check_mcap(d / "old_0.mcap")
 
 
 def one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:

@@ -144,14 +144,20 @@ def bag_folders(path: Path) -> list[Path]:
 
 
 def check_rows(path: Path) -> list[dict[str, Any]]:
-    """Each bag under ``path`` checked whole: its path, and None or the damage found."""
+    """Each bag under ``path`` checked whole: its path, and None or the damage found, then None or
+    how its topics differ from a bag as rosbag2 writes it (a sound bag written before every topic
+    got a channel at the start: it still reads and evaluates)."""
     rows = []
     for b in bag_folders(path):
+        row: dict[str, Any] = {"bag": str(b), "damage": None, "rosbag2": None, "messages": None}
         try:
-            found = Bag.open(b).check()
-            rows.append({"bag": str(b), "damage": None, "messages": sum(found.counts.values())})
+            bag = Bag.open(b)
+            found = bag.check()
+            row["messages"] = sum(found.counts.values())
+            bag.check(rosbag2=True)
         except BagError as e:
-            rows.append({"bag": str(b), "damage": str(e), "messages": None})
+            row["damage" if row["messages"] is None else "rosbag2"] = str(e)
+        rows.append(row)
     return rows
 
 
@@ -165,14 +171,19 @@ def cmd_check(args: argparse.Namespace, paths: list[str]) -> int:
         except BagError as e:
             fail(f"PATH: {e}")
     bad = [r for r in rows if r["damage"]]
+    unlike = [r for r in rows if r["rosbag2"]]
     if args.json:
         print(json.dumps(rows))
     else:
         for r in bad:
             print(f"DAMAGED {r['damage']}")
-        print(f"{len(rows)} bags checked whole (CRCs, summary, index, metadata.yaml): "
-              f"{len(rows) - len(bad)} sound, {len(bad)} damaged")
-    return 1 if bad else 0
+        for r in unlike:
+            print(f"NOT ROSBAG2 {r['rosbag2']}")
+        print(f"{len(rows)} bags checked whole (CRCs, summary, index, metadata.yaml, the topics "
+              f"of all three as rosbag2 lists them): {len(rows) - len(bad) - len(unlike)} sound, "
+              f"{len(bad)} damaged" + (f", {len(unlike)} readable but not as rosbag2 writes a "
+                                       f"bag (they still read and evaluate)" if unlike else ""))
+    return 1 if bad or unlike else 0
 
 
 def cmd_bags(args: argparse.Namespace) -> int:
@@ -217,8 +228,10 @@ def register(sub: Any) -> None:
         "bags", help="list a run folder's trials and bags; check bags whole; draw one",
         description="weightlift bags RUN_DIR: the run's trials and their bags. weightlift bags "
         "check PATH...: every bag under PATH (a bag, a run folder, or a folder of runs) checked "
-        "whole - every CRC, the summary against the data, the chunk index, metadata.yaml - one "
-        "line per damaged bag, exit 1 if any. weightlift bags picture BAG --out PNG: the arm "
+        "whole - every CRC, the summary against the data, the chunk index, metadata.yaml, and "
+        "every topic a channel with a Statistics count, listed alike by metadata.yaml, the "
+        "embedded rosbag2 metadata and the MCAP summary - one line per bag that fails, exit 1 "
+        "if any. weightlift bags picture BAG --out PNG: the arm "
         "drawn from the bag's own /tf (and its arena from /arm/markers).")
     p.add_argument("words", nargs="+", metavar="RUN_DIR | check PATH... | picture BAG",
                    help="what to do (see above)")

@@ -64,14 +64,19 @@ class BagWriter:
         self._mcap = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD,
                             enable_crcs=True, enable_data_crcs=True)
         self._mcap.start(profile="ros2", library=f"weightlift_ros {__version__} (mcap python)")
-        # A topic's schema and channel are registered with its first message: a channel without
-        # messages is never in the file, so the summary's Statistics has a count for every
-        # channel (an MCAP checker refuses a channel it has no count for). metadata.yaml still
-        # lists every recorded topic, with 0 for one that had no message.
+        # Every recorded topic is a schema and a channel from the start, as rosbag2's MCAP
+        # storage registers them at create_topic: the summary then lists the same topics as
+        # metadata.yaml and the embedded metadata record, a topic without messages included.
         self._topics = tuple(topics)
-        self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
+        self._channels = {t: self._channel(t) for t in self._topics}
         self._counts: dict[str, int] = dict.fromkeys(self._topics, 0)
+        # mcap 1.6's Writer (pinned) gives a channel a Statistics count only with its first
+        # message and has no public way to give one 0; an MCAP checker refuses a channel without
+        # a count, so each channel starts at 0 in the Writer's own Statistics record.
+        counts = vars(self._mcap)["_Writer__statistics"].channel_message_counts
+        for ch in self._channels.values():
+            counts.setdefault(ch, 0)
         self._t_min: int | None = None
         self._t_max = 0
         self._closed = False
@@ -87,17 +92,14 @@ class BagWriter:
             self._schemas[spec.msgtype] = self._mcap.register_schema(
                 spec.msgtype, "ros2msg", text.encode())
         qos_text = yaml.safe_dump(offered_qos(spec), sort_keys=False).strip()
-        ch = self._channels[topic] = self._mcap.register_channel(
+        return self._mcap.register_channel(
             topic, "cdr", self._schemas[spec.msgtype],
             {"offered_qos_profiles": qos_text, "topic_type_hash": rihs})
-        return ch
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
         if topic not in self._counts:
             return                  # not recorded in this bag
-        ch = self._channels.get(topic)
-        if ch is None:
-            ch = self._channel(topic)
+        ch = self._channels[topic]
         t = int(log_time_ns)
         self._mcap.add_message(ch, log_time=t, data=bytes(data), publish_time=t,
                                sequence=self._counts[topic])
