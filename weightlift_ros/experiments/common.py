@@ -22,6 +22,7 @@ from weightlift_ros.experiments import coaching
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
+from weightlift_ros.run.parallel import backend_info
 from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
@@ -217,6 +218,7 @@ class Output:
         wall = time.monotonic() - self.t0
         m = {"experiment": self.name, "command": command_line(), "wall_time_s": wall,
              "workers": getattr(args, "workers", None), "runs": getattr(args, "runs", None),
+             **backend_info(),
              "load_average": os.getloadavg()[0], "cpus": os.cpu_count(),
              "protocol": protocol, "results": results}
         self.json(f"{self.name}.json", m)

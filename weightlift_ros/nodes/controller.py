@@ -47,6 +47,11 @@ ARRAY_PARAMS = ("via_points", "goal", "gains", "switch_times", "final_target")
 SIZE_HINT = " (set via_points, gains and switch_times together, atomically, when N changes)"
 
 
+# The program's fields are swapped in whole when a set is accepted (_after_set); the learner
+# sets a trial's program before ~/start_trial.
+PROGRAM_TAKES_EFFECT = "a new value takes effect at once (the next command)"
+
+
 def program_from(values: dict[str, Any]) -> MotorProgram:
     return MotorProgram.from_fields(values, size_hint=SIZE_HINT)
 
@@ -75,9 +80,10 @@ class MotorProgramController(runner.HotNode):
             (lo, hi), unit, text = PROGRAM_FIELDS[name]
             u = f" {unit}" if unit else ""
             if name in ARRAY_PARAMS:
-                d = descriptors.float_array_descriptor(f"{text}; each in [{lo:g}, {hi:g}]{u}")
+                d = descriptors.float_array_descriptor(
+                    f"{text}; each in [{lo:g}, {hi:g}]{u}; {PROGRAM_TAKES_EFFECT}")
             else:
-                d = descriptors.float_descriptor(f"{text} ({unit})", lo, hi)
+                d = descriptors.float_descriptor(f"{text} ({unit}); {PROGRAM_TAKES_EFFECT}", lo, hi)
             self.declare_parameter(name, value, d)
         try:
             self.program = program_from(self._values())

@@ -74,8 +74,8 @@ FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
     contract.PAYLOAD_MASS: (*PAYLOAD_RANGE, "kg, the payload the next ~/reset must have mounted"),
     "mounted_payload": (*PAYLOAD_RANGE, "kg, the payload on the arm now (the operator sets it "
                                         "after mounting one; set by the adapter with payload_node)"),
-    contract.NOISE_Q_STD: (*NOISE_STD_RANGE, "rad; accepted and ignored (a real arm's own)"),
-    contract.NOISE_QD_STD: (*NOISE_STD_RANGE, "rad/s; accepted and ignored"),
+    contract.NOISE_Q_STD: (*NOISE_STD_RANGE, "rad, sensor noise on the measured angles"),
+    contract.NOISE_QD_STD: (*NOISE_STD_RANGE, "rad/s, sensor noise on the measured velocities"),
     "homing_frequency": (0.1, 100.0, "rad/s, omega of the homing move's error dynamics"),
     "homing_damping": (0.1, 10.0, "zeta of the homing move's error dynamics (1: critical)"),
     "homing_speed": (0.01, 20.0, "rad/s, the largest joint speed the homing move asks for"),
@@ -88,6 +88,15 @@ FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
     "sample_timeout": (0.1, 600.0, "s (wall clock) without a new sample before a reset fails"),
 }
 
+# When a new value takes effect (ros2 param describe shows it): each of FLOAT_PARAMS is read when
+# a ~/reset starts or during its homing move; the noise parameters the learner sets each trial
+# are accepted and ignored.
+AT_RESET = "a new value takes effect at the next ~/reset"
+IGNORED = ("accepted and ignored, so it takes effect never: a real arm's noise is its own "
+           "(the learner sets it every trial)")
+TAKES_EFFECT = {contract.NOISE_Q_STD: IGNORED, contract.NOISE_QD_STD: IGNORED,
+                "mounted_payload": "a new value takes effect at once (the next ~/reset checks it)"}
+
 IDLE, HOMING = "idle", "homing"
 
 
@@ -97,10 +106,10 @@ class DriverAdapter(runner.HotNode):
         try:
             d = Defaults(ADAPTER)
             for name, (lo, hi, text) in FLOAT_PARAMS.items():
-                self.declare_parameter(name, float(d[name]),
-                                       descriptors.float_descriptor(text, lo, hi))
+                self.declare_parameter(name, float(d[name]), descriptors.float_descriptor(
+                    f"{text}; {TAKES_EFFECT.get(name, AT_RESET)}", lo, hi))
             self.declare_parameter(contract.NOISE_SEED, int(d[contract.NOISE_SEED]),
-                                   descriptors.int_descriptor("accepted and ignored",
+                                   descriptors.int_descriptor(f"seed; {IGNORED}",
                                                               *DERIVED_SEED_RANGE))
             self.declare_parameter(contract.MODE, str(d[contract.MODE]),
                                    descriptors.string_descriptor(

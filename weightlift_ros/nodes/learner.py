@@ -37,7 +37,6 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -46,10 +45,9 @@ from rclpy.serialization import serialize_message
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.config import nest
 from weightlift_ros.model.errors import ConfigError
-from weightlift_ros.model.units import NOISE_STD_RANGE, SEED_RANGE
-from weightlift_ros.nodes import descriptors, presence, qos, runner
+from weightlift_ros.nodes import learner_params, presence, qos, runner
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
-from weightlift_ros.nodes.defaults import NODE_DEFAULTS, Defaults, graph_world
+from weightlift_ros.nodes.defaults import graph_world
 from weightlift_ros.nodes.errors import (
     CallError,
     GraphClash,
@@ -66,7 +64,7 @@ from weightlift_ros.rosio import bag_writer, contract
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.run.learn import Progress, learn_run, run_config
 from weightlift_ros.run.records import RunFolder, check_writable, is_output_error, output_error
-from weightlift_ros.search.schedule import PAPER_SCHEDULE, SCHEDULE_PARAMETERS, ShapingSchedule
+from weightlift_ros.search.schedule import SCHEDULE_PARAMETERS, ShapingSchedule
 from weightlift_ros.search.shaping import TrialRequest
 from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
@@ -78,54 +76,6 @@ IMITATION_MODES = ("graph", "in_process")
 # holds this domain and namespace.
 EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NODE_VANISHED, EXIT_OUTPUT = 0, 1, 2, 3, 4
 EXIT_NOT_ALONE = runner.EXIT_NOT_ALONE
-
-
-# --- parameters -------------------------------------------------------------------------------
-# name: (type, lowest, highest, meaning); strings and flags: name: meaning. The values
-# are config/nodes.yaml's and, for the schedule and the seed, config/learning.yaml's.
-NUMBERS: dict[str, tuple[type, float, float, str]] = {
-    **SCHEDULE_PARAMETERS,
-    "noise_q_std": (float, *NOISE_STD_RANGE, "sensor noise std on measured q, rad (sent to the driver)"),
-    "noise_qd_std": (float, *NOISE_STD_RANGE,
-                     "sensor noise std on measured qd, rad/s (sent to the driver)"),
-    "service_timeout": (float, 0.1, 600.0, "s to wait for one service answer"),
-    "startup_timeout": (float, 0.1, 3600.0, "s to wait for the driver and controller services"),
-    "trial_timeout": (float, 0.1, 3600.0, "wall-clock s a trial may take before it is retried"),
-    "vanished_wait": (float, 0.0, 3600.0, "s to wait for a vanished driver or controller to come "
-                      "back (its trial is then run again); 0: the run stops at once (exit code 3)"),
-    "settle_time": (float, 0.0, 5.0, "s of quiet (lockstep) or s (realtime) to record after stop"),
-    "seed": (int, *SEED_RANGE, "seed of the search"),
-    "run": (int, 0, 999, "run index: output_dir/run_NNN"),
-    "noise_seed": (int, *SEED_RANGE, "trial k's driver noise seed is noise_seed + k"),
-    "trial_retries": (int, 0, 100, "retries of a trial that timed out or lost its services"),
-    "max_trials": (int, 0, 10**9, "stop after this many trials in this process (0: no limit)"),
-}
-TEXTS = {
-    "optimizer": "the optimizer of both phases",
-    "output_dir": "output folder (run_NNN/ below it); reused to resume",
-    "arm_file": "arm/task parameter file of the judge and the imitation trial",
-    "imitation": "where the imitation trial runs: graph (a trial over the driver) or in_process "
-                 "(on the core model)",
-    "arena_file": "arena parameter file of the imitation trial",
-}
-FLAGS = {
-    "verbose": "log every trial",
-    "retry_lost_samples": "lockstep: run a trial again if the transport lost samples",
-}
-
-
-def record_topics(value: Any) -> tuple[str, ...]:
-    """``record``: true (every recorded topic), false (no bags) or a list of topic names."""
-    if isinstance(value, bool):
-        return contract.RECORDED if value else ()
-    if isinstance(value, (list, tuple)) and all(isinstance(t, str) for t in value):
-        bad = [t for t in value if t not in contract.RECORDED]
-        if bad:
-            raise ConfigError(f"record: unknown topic(s) {bad}; allowed: true, false or a list "
-                              f"from {list(contract.RECORDED)}")
-        return tuple(t for t in contract.RECORDED if t in value)
-    raise ConfigError(f"record: expected true, false or a list of topics from "
-                      f"{list(contract.RECORDED)}, got {value!r}")
 
 
 def trial_status(record: TrialRecord) -> DiagnosticStatus:
@@ -141,10 +91,10 @@ class Learner(Node):
     def __init__(self, stop: threading.Event | None = None) -> None:
         super().__init__(contract.LEARNER_NODE)
         self.stop_event = stop or threading.Event()
-        self._declare()
+        learner_params.declare(self)
         self.world = graph_world(self.p("arm_file"), self.p("arena_file"))
         self.schedule = ShapingSchedule.from_params(self._schedule_params())
-        self.record = record_topics(self.get_parameter("record").value)
+        self.record = learner_params.record_topics(self.get_parameter("record").value)
         self.noise = SensorNoise(self.p("noise_q_std"), self.p("noise_qd_std"),
                                  self.p("noise_seed")).validate()
         self.folder = RunFolder(self.p("output_dir"), self.p("run"))
@@ -172,23 +122,6 @@ class Learner(Node):
         return self.trials.mode
 
     # parameters
-    def _declare(self) -> None:
-        d = Defaults(contract.LEARNER_NODE, (NODE_DEFAULTS, PAPER_SCHEDULE))
-        for name, (kind, lo, hi, text) in NUMBERS.items():
-            if kind is int:
-                self.declare_parameter(name, int(d[name]),
-                                       descriptors.int_descriptor(text, int(lo), int(hi)))
-            else:
-                self.declare_parameter(name, float(d[name]),
-                                       descriptors.float_descriptor(text, lo, hi))
-        for name, text in TEXTS.items():
-            self.declare_parameter(name, str(d[name]), descriptors.string_descriptor(text))
-        for name, text in FLAGS.items():
-            self.declare_parameter(name, bool(d[name]), ParameterDescriptor(
-                type=ParameterType.PARAMETER_BOOL, description=text))
-        self.declare_parameter("record", d["record"], ParameterDescriptor(
-            dynamic_typing=True, description="true, false or a list of topics to record"))
-
     def p(self, name: str) -> Any:
         return self.get_parameter(name).value
 

@@ -61,6 +61,19 @@ def using_backend(backend: str, address: str | None = None, workers: int = 1) ->
             ray_backend.shutdown()
 
 
+def backend_info() -> dict[str, Any]:
+    """Where this block's runs run, for an experiment's manifest: the backend, the Ray address
+    asked for, and the nodes and CPUs it has (the pool: this machine, one node). Inside
+    :func:`using_backend` a Ray backend is connected, so its cluster is the one the runs used."""
+    backend, address = _BACKEND.get()
+    if backend != "ray":
+        return {"backend": backend, "address": None, "nodes": 1, "cluster_cpus": os.cpu_count()}
+    from weightlift_ros.run import ray_backend
+
+    nodes, cpus = ray_backend.cluster()
+    return {"backend": backend, "address": address, "nodes": nodes, "cluster_cpus": cpus}
+
+
 def _init_worker(q: Any) -> None:
     batch.QUEUE = q             # a pool worker's runs report their trials to the parent
 

@@ -96,6 +96,16 @@ def init(workers: int, address: str | None) -> bool:
     return True
 
 
+def cluster() -> tuple[int | None, int | None]:
+    """(alive nodes, CPUs) of the connected Ray; (None, None) when none is connected."""
+    import ray
+
+    if not ray.is_initialized():
+        return None, None
+    nodes = sum(1 for n in ray.nodes() if n.get("Alive"))
+    return nodes, int(ray.cluster_resources().get("CPU", 0))
+
+
 def shutdown() -> None:
     import ray
 
