@@ -410,3 +410,26 @@ def test_foxglove_reader_sees_the_summary_damage_too(sound: Path, tmp_path: Path
         assert got["ok"] is False, section           # it refuses every one, as Bag.check does
         if section.startswith(("summary", "footer")):
             assert "Incorrect summary CRC" in str(got["error"]), got
+
+
+@pytest.mark.slow
+def test_foxglove_reader_sees_every_topic(trial: Messages, tmp_path: Path) -> None:
+    """@mcap/core, through the summary as Foxglove reads a bag: every topic metadata.yaml lists
+    is a channel with its Statistics count, 0 included; in a bag written before, /diagnostics
+    was not there."""
+    env = foxglove_reader()
+    if env is None:
+        pytest.skip("node with @mcap/core and fzstd not installed (npm install --prefix test/js)")
+
+    def read(mcap: Path) -> dict[str, object]:
+        p = subprocess.run(["node", str(JS / "mcap_check.js"), str(mcap)], env=env,
+                           capture_output=True, text=True, timeout=60)
+        out: dict[str, object] = json.loads(p.stdout.strip().splitlines()[-1])
+        return out
+
+    msgs = [m for m in trial if m[0] not in (contract.TRIALS, contract.DIAGNOSTICS)]
+    path = bag_writer.write_bag(tmp_path / "imitation", msgs, custom_data=CUSTOM)
+    got = read(path / "imitation_0.mcap")
+    assert got["ok"] is True and got["counts"] == bag_reader.Bag.open(path).counts, got
+    old = read(OLD / "trial_00000_0.mcap")
+    assert old["ok"] is True and contract.DIAGNOSTICS not in old["counts"]   # type: ignore[operator]

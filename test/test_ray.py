@@ -173,6 +173,12 @@ def test_experiment_cli_on_ray(local_ray: None, tmp_path: Path) -> None:
                  "--backend", "ray", *tiny]) == 0
     pool = (tmp_path / "pool" / "fig5_runs.csv").read_text()
     assert pool == (tmp_path / "ray" / "fig5_runs.csv").read_text() and pool.count("\n") == 3
+    # the manifests say where the runs ran (the two-node cluster: bench/ray_two_nodes.py)
+    on_ray = json.loads((tmp_path / "ray" / "fig5.json").read_text())
+    assert (on_ray["backend"], on_ray["address"], on_ray["nodes"], on_ray["cluster_cpus"]) == \
+        ("ray", None, 1, 2)
+    on_pool = json.loads((tmp_path / "pool" / "fig5.json").read_text())
+    assert (on_pool["backend"], on_pool["nodes"]) == ("pool", 1)
 
 
 def test_bad_backend(capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,7 +1,8 @@
 // An independent reader of an MCAP file: Foxglove's own TypeScript library (@mcap/core, the one
 // Foxglove and Lichtblick read with), its indexed reader - which checks the summary CRC when it
 // opens a file and each chunk's CRC as it reads - over every message. Prints one JSON line:
-// {"ok": true, "messages": N, "channels": C} or {"ok": false, "error": "..."}.
+// {"ok": true, "messages": N, "channels": C, "counts": {topic: Statistics count}} or
+// {"ok": false, "error": "..."}.
 // Used by test/test_bag_check.py when node and these packages are installed (test/js/README.md).
 "use strict";
 const fs = require("fs");
@@ -20,7 +21,12 @@ async function main(path) {
   });
   let messages = 0;
   for await (const _ of reader.readMessages()) messages += 1;
-  return { ok: true, messages, channels: reader.channelsById.size };
+  const counts = {};
+  const stats = reader.statistics ? reader.statistics.channelMessageCounts : new Map();
+  for (const [id, ch] of reader.channelsById) {
+    counts[ch.topic] = stats.has(id) ? Number(stats.get(id)) : null;
+  }
+  return { ok: true, messages, channels: reader.channelsById.size, counts };
 }
 
 main(process.argv[2]).then(

@@ -18,6 +18,7 @@ from typing import Any
 from weightlift_ros.app.args import JSON_HELP, fail, float_arg, int_arg
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.world import Task, World
+from weightlift_ros.rosio.bag_check import check_rosbag2
 from weightlift_ros.rosio.bag_reader import Bag
 from weightlift_ros.rosio.errors import BagError
 from weightlift_ros.rosio.stream import agrees, evaluate_bag
@@ -154,7 +155,7 @@ def check_rows(path: Path) -> list[dict[str, Any]]:
             bag = Bag.open(b)
             found = bag.check()
             row["messages"] = sum(found.counts.values())
-            bag.check(rosbag2=True)
+            check_rosbag2(bag.path, bag.info, found)
         except BagError as e:
             row["damage" if row["messages"] is None else "rosbag2"] = str(e)
         rows.append(row)
