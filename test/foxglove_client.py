@@ -3,8 +3,11 @@ subprotocol ``foxglove.websocket.v1``, which the foxglove-sdk server names ``fox
 the same protocol renamed; this client offers both, as current Foxglove and Lichtblick do).
 It takes the server's advertisements, subscribes to every channel and decodes each binary
 Message Data frame (opcode 1: subscription id u32, log time u64, payload) with its channel's
-encoding - JSON, or protobuf through the FileDescriptorSet the server advertised. Independent
-of the SDK that serves: only ``websockets`` and ``protobuf``."""
+encoding - JSON, protobuf through the FileDescriptorSet the server advertised, or CDR through the
+ros2msg definition it advertised (rosbags' parser and deserializer). Independent of the SDK that
+serves: only ``websockets``, ``protobuf`` and ``rosbags``. ``subprotocols`` picks what it offers:
+by default both names; one alone is what an older (``foxglove.websocket.v1``) or a current
+(``foxglove.sdk.v1``) client offers."""
 
 from __future__ import annotations
 
@@ -22,7 +25,8 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.json_format import MessageToDict
 from websockets.typing import Subprotocol
 
-SUBPROTOCOLS = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
+LEGACY, CURRENT = Subprotocol("foxglove.websocket.v1"), Subprotocol("foxglove.sdk.v1")
+SUBPROTOCOLS = [CURRENT, LEGACY]
 MESSAGE_DATA = 0x01
 
 
@@ -37,6 +41,12 @@ class Received:
 def _decoder(channel: dict[str, Any]) -> Callable[[bytes], Any]:
     if channel["encoding"] == "json":
         return lambda b: json.loads(b)
+    if channel["encoding"] == "cdr" and channel["schemaEncoding"] == "ros2msg":
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+        store = get_typestore(Stores.EMPTY)
+        store.register(get_types_from_msg(channel["schema"], channel["schemaName"]))
+        return lambda b: store.deserialize_cdr(b, channel["schemaName"])
     if channel["encoding"] != "protobuf":
         raise AssertionError(f"unexpected encoding {channel['encoding']!r} on {channel['topic']}")
     fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel["schema"]))
@@ -47,12 +57,13 @@ def _decoder(channel: dict[str, Any]) -> Callable[[bytes], Any]:
     return lambda b: MessageToDict(cls.FromString(b), preserving_proto_field_name=True)
 
 
-async def _collect(url: str, enough: Callable[[Received], bool], within: float) -> Received:
+async def _collect(url: str, enough: Callable[[Received], bool], within: float,
+                   subprotocols: list[Subprotocol]) -> Received:
     got = Received()
     decoders: dict[int, tuple[str, Callable[[bytes], Any]]] = {}
     next_sub = 1
     deadline = time.monotonic() + within
-    async with websockets.connect(url, subprotocols=SUBPROTOCOLS, max_size=None) as ws:
+    async with websockets.connect(url, subprotocols=subprotocols, max_size=None) as ws:
         got.subprotocol = ws.subprotocol
         while time.monotonic() < deadline and not enough(got):
             try:
@@ -80,17 +91,19 @@ async def _collect(url: str, enough: Callable[[Received], bool], within: float) 
     return got
 
 
-def collect(url: str, enough: Callable[[Received], bool], within: float = 60.0) -> Received:
+def collect(url: str, enough: Callable[[Received], bool], within: float = 60.0,
+            subprotocols: list[Subprotocol] = SUBPROTOCOLS) -> Received:
     """Connect, subscribe to everything, and gather until ``enough`` or ``within`` s."""
-    return asyncio.run(_collect(url, enough, within))
+    return asyncio.run(_collect(url, enough, within, subprotocols))
 
 
-def connect_when_up(url: str, enough: Callable[[Received], bool], within: float = 60.0) -> Received:
+def connect_when_up(url: str, enough: Callable[[Received], bool], within: float = 60.0,
+                    subprotocols: list[Subprotocol] = SUBPROTOCOLS) -> Received:
     """:func:`collect`, retrying the connection until the server listens."""
     deadline = time.monotonic() + within
     while True:
         try:
-            return collect(url, enough, max(1.0, deadline - time.monotonic()))
+            return collect(url, enough, max(1.0, deadline - time.monotonic()), subprotocols)
         except OSError:
             if time.monotonic() > deadline:
                 raise

@@ -55,6 +55,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         try:
             print(f"view: serving {view.url} (open Foxglove, connect to "
                   f"ws://localhost:{view.port}); playing when a client subscribes", flush=True)
+            print(f"view: {fs.layout_hint()}", flush=True)
             while not stop.is_set() and not view.subscribed.wait(0.1):
                 pass
             # a viewer subscribes its panels' topics one after the other: let them all in

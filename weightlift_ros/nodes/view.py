@@ -6,7 +6,13 @@ does the translation without rclpy) on 127.0.0.1:``port``.
   ``rate_hz`` of them a second anyway) but must never make the driver repair or wait for it;
 - ``/diagnostics``: the driver status's ``payload_mass``, for the payload drawn at the tip;
 - ``/learner/trials``, reliable and transient local: every trial record, the last ten also when
-  the view starts after the learner.
+  the view starts after the learner;
+- ``/robot_description`` (transient local): the driver's description, served when it is of the
+  payload the driver reports, else the one made from the World - the choice a bag's recorder makes
+  (:meth:`weightlift_ros.nodes.recorder.BagScene.description`), so the live ``/robot_description``,
+  ``/tf_static``, ``/tf`` and ``/arm/markers`` are what a bag of the same samples holds (``/tf``
+  with every sample sent, ``/arm/markers`` every ``recorder.MARKER_PERIOD_NS``, both drawn here
+  from the samples as the recorder draws them).
 
 ``weightlift view`` starts it (``--port``, ``--rate``); ``python -m weightlift_ros.nodes.view
 --ros-args -p port:=8765`` too.
@@ -20,14 +26,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import VIEW_PORT_RANGE, VIEW_RATE_RANGE
-from weightlift_ros.nodes import descriptors, qos, runner
+from weightlift_ros.nodes import descriptors, qos, recorder, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.rosio import contract
-from weightlift_ros.rosio.foxglove_scene import View
+from weightlift_ros.rosio.foxglove_scene import View, layout_hint
 from weightlift_ros.rosio.typestore import stamp_ns
 
 NODE = "view"
@@ -49,7 +56,9 @@ class ViewNode(Node):
         p = self.get_parameter
         try:
             world = graph_world(p("arm_file").value, p("arena_file").value)
-            self.view = View(world, p("port").value, p("rate_hz").value)
+            self.bag_scene = recorder.BagScene(world)
+            self.view = View(world, p("port").value, p("rate_hz").value,
+                             markers=(self.bag_scene.markers.serialized, recorder.MARKER_PERIOD_NS))
         except (ConfigError, RuntimeError) as e:
             # RuntimeError: the SDK could not bind the port (taken)
             raise StartupError(f"view: {e}") from None
@@ -61,9 +70,14 @@ class ViewNode(Node):
                                  qos.DIAGNOSTICS_QOS)
         self.create_subscription(DiagnosticStatus, contract.relative(contract.TRIALS), self._trial,
                                  qos.TRIALS_QOS)
+        self._description: bytes | None = None      # the driver's, as it sent it
+        self.create_subscription(String, contract.relative(contract.ROBOT_DESCRIPTION),
+                                 self._described, qos.ROBOT_DESCRIPTION_QOS, raw=True)
+        self._describe()
         # the tests and the user read this line: where to point Foxglove
         print(f"view: serving {self.view.url} (open Foxglove, connect to "
               f"ws://localhost:{self.view.port})", flush=True)
+        print(f"view: {layout_hint()}", flush=True)
 
     def _sample(self, data: bytes) -> None:
         self.view.joint_state(data)
@@ -74,6 +88,15 @@ class ViewNode(Node):
                 kv = {v.key: v.value for v in s.values}
                 if contract.PAYLOAD_MASS in kv:
                     self.view.payload = float(kv[contract.PAYLOAD_MASS])
+                    self._describe()
+
+    def _described(self, data: bytes) -> None:
+        self._description = data
+        self._describe()
+
+    def _describe(self) -> None:
+        text, _ = self.bag_scene.description(self._description, self.view.payload)
+        self.view.describe(text, self.view.decimator.last)     # before the first sample: with it
 
     def _trial(self, msg: DiagnosticStatus) -> None:
         stamp = self.view.decimator.last or stamp_ns(self.get_clock().now().to_msg())

@@ -20,9 +20,21 @@ Channels (Foxglove topics):
   playback speed.
 - ``/learner/trials`` (JSON): every trial record, decoded with
   :meth:`weightlift_ros.search.trial_record.TrialRecord.from_key_values` (its ``to_json`` fields).
+- what a trial bag shows besides its streams (docs/bags.md, "Scene"), in the bag's own ROS types
+  and CDR bytes (``cdr`` with ``ros2msg`` schemas, as foxglove_bridge serves ROS topics), so that
+  one layout (config/foxglove_layout.json) serves a bag and the live view alike:
+  ``/robot_description`` (std_msgs/String, the URDF) and ``/tf_static`` (the fixed joints), sent
+  again to every new subscriber - the protocol has no latching; ``/tf`` (tf2_msgs/TFMessage) with
+  each joint-state sample sent, from the description's own chain (:class:`weightlift_ros.rosio.tf.Chain`,
+  as a bag's ``/tf``); ``/arm/markers`` (visualization_msgs/MarkerArray) every ``marker_period_ns``
+  of sample time when a marker drawer is given (the ROS shell's, :mod:`weightlift_ros.nodes.view`).
+  A bag that recorded them plays its own (:func:`play_bags`); one that did not gets the
+  description and TF made from the World.
 
 Each message's log time is the sample's stamp (sim time in the simulator), the time Foxglove's
-timeline shows. The server binds 127.0.0.1 only.
+timeline shows. The server binds 127.0.0.1 only and takes no client publish, services or
+parameters (no capability is advertised). It sits behind :class:`weightlift_ros.rosio.foxglove_front.Front`,
+which also lets in clients that offer only the protocol's old name ``foxglove.websocket.v1``.
 """
 
 from __future__ import annotations
@@ -52,13 +64,16 @@ from foxglove.messages import (
 )
 from foxglove.websocket import ChannelView, Client, ServerListener
 
+from weightlift_ros.model.config import config_dir
+from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import World
-from weightlift_ros.rosio import contract
+from weightlift_ros.rosio import contract, tf
 from weightlift_ros.rosio.bag_reader import Bag
 from weightlift_ros.rosio.cdr import JointStateReader, read_header_stamp
+from weightlift_ros.rosio.foxglove_front import Front
 from weightlift_ros.rosio.frames import to_world
-from weightlift_ros.rosio.typestore import decode
+from weightlift_ros.rosio.typestore import decode, encode, message_definition, typestore
 from weightlift_ros.rosio.urdf import (
     ARENA_DEPTH,
     ARENA_RGBA,
@@ -67,6 +82,7 @@ from weightlift_ros.rosio.urdf import (
     LINK_RGBA,
     PAYLOAD_RGBA,
     payload_diameter,
+    robot_description,
 )
 from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.geometry import joint_points
@@ -74,6 +90,10 @@ from weightlift_ros.sim.geometry import joint_points
 HOST = "127.0.0.1"          # loopback only: the view is for this machine's browser
 SCENE = "/arm/scene"
 SERVER_NAME = "weightlift_ros"
+LAYOUT = "foxglove_layout.json"     # in the config folder: one layout for bags and the live view
+# sent again to each new subscriber: a bag has them once, at its start
+LATCHED = (contract.ROBOT_DESCRIPTION, contract.TF_STATIC)
+MarkerDrawer = Callable[[FloatArray, float, int], bytes]     # (q, payload, stamp) -> MarkerArray CDR
 
 
 def absolute(name: str) -> str:
@@ -181,20 +201,48 @@ class ArmScene:
                         texts=self._texts)])
 
 
+def layout_hint() -> str:
+    """Where the layout is and how to open it (printed by ``weightlift view`` and ``replay``)."""
+    try:
+        path = str(config_dir() / LAYOUT)
+    except ConfigError:
+        path = f"config/{LAYOUT} of weightlift_ros"
+    return (f"layout: {path} (3D arm, q and tau, trial records; Foxglove or Lichtblick: "
+            f"Layouts menu, Import from file)")
+
+
+def ros_channel(topic: str, context: foxglove.Context) -> foxglove.Channel:
+    """A channel of the contract's ``topic`` carrying its ROS type's CDR, with the schema a bag
+    gives it (the same ros2msg text, :func:`weightlift_ros.rosio.typestore.message_definition`)."""
+    msgtype = contract.TOPICS[topic].msgtype
+    text, _ = message_definition(msgtype)
+    return foxglove.Channel(absolute(topic), message_encoding="cdr", context=context,
+                            schema=foxglove.Schema(name=msgtype, encoding="ros2msg",
+                                                   data=text.encode()))
+
+
 class _Subscriptions(ServerListener):
-    """Sets ``subscribed`` when a client subscribes to a channel (a bag plays from then on)."""
+    """Sets ``subscribed`` when a client subscribes to a channel (a bag plays from then on), and
+    ``relatch`` when to a latched one (sent again with the next message: from inside this
+    callback the new subscription may not be in place yet)."""
 
     def __init__(self) -> None:
         self.subscribed = threading.Event()
+        self.relatch = threading.Event()
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         self.subscribed.set()
+        if channel.topic in LATCHED:
+            self.relatch.set()
 
 
 class View:
     """The Foxglove server and its three channels; feed it samples, the payload and records."""
 
-    def __init__(self, world: World, port: int, rate_hz: float) -> None:
+    def __init__(self, world: World, port: int, rate_hz: float,
+                 markers: tuple[MarkerDrawer, int] | None = None) -> None:
+        """``markers``: how to draw ``/arm/markers`` and every how many ns of sample time."""
+        self.world = world
         self.scene = ArmScene(world)
         self.joint_names = tuple(world.arm.joint_names)
         self._reader = JointStateReader(self.joint_names)
@@ -210,9 +258,21 @@ class View:
                                               schema=JOINT_STATE_SCHEMA, context=ctx)
         self.trial_channel = foxglove.Channel(absolute(contract.TRIALS), schema=TRIAL_SCHEMA,
                                               context=ctx)
-        self.server = foxglove.start_server(name=SERVER_NAME, host=HOST, port=port, context=ctx,
+        self.ros = {t: ros_channel(t, ctx) for t in contract.SCENE}
+        self._latched: dict[str, tuple[bytes, int]] = {}
+        self.chain: tf.Chain | None = None      # of the description /tf is drawn from, if any
+        self._pending: str | None = None        # a description to serve with the next sample
+        self._markers = markers
+        self._marker_decimator = Decimator(1e9 / markers[1]) if markers else None
+        # the SDK on a loopback port of its own; the view's port is the front's
+        self.server = foxglove.start_server(name=SERVER_NAME, host=HOST, port=0, context=ctx,
                                             server_listener=self._listener)
-        self.port = self.server.port
+        try:
+            self.front = Front(HOST, port, self.server.port)
+        except OSError as e:
+            self.server.stop()
+            raise RuntimeError(f"cannot listen on {HOST}:{port}: {e.strerror or e}") from None
+        self.port = self.front.port
 
     @property
     def url(self) -> str:
@@ -226,8 +286,46 @@ class View:
                                 "position": q.tolist(), "velocity": qd.tolist(),
                                 "effort": effort.tolist()}, log_time=stamp_ns)
         self.scene_channel.log(self.scene.update(q, self.payload, stamp_ns), log_time=stamp_ns)
+        if self._pending is not None:
+            self.describe(self._pending, stamp_ns)
+        if self.chain is not None:
+            positions = dict(zip(self.joint_names, q.tolist(), strict=True))
+            self.forward(contract.TF, tf.tf_cdr(self.chain.transforms(positions), stamp_ns),
+                         stamp_ns)
+        if self._markers and self._marker_decimator and self._marker_decimator.take(stamp_ns):
+            self.forward(contract.MARKERS, self._markers[0](q, self.payload, stamp_ns), stamp_ns)
         self.sent += 1
         return True
+
+    def describe(self, urdf: str | None, stamp_ns: int | None = None) -> None:
+        """Serve ``urdf`` as ``/robot_description`` and its fixed joints as ``/tf_static``, and draw
+        ``/tf`` from its chain with each sample from now on; stamped ``stamp_ns``, or when None with
+        the next sample (the sample's clock, sim time in lockstep). The one served already is not
+        sent again. None: draw no ``/tf`` (a bag's own plays)."""
+        if urdf is None or stamp_ns is None:
+            self._pending = urdf
+            if urdf is None:
+                self.chain = None
+            return
+        self._pending = None
+        data = _string_cdr(urdf)
+        if self.chain is not None and self._latched.get(contract.ROBOT_DESCRIPTION,
+                                                        (b"", 0))[0] == data:
+            return
+        self.chain = tf.Chain.from_urdf(urdf)
+        self.forward(contract.ROBOT_DESCRIPTION, data, stamp_ns)
+        self.forward(contract.TF_STATIC, tf.tf_cdr(self.chain.static(), stamp_ns), stamp_ns)
+
+    def forward(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        """One message of a scene topic (``contract.SCENE``) as its CDR - a bag's own, or made here."""
+        if topic in LATCHED:
+            self._latched[topic] = (data, log_time_ns)
+        if self._listener.relatch.is_set():
+            self._listener.relatch.clear()
+            for t, (d, at) in self._latched.items():
+                if t != topic:
+                    self.ros[t].log(d, log_time=at)
+        self.ros[topic].log(data, log_time=log_time_ns)
 
     def joint_state(self, data: bytes) -> bool:
         """A serialized sensor_msgs/JointState (the names may come in any order); only the stamp
@@ -246,24 +344,57 @@ class View:
         self.trial(TrialRecord.from_key_values(key_values), stamp_ns)
 
     def close(self) -> None:
+        self.front.close()
         self.server.stop()
+
+
+def _string_cdr(text: str) -> bytes:
+    msgtype = contract.TOPICS[contract.ROBOT_DESCRIPTION].msgtype
+    return encode(msgtype, typestore().types[msgtype](data=text))
+
+
+class BagFeed:
+    """A trial bag's messages into ``view``: the payload from its ``custom_data``; its recorded scene
+    as it is (:meth:`View.forward`), or - a bag recorded without one - the description made from
+    the view's World (``/tf`` drawn from it with each sample). ``topics``: what to feed it."""
+
+    def __init__(self, view: View, bag: Bag) -> None:
+        self.view = view
+        info = contract.BagInfo.from_custom_data(bag.custom_data)
+        self.payload = info.payload
+        view.payload = info.payload if info.payload is not None else 0.0
+        recorded = [t for t in contract.SCENE if bag.counts.get(t, 0) > 0]
+        own = contract.ROBOT_DESCRIPTION in recorded and contract.TF in recorded
+        if not own:
+            recorded = [t for t in recorded if t not in (*LATCHED, contract.TF)]
+        view.describe(None if own else robot_description(view.world, view.payload))
+        self.topics = tuple(t for t in (contract.JOINT_STATES, contract.TRIALS, *recorded)
+                            if t in bag.topics)
+
+    def __call__(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        if topic == contract.JOINT_STATES:
+            self.view.joint_state(data)
+        elif topic == contract.TRIALS:
+            status = decode(contract.TOPICS[contract.TRIALS].msgtype, data)
+            self.view.trial_status({v.key: v.value for v in status.values}, log_time_ns)
+        else:
+            self.view.forward(topic, data, log_time_ns)
 
 
 def play_bags(view: View, paths: Sequence[str | os.PathLike[str]], speed: float = 1.0,
               stop: threading.Event | None = None,
               say: Callable[[str], object] = print) -> int:
-    """Play trial bags into ``view`` at ``speed`` × their recorded pace (log times); each bag's
-    payload from its ``custom_data``. Returns the samples sent."""
+    """Play trial bags into ``view`` at ``speed`` × their recorded pace (log times), each through
+    a :class:`BagFeed`. Returns the samples sent."""
     stop = stop or threading.Event()
     sent0 = view.sent
     for path in paths:
         bag = Bag.open(path)
-        info = contract.BagInfo.from_custom_data(bag.custom_data)
-        view.payload = info.payload if info.payload is not None else 0.0
-        say(f"view: playing {bag.path} ({info.payload if info.payload is not None else '?'} kg)")
+        feed = BagFeed(view, bag)
+        say(f"view: playing {bag.path} ({feed.payload if feed.payload is not None else '?'} kg)")
         first: int | None = None
         start = time.monotonic()
-        for m in bag.messages((contract.JOINT_STATES, contract.TRIALS)):
+        for m in sorted(bag.messages(feed.topics), key=lambda m: m.log_time_ns):
             if stop.is_set():
                 return view.sent - sent0
             if first is None:
@@ -271,9 +402,5 @@ def play_bags(view: View, paths: Sequence[str | os.PathLike[str]], speed: float 
             wait = (m.log_time_ns - first) * 1e-9 / speed - (time.monotonic() - start)
             if wait > 0 and stop.wait(wait):
                 return view.sent - sent0
-            if m.topic == contract.JOINT_STATES:
-                view.joint_state(m.data)
-            else:
-                status = decode(contract.TOPICS[contract.TRIALS].msgtype, m.data)
-                view.trial_status({v.key: v.value for v in status.values}, m.log_time_ns)
+            feed(m.topic, bytes(m.data), m.log_time_ns)
     return view.sent - sent0
