@@ -19,7 +19,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        # the parameter files and the Foxglove/Lichtblick layout (`weightlift view` prints its path)
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.json"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
         # the generator's output, committed (test/test_urdf.py: equal to `weightlift urdf`)
         (f"share/{PACKAGE}/urdf", sorted(glob("urdf/*.urdf"))),

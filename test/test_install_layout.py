@@ -86,6 +86,8 @@ def test_package_is_indexed_with_share_and_executables(install: Path) -> None:
     assert {"arm.yaml", "arena.yaml", "learning.yaml", "learning_short.yaml",
             "graph_lockstep.yaml", "graph_realtime.yaml"} <= configs
     assert configs == {p.name for p in (REPO / "config").glob("*.yaml")}
+    # the Foxglove/Lichtblick layout `weightlift view` and `replay` name
+    assert (share_dir / "config" / "foxglove_layout.json").is_file()
     assert (share_dir / "launch" / "weightlift.launch.py").is_file()
     lib = Path(prefix) / "lib" / PACKAGE
     for exe in EXECUTABLES:

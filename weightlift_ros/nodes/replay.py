@@ -5,6 +5,10 @@ recorded CDR bytes, each topic with the QoS the bag records for it. Markers are 
 time, with the trial's payload) by the simulator's own marker code, and RViz or Foxglove can show
 the arm moving from the bag alone.
 
+``replay BAG --view`` also plays the bag through the live view for Foxglove
+(:mod:`weightlift_ros.rosio.foxglove_scene`, on 127.0.0.1 ``--view-port``) from the same loop, so
+its messages keep replay's timing; it serves the last picture until Ctrl-C.
+
 ``replay BAG --verify`` re-drives the simulator in lockstep with the recorded commands and reports
 the largest deviation of the re-simulated samples from the recorded ones (0 for a lockstep bag: the
 simulator steps through the same arithmetic). It starts its own lockstep ``simulator`` process in
@@ -17,6 +21,7 @@ with the next recorded command.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import os
@@ -40,14 +45,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
+from weightlift_ros.model.config import load_parameters
 from weightlift_ros.model.errors import ConfigError
-from weightlift_ros.model.units import range_error
+from weightlift_ros.model.units import VIEW_PORT_RANGE, range_error
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import qos
 from weightlift_ros.nodes.clients import Caller, DriverClient
 from weightlift_ros.nodes.errors import CallError, ReplayError
 from weightlift_ros.nodes.markers import ArmMarkers
 from weightlift_ros.rosio import bag_reader, cdr, contract, errors, stream, typestore
+from weightlift_ros.rosio import foxglove_scene as fs
 from weightlift_ros.sim.noise import SensorNoise
 
 
@@ -113,9 +120,10 @@ class MarkerTrack:
 
 def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequence[str] | None,
          stop: threading.Event, wait_for_subscribers: float = 0.0,
-         markers: MarkerTrack | None = None) -> dict[str, int]:
-    """Publish every message at its recorded time, scaled by ``rate``; returns counts per topic
-    (``/arm/markers`` included when ``markers`` draws them)."""
+         markers: MarkerTrack | None = None, view: fs.BagFeed | None = None) -> dict[str, int]:
+    """Publish every message at its recorded time, scaled by ``rate``, and hand the live view's
+    topics to ``view``; returns counts per topic (``/arm/markers`` included when ``markers``
+    draws them)."""
     types = bag.topics
     wanted = [t for t in types if topics is None or t in topics]
     classes: dict[str, Any] = {}
@@ -137,6 +145,8 @@ def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequ
     if markers is not None and contract.JOINT_STATES not in types:
         markers = None
     read = [*wanted, contract.JOINT_STATES] if markers and contract.JOINT_STATES not in wanted else wanted
+    if view is not None:
+        read = [*read, *(t for t in view.topics if t not in read)]
     msgs = sorted(bag.messages(read), key=lambda m: m.log_time_ns)
     counts = dict.fromkeys(wanted, 0)
     if not msgs:
@@ -145,7 +155,8 @@ def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequ
     deadline = time.monotonic() + wait_for_subscribers
     listened = [*pubs.values(), *([markers.pub] if markers else [])]
     while (time.monotonic() < deadline and not stop.is_set()
-           and not any(p.get_subscription_count() for p in listened)):
+           and not any(p.get_subscription_count() for p in listened)
+           and not (view is not None and view.view.subscribed.is_set())):
         time.sleep(0.05)
     time.sleep(0.5)
     first = msgs[0].log_time_ns
@@ -168,6 +179,8 @@ def play(node: Node, bag: bag_reader.Bag, rate: float, clock: bool, topics: Sequ
             counts[m.topic] += 1
         if markers is not None and m.topic == contract.JOINT_STATES:
             markers.sample(m.data)
+        if view is not None and m.topic in view.topics:
+            view(m.topic, bytes(m.data), m.log_time_ns)
     if markers is not None:
         markers.finish()
         counts[contract.MARKERS] = markers.count
@@ -274,6 +287,20 @@ def stop_process(p: subprocess.Popen[bytes], grace: float = 10.0) -> None:
             p.wait()
 
 
+def start_view(world: World, port: int | None, markers: MarkerTrack | None) -> fs.View:
+    """The live view of ``replay --view`` (config/nodes.yaml's view section), drawing
+    ``/arm/markers`` as ``markers`` does when the bag has none; says where it serves."""
+    p = load_parameters("nodes.yaml", "view")
+    try:
+        view = fs.View(world, int(p["port"] if port is None else port), float(p["rate_hz"]),
+                       None if markers is None else (markers.markers.serialized, markers.period_ns))
+    except RuntimeError as e:       # the port is taken
+        raise ReplayError(f"--view-port: {e}") from None
+    print(f"replay: view: serving {view.url} (open Foxglove, connect to ws://localhost:{view.port})",
+          flush=True)
+    return view
+
+
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -292,6 +319,11 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                     help="arm model the markers are drawn with (as the simulator's arm_file)")
     ap.add_argument("--arena-file", default="arena.yaml",
                     help="arena the markers are drawn with (as the simulator's arena_file)")
+    ap.add_argument("--view", action="store_true",
+                    help="also play the bag to Foxglove (the live view, ws://localhost:PORT)")
+    ap.add_argument("--view-port", type=int, default=None, metavar="PORT",
+                    help="with --view: port on 127.0.0.1 (default: config/nodes.yaml's view.port, "
+                         "8765; 0: any free port)")
     ap.add_argument("--verify", action="store_true",
                     help="re-drive a lockstep simulator with the recorded commands")
     ap.add_argument("--no-spawn", action="store_true",
@@ -309,6 +341,11 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         err = range_error(option, getattr(args, option[2:].replace("-", "_")), lo, hi)
         if err:
             ap.error(err)
+    if args.view_port is not None and (err := range_error("--view-port", args.view_port,
+                                                          *VIEW_PORT_RANGE)):
+        ap.error(err)
+    if args.view and args.verify:
+        ap.error("--view plays a bag; --verify re-simulates it (one at a time)")
     return args
 
 
@@ -324,7 +361,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     world = None
     # A bag that recorded /arm/markers plays them; one without gets them drawn from its samples.
-    if not (args.verify or args.no_markers or bag.counts.get(contract.MARKERS, 0) > 0):
+    if args.view or not (args.verify or args.no_markers or bag.counts.get(contract.MARKERS, 0) > 0):
         try:
             world = World.load(args.arm_file, args.arena_file)
         except ConfigError as e:
@@ -343,6 +380,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     code = 0
+    stack = contextlib.ExitStack()
+    feed: fs.BagFeed | None = None
     try:
         if args.verify:
             out = Verifier(node, args.timeout).run(bag)
@@ -356,16 +395,28 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f" - {'reproduced' if ok else 'NOT reproduced'}", flush=True)
         else:
             payload = contract.BagInfo.from_custom_data(bag.custom_data).payload or 0.0
-            markers = None if world is None else MarkerTrack(
-                node, world, payload, round(args.marker_period * 1e9))
+            print(f"replay: {fs.layout_hint()}", file=sys.stderr, flush=True)
+            draw = world is not None and not (args.no_markers
+                                              or bag.counts.get(contract.MARKERS, 0) > 0)
+            markers = MarkerTrack(node, world, payload, round(args.marker_period * 1e9)) \
+                if draw and world is not None else None
+            if args.view and world is not None:
+                view = start_view(world, args.view_port, markers)
+                stack.callback(view.close)
+                feed = fs.BagFeed(view, bag)
             counts = play(node, bag, args.rate, not args.no_clock, args.topics, stop,
-                          args.wait_for_subscribers, markers)
+                          args.wait_for_subscribers, markers, feed)
             print(json.dumps(counts) if args.json else
                   "replayed " + ", ".join(f"{n} on {t}" for t, n in counts.items()), flush=True)
+            if feed is not None:
+                print("replay: the bag ended; the view serves its last picture until Ctrl-C",
+                      flush=True)
+                stop.wait()
     except (ReplayError, errors.BagError, errors.ContractError) as e:
         print(f"replay: error: {e}", file=sys.stderr)
         code = 2
     finally:
+        stack.close()
         executor.shutdown(timeout_sec=1.0)
         spinner.join(timeout=2.0)
         node.destroy_node()
