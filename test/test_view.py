@@ -84,15 +84,20 @@ def check_tf_follows_samples(got: Received, q_at: Callable[[int], Any] | None = 
     sent = {stamp(m): m["position"] for _, m in got.messages[JS]}
     samples = q_at or sent.__getitem__
     assert got.messages[contract.TF_STATIC] and got.messages[contract.TF]
+    checked = 0
     for _, msg in got.messages[contract.TF]:
         ts = msg.transforms
         at = ts[0].header.stamp.sec * 1_000_000_000 + ts[0].header.stamp.nanosec
+        if q_at is None and at not in sent:
+            continue        # live: its sample went out just before this client subscribed to it
+        checked += 1
         want = chain.transforms(dict(zip(WORLD.arm.joint_names, samples(at), strict=True)))
         assert [(t.header.frame_id, t.child_frame_id) for t in ts] == [(w.parent, w.child)
                                                                        for w in want]
         for t, w in zip(ts, want, strict=True):
             r = t.transform.rotation
             assert np.allclose([r.x, r.y, r.z, r.w], w.rotation, rtol=0, atol=1e-12)
+    assert checked >= min(10, len(got.messages[contract.TF]) - 1)
 
 
 def layout_names() -> tuple[set[str], set[str]]:
@@ -193,7 +198,7 @@ def test_a_bag_played_to_a_foxglove_client(bag: tuple[Path, Any, Any], subprotoc
         first = p.stdout.readline()
         m = re.search(r"serving (ws://127\.0\.0\.1:\d+) \(open Foxglove", first)
         assert m, first
-        got = collect(m.group(1), lambda g: bool(g.messages.get(TRIALS)), within=120,
+        got = collect(m.group(1), played_whole(path), within=120,
                       subprotocols=[Subprotocol(subprotocol)])
     finally:
         os.killpg(p.pid, signal.SIGINT)
@@ -203,6 +208,17 @@ def test_a_bag_played_to_a_foxglove_client(bag: tuple[Path, Any, Any], subprotoc
     assert got.subprotocol == subprotocol
     check_channels(got)
     check_played_bag(got, path, result, tr)
+
+
+def played_whole(path: Path) -> Callable[[Received], bool]:
+    """Enough of a bag played: its trial record and every message of its scene (a scene message
+    may share the record's log time and come after it)."""
+    counts = Bag.open(path).counts
+
+    def enough(got: Received) -> bool:
+        return bool(got.messages.get(TRIALS)) and all(
+            len(got.messages.get(t, [])) >= counts[t] for t in contract.SCENE)
+    return enough
 
 
 def check_played_bag(got: Received, path: Path, result: Any, tr: Any) -> None:
@@ -247,8 +263,7 @@ def test_replay_view_plays_the_bag_to_a_foxglove_client(bag: tuple[Path, Any, An
                                   lines[-1] if lines else "")):
             lines.append(p.stdout.readline())
             assert lines[-1], "".join(lines)
-        got = collect(m.group(1), lambda g: bool(g.messages.get(TRIALS)), within=120,
-                      subprotocols=[LEGACY])
+        got = collect(m.group(1), played_whole(path), within=120, subprotocols=[LEGACY])
     finally:
         os.killpg(p.pid, signal.SIGINT)
         out, _ = p.communicate(timeout=30)

@@ -7,8 +7,9 @@ does the translation without rclpy) on 127.0.0.1:``port``.
 - ``/diagnostics``: the driver status's ``payload_mass``, for the payload drawn at the tip;
 - ``/learner/trials``, reliable and transient local: every trial record, the last ten also when
   the view starts after the learner;
-- ``/robot_description`` (transient local): the driver's description, served when it is of the
-  payload the driver reports, else the one made from the World - the choice a bag's recorder makes
+- ``/robot_description``, transient local with no liveliness lease (a replayed bag's writer
+  counts too): the driver's description, served when it is of the payload the driver reports,
+  else the one made from the World - the choice a bag's recorder makes
   (:meth:`weightlift_ros.nodes.recorder.BagScene.description`), so the live ``/robot_description``,
   ``/tf_static``, ``/tf`` and ``/arm/markers`` are what a bag of the same samples holds (``/tf``
   with every sample sent, ``/arm/markers`` every ``recorder.MARKER_PERIOD_NS``, both drawn here
@@ -72,7 +73,7 @@ class ViewNode(Node):
                                  qos.TRIALS_QOS)
         self._description: bytes | None = None      # the driver's, as it sent it
         self.create_subscription(String, contract.relative(contract.ROBOT_DESCRIPTION),
-                                 self._described, qos.ROBOT_DESCRIPTION_QOS, raw=True)
+                                 self._described, qos.profile(contract.ROBOT_DESCRIPTION), raw=True)
         self._describe()
         # the tests and the user read this line: where to point Foxglove
         print(f"view: serving {self.view.url} (open Foxglove, connect to "
