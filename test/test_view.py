@@ -38,7 +38,7 @@ from weightlift_ros.rosio import bag_writer, contract, tf
 from weightlift_ros.rosio.bag_reader import Bag
 from weightlift_ros.rosio.foxglove_scene import LAYOUT, SCENE
 from weightlift_ros.rosio.frames import to_world
-from weightlift_ros.rosio.urdf import payload_diameter
+from weightlift_ros.rosio.urdf import payload_diameter, robot_description
 from weightlift_ros.sim.geometry import joint_points
 
 REPO = Path(__file__).resolve().parent.parent
@@ -284,7 +284,8 @@ def foxglove_client_js() -> dict[str, str] | None:
 
 def test_foxglove_s_own_client_sees_the_bag(bag: tuple[Path, Any, Any]) -> None:
     """Opt-in: @foxglove/ws-protocol's FoxgloveClient (0.8.0), which offers only
-    foxglove.websocket.v1, gets every channel of ``weightlift view BAG`` and its messages."""
+    foxglove.websocket.v1, gets every channel of ``weightlift view BAG`` and its messages, and
+    Foxglove's own ROS 2 deserializer reads the CDR ones."""
     node_env = foxglove_client_js()
     if node_env is None:
         pytest.skip("node or test/js/node_modules/@foxglove/ws-protocol missing (test/js/README.md)")
@@ -311,6 +312,14 @@ def test_foxglove_s_own_client_sees_the_bag(bag: tuple[Path, Any, Any]) -> None:
     assert got["subprotocol"] == LEGACY and got["server"]["name"] == "weightlift_ros"
     for t in contract.SCENE:
         assert got["channels"][t] == {"encoding": "cdr", "schemaName": contract.TOPICS[t].msgtype}
+    # decoded as Foxglove decodes them (@foxglove/rosmsg2-serialization over the advertised text)
+    last = got["last"]
+    assert last[contract.ROBOT_DESCRIPTION]["data"] == robot_description(WORLD, 0.5)
+    assert [(t["header"]["frame_id"], t["child_frame_id"]) for t in last[contract.TF]["transforms"]] \
+        == list(zip((contract.WORLD_FRAME, *contract.LINK_FRAMES[:2]), contract.LINK_FRAMES,
+                     strict=True))
+    assert {m["header"]["frame_id"] for m in last[contract.MARKERS]["markers"]} == {contract.WORLD_FRAME}
+    assert last[JS]["name"] == list(WORLD.arm.joint_names)
 
 
 def test_the_view_refuses_a_port_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
