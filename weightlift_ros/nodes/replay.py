@@ -287,17 +287,18 @@ def stop_process(p: subprocess.Popen[bytes], grace: float = 10.0) -> None:
             p.wait()
 
 
-def start_view(world: World, port: int | None, markers: MarkerTrack | None) -> fs.View:
+def start_view(world: World, port: int | None, marker_period_ns: int | None) -> fs.View:
     """The live view of ``replay --view`` (config/nodes.yaml's view section), drawing
-    ``/arm/markers`` as ``markers`` does when the bag has none; says where it serves."""
+    ``/arm/markers`` every ``marker_period_ns`` as replay does for a bag without them (None: the
+    bag's own play); says where it serves (stderr: stdout is the result, ``--json``)."""
     p = load_parameters("nodes.yaml", "view")
+    draw = None if marker_period_ns is None else (ArmMarkers(world).serialized, marker_period_ns)
     try:
-        view = fs.View(world, int(p["port"] if port is None else port), float(p["rate_hz"]),
-                       None if markers is None else (markers.markers.serialized, markers.period_ns))
+        view = fs.View(world, int(p["port"] if port is None else port), float(p["rate_hz"]), draw)
     except RuntimeError as e:       # the port is taken
         raise ReplayError(f"--view-port: {e}") from None
     print(f"replay: view: serving {view.url} (open Foxglove, connect to ws://localhost:{view.port})",
-          flush=True)
+          file=sys.stderr, flush=True)
     return view
 
 
@@ -401,7 +402,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             markers = MarkerTrack(node, world, payload, round(args.marker_period * 1e9)) \
                 if draw and world is not None else None
             if args.view and world is not None:
-                view = start_view(world, args.view_port, markers)
+                view = start_view(world, args.view_port,
+                                  None if markers is None else markers.period_ns)
                 stack.callback(view.close)
                 feed = fs.BagFeed(view, bag)
             counts = play(node, bag, args.rate, not args.no_clock, args.topics, stop,
@@ -410,7 +412,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "replayed " + ", ".join(f"{n} on {t}" for t, n in counts.items()), flush=True)
             if feed is not None:
                 print("replay: the bag ended; the view serves its last picture until Ctrl-C",
-                      flush=True)
+                      file=sys.stderr, flush=True)
                 stop.wait()
     except (ReplayError, errors.BagError, errors.ContractError) as e:
         print(f"replay: error: {e}", file=sys.stderr)
