@@ -322,6 +322,18 @@ def test_foxglove_s_own_client_sees_the_bag(bag: tuple[Path, Any, Any]) -> None:
     assert last[JS]["name"] == list(WORLD.arm.joint_names)
 
 
+def test_replay_view_refuses_a_port_out_of_range_and_verify(capsys: pytest.CaptureFixture[str]
+                                                             ) -> None:
+    from weightlift_ros.nodes.replay import parse_args
+
+    for argv, what in ((["b", "--view", "--view-port", "70000"], "--view-port"),
+                       (["b", "--view", "--verify"], "--verify")):
+        with pytest.raises(SystemExit) as e:
+            parse_args(argv)
+        assert e.value.code == 2 and what in capsys.readouterr().err
+    assert parse_args(["b", "--view", "--view-port", "0"]).view_port == 0
+
+
 def test_the_view_refuses_a_port_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
     from weightlift_ros.app.cli import main
 
