@@ -23,7 +23,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from test.conftest import Processes
+from test.support.procs import Processes
 from weightlift_ros.nodes.learner_params import LIVE
 from weightlift_ros.rosio import bag_writer, contract
 
