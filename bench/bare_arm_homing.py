@@ -3,6 +3,7 @@
     .venv/bin/python bench/bare_arm_homing.py --run bags/run_000      # a run over bare + adapter
     .venv/bin/python bench/bare_arm_homing.py --delays                # homing vs command delay
     .venv/bin/python bench/bare_arm_homing.py --tolerances RUN        # what tighter homing buys
+    .venv/bin/python bench/bare_arm_homing.py --retrace RUN           # the retrace, both arms
 
 ``--run``: for every trial bag of a learner run over the bare simulator and the adapter, the homed
 start (largest |q - start|, |qd|), the recorded cost, the in-process trial of the same program
@@ -19,26 +20,35 @@ then the in-process homing move from where it ended (the Plant as the bare arm, 
 position tolerances of 1 mrad, 0.1 mrad and 10 urad (speed tolerance 10x, per s), then the trial
 from the homed state against the same trial from the exact start: steps to home, outcomes
 changed, cost difference.
+
+``--retrace RUN``: the homing move with the trial's path (the adapter's way) from the trial ends
+of ``--tolerances`` (the core's trial) and from 50 trial ends of the run's programs (every
+``--every``-th, run on the MuJoCo arm in-process) that ended in a contact, each homed on both
+arms - the core's Plant (obstacles are events only) and MuJoCo's (solid) - as bare arms in
+lockstep: homed or why not, the smallest clearance on the way (negative: the deepest
+penetration), arm time and wall time. One JSON line per end and arm, then a summary.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.engine.trial import Trajectory, run_trial
+from weightlift_ros.mjsim.plant import MujocoPlant
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes.defaults import Defaults
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio.bag_reader import Bag
 from weightlift_ros.rosio.contract import JUDGED, BagInfo
 from weightlift_ros.rosio.stream import TrialStream
-from weightlift_ros.sim.homing import HomingMove, HomingSpec
+from weightlift_ros.sim.homing import HomingMove, HomingSpec, JointPath
 from weightlift_ros.sim.plant import Plant
 
 POSTURES = {"goal, at rest": ((-np.pi, 0.0, 0.0), (0.0, 0.0, 0.0)),
@@ -82,7 +92,9 @@ def homing_spec() -> HomingSpec:
                       position_tolerance=float(d["homing_position_tolerance"]),
                       velocity_tolerance=float(d["homing_velocity_tolerance"]),
                       hold_ns=round(float(d["homing_hold"]) * 1e9),
-                      timeout_ns=round(float(d["homing_timeout"]) * 1e9))
+                      timeout_ns=round(float(d["homing_timeout"]) * 1e9),
+                      acceleration=float(d["homing_acceleration"]),
+                      clearance=float(d["homing_clearance"]))
 
 
 def steps_to_home(world: World, q: tuple[float, ...], qd: tuple[float, ...], payload: float,
@@ -146,13 +158,81 @@ def tolerances(run: Path, world: World, every: int) -> None:
               + (f": {', '.join(failed)}" if failed else ""), flush=True)
 
 
+def retrace_one(world: World, end: Trajectory, payload: float, plant_type: type[Plant],
+                spec: HomingSpec) -> dict[str, float | str | int | bool | None]:
+    """Home the bare ``plant_type`` arm from the end of the trial ``end`` along that trial's
+    path, as the adapter does (it kept the path from the samples)."""
+    path = JointPath(world.arm.packed(), world.arena.packed(), spec.clearance)
+    path.restart(end.q[0])
+    for q in end.q[1:]:
+        path.add(q)
+    plant = plant_type(world, payload, events=False)
+    plant.set_state(end.q[-1], end.qd[-1])
+    move = HomingMove(world.arm, world.task.start, payload, spec, world.arena, path)
+    wall = time.perf_counter()
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        plant.apply(tau)
+    wall = time.perf_counter() - wall
+    retrace = move.phases.get("retrace")
+    return {"arm": plant.physics, "homed": move.homed_at is not None,
+            "min_clearance_mm": round(move.min_clearance * 1e3, 1),
+            "min_clearance_retrace_mm": round(move.min_clearance_retrace * 1e3, 1)
+            if retrace is not None else None,
+            "arm_s": round(plant.k * plant.step_ns * 1e-9, 3), "wall_s": round(wall, 3),
+            "why": move.why}
+
+
+def retrace(run: Path, world: World, every: int) -> None:
+    spec = homing_spec()
+    records = [json.loads(line) for line in (run / "trials.jsonl").read_text().splitlines()]
+    ends: list[tuple[str, int, float, Trajectory]] = []
+    for i in range(1, len(records), 50):
+        prev = records[i - 1]
+        t = run_trial(world, MotorProgram.from_json(prev["program"]), float(prev["payload"]),
+                      record=True)
+        assert t.trajectory is not None
+        ends.append((f"core:{t.result.outcome}", i, float(records[i]["payload"]), t.trajectory))
+    found = 0
+    for i in range(0, len(records), every):
+        if found == 50:
+            break
+        rec = records[i]
+        t = run_trial(world, MotorProgram.from_json(rec["program"]), float(rec["payload"]),
+                      record=True, plant_factory=MujocoPlant)
+        if t.result.outcome.startswith("contact") and t.trajectory is not None:
+            found += 1
+            ends.append((f"mujoco:{t.result.outcome}", i, float(rec["payload"]), t.trajectory))
+    rows = []
+    for kind, i, payload, end in ends:
+        for plant_type in (Plant, MujocoPlant):
+            row = {"end": kind, "trial": i, "payload": payload,
+                   **retrace_one(world, end, payload, plant_type, spec)}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    for kind in ("core", "mujoco"):
+        for arm in ("core", "mujoco"):
+            sel = [r for r in rows if str(r["end"]).startswith(kind) and r["arm"] == arm]
+            homed = [r for r in sel if r["homed"]]
+            clr = [float(r["min_clearance_retrace_mm"]) for r in sel
+                   if r["min_clearance_retrace_mm"] is not None]
+            whys = sorted({str(r["why"]).split(":")[1].strip()[:60] for r in sel if r["why"]})
+            print(f"{kind} trial ends ({len(sel)}) on the {arm} arm: homed {len(homed)}; smallest "
+                  f"clearance while retracing {min(clr) if clr else float('nan'):g} mm; arm time "
+                  f"median {np.median([r['arm_s'] for r in homed]) if homed else 0:.2f} s, wall "
+                  f"median {np.median([r['wall_s'] for r in homed]) if homed else 0:.2f} s; "
+                  f"failed: {whys}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", type=Path, help="run folder of a learner run over bare + adapter")
     ap.add_argument("--delays", action="store_true", help="homing steps vs command delay")
     ap.add_argument("--tolerances", type=Path, metavar="RUN",
                     help="run folder of `weightlift learn`: what a tighter homing tolerance buys")
-    ap.add_argument("--every", type=int, default=50, help="--tolerances: every k-th trial")
+    ap.add_argument("--retrace", type=Path, metavar="RUN",
+                    help="run folder of `weightlift learn`: the retrace on both arms")
+    ap.add_argument("--every", type=int, default=50,
+                    help="--tolerances: every k-th trial; --retrace: every k-th MuJoCo program")
     args = ap.parse_args()
     world = World.load()
     if args.run:
@@ -160,6 +240,8 @@ def main() -> None:
             print(json.dumps(row))
     if args.tolerances:
         tolerances(args.tolerances, world, args.every)
+    if args.retrace:
+        retrace(args.retrace, world, args.every)
     if args.delays:
         for name, (q, qd) in POSTURES.items():
             for payload in (0.0, 1.5, 4.5):

@@ -1,7 +1,9 @@
 """The homing move (weightlift_ros/sim/homing.py), in-process on the core's Plant as a bare arm:
 its torque is the arm's inverse dynamics while unsaturated, stays within the limit, homes from
 postures a trial ends in - also with the command several steps late, as over a realtime arm -
-and fails with why when it cannot."""
+and fails with why when it cannot. With the trial's path (the adapter's way) it retraces it on
+both arms, the core's and MuJoCo's, keeping the clearance margin at every step; the clearance
+itself agrees with the contact test."""
 
 from __future__ import annotations
 
@@ -10,9 +12,14 @@ from collections import deque
 import numpy as np
 import pytest
 
+from weightlift_ros.engine.imitation import imitation_program
+from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.mjsim.plant import MujocoPlant
 from weightlift_ros.model.world import World
 from weightlift_ros.sim.dynamics import inverse_dynamics
-from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
+from weightlift_ros.sim.events import EVENT_NONE
+from weightlift_ros.sim.geometry import clearance_at, contact_at
+from weightlift_ros.sim.homing import HomingMove, HomingSpec, JointPath, homing_torque, plan_retrace
 from weightlift_ros.sim.plant import Plant
 
 WORLD = World.load()
@@ -39,7 +46,8 @@ def test_the_torque_is_the_inverse_dynamics_of_the_law_while_unsaturated() -> No
     out = np.zeros(3)
     for _ in range(20):
         q, qd, m = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), float(rng.uniform(0, 2))
-        homing_torque(WORLD.arm.packed(), START, q, qd, 4.0, 1.0, 1e9, m, 1e9, out)
+        z = np.zeros(3)
+        homing_torque(WORLD.arm.packed(), START, z, z, q, qd, 4.0, 1.0, 1e9, m, 1e9, out)
         want = inverse_dynamics(q, qd, 16.0 * (START - q) - 8.0 * qd, m, WORLD.arm)
         np.testing.assert_allclose(out, want, rtol=0, atol=1e-9)
 
@@ -71,3 +79,101 @@ def test_a_move_that_cannot_home_fails_and_says_why() -> None:
     short = HomingSpec(**{**SPEC.__dict__, "timeout_ns": 100_000_000})
     move, plant = home((-np.pi, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, spec=short)
     assert move.homed_at is None and "within 0.1 s" in move.why and plant.k == 100
+
+
+MODEL, ARENA = WORLD.arm.packed(), WORLD.arena.packed()
+PROGRAM = imitation_program(WORLD)
+SPEC_RETRACE = HomingSpec(**{**SPEC.__dict__, "acceleration": 4.0, "clearance": 0.02})
+
+
+def test_clearance_is_positive_exactly_where_there_is_no_contact() -> None:
+    rng = np.random.default_rng(3)
+    seen = 0
+    for _ in range(3000):
+        q = rng.uniform(-np.pi, np.pi, 3)
+        c = clearance_at(MODEL, ARENA, q)
+        touching = contact_at(MODEL, ARENA, q) != EVENT_NONE
+        seen += touching
+        assert touching == (c <= 0.0), (q, c)
+    assert seen > 100
+    # straight down: links 1 and 3 are 1 m apart along the arm, less two radii (the support
+    # structure is farther: 1 m less one radius)
+    assert clearance_at(MODEL, ARENA, np.zeros(3)) == pytest.approx(1.0 - 2 * 0.05)
+    # straight out to the left at shoulder height: link 3 lies along the striped obstacle's
+    # middle (y = 0, faces at y = +-0.5), its deepest point 0.5 m inside, plus the radius
+    q_in = np.array([-np.pi / 2, 0.0, 0.0])
+    assert clearance_at(MODEL, ARENA, q_in) == pytest.approx(-0.5 - 0.05)
+
+
+def test_the_path_is_decimated_bounded_and_ends_at_the_last_clear_sample() -> None:
+    path = JointPath(MODEL, ARENA, 0.02, spacing=0.05, capacity=50)
+    path.restart(np.zeros(3))
+    for x in np.linspace(0.0, -1.0, 2001):          # 1 rad of shoulder: 6 m of travel bound
+        path.add(np.array([x, 0.0, 0.0]))
+    assert path.n <= 50 and path.spacing > 0.05     # halved at least once
+    pts = path.points()
+    assert np.array_equal(pts[0], np.zeros(3)) and pts[-1][0] == -1.0
+    # on toward the striped obstacle: the path stops at the last sample clear by the margin
+    for x in np.linspace(-1.0, -np.pi / 2, 2001):
+        path.add(np.array([x, 0.0, 0.0]))
+    assert not path.clear
+    last = path.points()[-1]
+    assert clearance_at(MODEL, ARENA, last) >= 0.02
+    assert clearance_at(MODEL, ARENA, last + np.array([-0.001, 0.0, 0.0])) < 0.02 + 0.01
+
+
+def _trial_end(payload: float, plant: type[Plant] = Plant) -> tuple[JointPath, np.ndarray,
+                                                                     np.ndarray, str]:
+    t = run_trial(WORLD, PROGRAM, payload, record=True, plant_factory=plant)
+    assert t.trajectory is not None
+    path = JointPath(MODEL, ARENA, SPEC_RETRACE.clearance)
+    path.restart(t.trajectory.q[0])
+    for q in t.trajectory.q[1:]:
+        path.add(q)
+    return path, t.trajectory.q[-1], t.trajectory.qd[-1], t.result.outcome
+
+
+def test_every_line_of_a_retrace_keeps_the_margin() -> None:
+    path, q, _, outcome = _trial_end(0.0)
+    assert outcome == "goal"
+    plan = plan_retrace(MODEL, ARENA, path.points(), q, START, 0.02, 0.0, 40.0)
+    assert not plan.why and len(plan.waypoints) < path.n      # shortcut
+    assert np.array_equal(plan.waypoints[-1], START)
+    for a, b in zip(plan.waypoints[1:-1], plan.waypoints[2:], strict=True):
+        for f in np.linspace(0.0, 1.0, 400):
+            assert clearance_at(MODEL, ARENA, a + f * (b - a)) >= 0.02
+
+
+@pytest.mark.parametrize("arm", [Plant, MujocoPlant])
+@pytest.mark.parametrize(("payload", "trial_arm"), [(0.0, Plant), (0.0, MujocoPlant),
+                                                    (0.5, MujocoPlant)])
+def test_the_retrace_homes_both_arms_clear_of_everything(
+        arm: type[Plant], payload: float, trial_arm: type[Plant]) -> None:
+    path, q, qd, outcome = _trial_end(payload, trial_arm)
+    plant = arm(WORLD, payload, events=False)
+    plant.set_state(q, qd)
+    move = HomingMove(WORLD.arm, WORLD.task.start, payload, SPEC_RETRACE, WORLD.arena, path)
+    worst = np.inf
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        assert np.all(np.abs(tau) <= WORLD.arm.torque_limit)
+        plant.apply(tau)
+        if move.phase != "brake":
+            worst = min(worst, clearance_at(MODEL, ARENA, plant.q))
+    assert move.homed_at is not None, (outcome, move.why)
+    assert np.max(np.abs(plant.q - START)) <= SPEC.position_tolerance
+    # the arm stays within half the margin of the checked lines: clear by at least the rest
+    assert worst >= 0.5 * SPEC_RETRACE.clearance, (outcome, worst)
+
+
+def test_a_retrace_that_would_need_more_than_the_torque_limit_fails_before_it_moves() -> None:
+    path, q, qd, _ = _trial_end(0.0)
+    plant = Plant(WORLD, 4.5, events=False)
+    plant.set_state(q, qd)
+    move = HomingMove(WORLD.arm, WORLD.task.start, 4.5, SPEC_RETRACE, WORLD.arena, path)
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        plant.apply(tau)
+    assert move.homed_at is None
+    assert move.why.startswith("homing cannot retrace: holding the arm still at q = ")
+    assert "\n" not in move.why
+    # it ended braked, before any retrace: the arm at rest where the trial left it
+    assert "retrace" not in move.phases and np.max(np.abs(plant.qd)) <= 0.05

@@ -27,7 +27,7 @@ from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.model.world import World
 from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.sim import geometry
-from weightlift_ros.sim.dynamics import _bias, _mass_matrix, _rnea, forward_dynamics
+from weightlift_ros.sim.dynamics import _rnea, bias_torques, forward_dynamics, mass_matrix
 from weightlift_ros.sim.judge import TrialResult
 from weightlift_ros.sim.noise import SensorNoise
 
@@ -170,7 +170,7 @@ def test_pure_python_path_equals_compiled() -> None:
 
 
 def test_specialised_rnea_passes_are_bit_identical() -> None:
-    """_bias and _mass_matrix are _rnea with its exact zeros dropped: bit for bit equal."""
+    """bias_torques and mass_matrix are _rnea with its exact zeros dropped: bit for bit equal."""
     model = world().arm.packed()
     rng = np.random.default_rng(5)
     for _ in range(3000):
@@ -180,11 +180,11 @@ def test_specialised_rnea_passes_are_bit_identical() -> None:
         w = rng.normal(0, 6, 3)
         payload = float(rng.choice([0.0, rng.uniform(0, 15)]))
         s1, c1, s2, c2, s3, c3 = sc
-        assert _bias(model, s1, c1, s2, c2, s3, c3, w[0], w[1], w[2], 9.81, payload) == _rnea(
+        assert bias_torques(model, s1, c1, s2, c2, s3, c3, w[0], w[1], w[2], 9.81, payload) == _rnea(
             model, s1, c1, s2, c2, s3, c3, w[0], w[1], w[2], 0.0, 0.0, 0.0, 9.81, payload)
         col = [_rnea(model, s1, c1, s2, c2, s3, c3, 0.0, 0.0, 0.0, *a, 0.0, payload)
                for a in ((1.0, 1.0, 1.0), (0.0, 1.0, 1.0), (0.0, 0.0, 1.0))]
-        assert _mass_matrix(model, s1, c1, s2, c2, s3, c3, payload) == (
+        assert mass_matrix(model, s1, c1, s2, c2, s3, c3, payload) == (
             col[0][0], col[0][1], col[0][2], col[1][1], col[1][2], col[2][2])
 
 

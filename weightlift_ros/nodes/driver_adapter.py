@@ -4,10 +4,13 @@ joint_state_broadcaster and ``/effort_controller/commands`` of an effort control
 full driver contract, beside it on the same topics:
 
 - ``~/reset``: a homing move to ``task.start`` (:class:`weightlift_ros.sim.homing.HomingMove`:
-  a PD in joint acceleration through the arm's inverse dynamics, one command answering each new
-  sample), done when every joint has stayed within the homing tolerance for ``homing_hold`` s of
-  arm time; the answer names the sample at which it was done as t0. It answers ``success = false`` with
-  why when the arm does not get there within ``homing_timeout`` s of arm time, when no sample
+  brake, retrace the joint path the arm took since the last reset - kept here from every sample,
+  :class:`~weightlift_ros.sim.homing.JointPath` - and settle, by a PD in joint acceleration
+  through the arm's inverse dynamics, one command answering each new sample), done when every
+  joint has stayed within the homing tolerance for ``homing_hold`` s of arm time; the answer
+  names the sample at which it was done as t0. It answers ``success = false`` with why when no
+  way back keeps ``homing_clearance`` within the torque limit (found once the arm is braked,
+  before it moves off: its last command holds it there), when the arm does not get there within ``homing_timeout`` s of arm time, when no sample
   comes for ``sample_timeout`` s, or when the payload asked for is not the one mounted.
 - the events: every new sample after a reset is judged against the one before it with the
   simulator's own rule (``sim.geometry.step_event`` over the arena, ``sim.events`` names), the
@@ -65,7 +68,7 @@ from weightlift_ros.nodes.simulator import _kv
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import step_event
-from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
+from weightlift_ros.sim.homing import HomingMove, HomingSpec, JointPath, homing_torque
 
 ADAPTER = "driver_adapter"          # its section in config/nodes.yaml; the node is the driver
 
@@ -79,6 +82,10 @@ FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
     "homing_frequency": (0.1, 100.0, "rad/s, omega of the homing move's error dynamics"),
     "homing_damping": (0.1, 10.0, "zeta of the homing move's error dynamics (1: critical)"),
     "homing_speed": (0.01, 20.0, "rad/s, the largest joint speed the homing move asks for"),
+    "homing_acceleration": (0.1, 100.0, "rad/s^2, the largest joint acceleration the homing "
+                                        "move's retrace asks for"),
+    "homing_clearance": (0.0, 0.5, "m, the clearance to every obstacle and between links 1 and 3 "
+                                   "that each line of the homing move's retrace keeps"),
     "homing_position_tolerance": (1e-6, 1.0, "rad, every |q_j - start_j| within it at the end"),
     "homing_velocity_tolerance": (1e-6, 10.0, "rad/s, every |qd_j| within it at the end"),
     "homing_hold": (0.0, 10.0, "s of arm time the arm stays inside the tolerances before t0"),
@@ -135,8 +142,12 @@ class DriverAdapter(runner.HotNode):
         # Compiled now, not in the first sample's loop (seconds on a loaded machine, longer than
         # sample_timeout): the formulas the samples use, on the arrays they get.
         step_event(self._model, self._arena, self._start, self._start, self._scratch)
-        homing_torque(self._model, self._start, self._start, self._scratch, 1.0, 1.0, 1.0, 0.0,
-                      arm.torque_limit, self._command.data)
+        homing_torque(self._model, self._start, self._scratch, self._scratch, self._start,
+                      self._scratch, 1.0, 1.0, 1.0, 0.0, arm.torque_limit, self._command.data)
+        # the arm's path since the last reset, which the next reset retraces (from the first
+        # sample until then); its margin is read at start-up (homing_clearance, read-only use)
+        self._path = JointPath(self._model, self._arena, self._prm["homing_clearance"])
+        self._path_started = False
 
         self._lock = threading.Lock()       # the sample thread's state, against ~/reset's
         self._phase = IDLE
@@ -225,6 +236,8 @@ class DriverAdapter(runner.HotNode):
                     if tau is None:
                         self._phase = IDLE
                         self._latched = None
+                        if move.homed_at is not None:
+                            self._path.restart(q)       # the next trial's path from t0
                         self._homed.set()
                     else:
                         self._command.data[:] = tau
@@ -232,15 +245,20 @@ class DriverAdapter(runner.HotNode):
                         self._answered = stamp
             elif stamp <= self._last_stamp:
                 return      # a re-published copy: judged once
-            elif self._have_prev and self._latched is None:
-                code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
-                if code != EVENT_NONE:
-                    self._latched = event_name(code, self.world.arena.names)
-                    self._stops += 1
-                    self._event(contract.PROTECTIVE_STOP_STATUS, DiagnosticStatus.ERROR,
-                                f"protective stop: {self._latched}",
-                                {**contract.event_values(self._latched, stamp),
-                                 "protective_stops": self._stops}, stamp)
+            else:
+                if not self._path_started:      # no reset yet: the path from here
+                    self._path.restart(q)
+                    self._path_started = True
+                self._path.add(q)
+                if self._have_prev and self._latched is None:
+                    code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
+                    if code != EVENT_NONE:
+                        self._latched = event_name(code, self.world.arena.names)
+                        self._stops += 1
+                        self._event(contract.PROTECTIVE_STOP_STATUS, DiagnosticStatus.ERROR,
+                                    f"protective stop: {self._latched}",
+                                    {**contract.event_values(self._latched, stamp),
+                                     "protective_stops": self._stops}, stamp)
             self._last_stamp = max(stamp, self._last_stamp)
             self._last_q[:] = q
             self._last_wall = now
@@ -308,12 +326,14 @@ class DriverAdapter(runner.HotNode):
                           position_tolerance=p("homing_position_tolerance"),
                           velocity_tolerance=p("homing_velocity_tolerance"),
                           hold_ns=round(p("homing_hold") * 1e9),
-                          timeout_ns=round(p("homing_timeout") * 1e9))
+                          timeout_ns=round(p("homing_timeout") * 1e9),
+                          acceleration=p("homing_acceleration"),
+                          clearance=self._path.margin)
 
     def _home_now(self) -> tuple[HomingMove, str]:
         # The law's model carries the payload on the arm (the one just mounted).
         move = HomingMove(self.world.arm, self.world.task.start, self.p("mounted_payload"),
-                          self._spec())
+                          self._spec(), self.world.arena, self._path)
         with self._lock:
             self._homed.clear()
             self._move = move

@@ -80,7 +80,7 @@ def _rnea(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: flo
 
 
 @leaf
-def _bias(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float, c3: float,
+def bias_torques(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float, c3: float,
           w1: float, w2: float, w3: float, gy: float, payload: float) -> tuple[float, float, float]:
     """Walker & Orin's bias pass: :func:`_rnea` with zero accelerations, written out without the
     terms that are then exactly zero. Every remaining operation is _rnea's, in _rnea's order, so
@@ -127,7 +127,7 @@ def _bias(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: flo
 
 
 @leaf
-def _mass_matrix(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float,
+def mass_matrix(model: FloatArray, s1: float, c1: float, s2: float, c2: float, s3: float,
                  c3: float, payload: float) -> tuple[float, float, float, float, float, float]:
     """The lower triangle (m11, m21, m31, m22, m32, m33) of the mass matrix: Walker & Orin's unit
     acceleration passes of :func:`_rnea` (zero velocity, no gravity, joint j accelerated), written
@@ -211,8 +211,8 @@ def accelerations_sc(model: FloatArray, s1: float, c1: float, s2: float, c2: flo
     w1 = qd[0]
     w2 = w1 + qd[1]
     w3 = w2 + qd[2]
-    b1, b2, b3 = _bias(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, model[P_G], payload)
-    m11, m21, m31, m22, m32, m33 = _mass_matrix(model, s1, c1, s2, c2, s3, c3, payload)
+    b1, b2, b3 = bias_torques(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, model[P_G], payload)
+    m11, m21, m31, m22, m32, m33 = mass_matrix(model, s1, c1, s2, c2, s3, c3, payload)
     r1 = tau[0] - b1
     r2 = tau[1] - b2
     r3 = tau[2] - b3

@@ -237,6 +237,117 @@ def step_event(model: FloatArray, arena: FloatArray, qa: FloatArray, qb: FloatAr
                          scratch)
 
 
+@leaf
+def _max4(al: tuple[float, float, float, float], be: tuple[float, float, float, float],
+          t: float) -> float:
+    return max(max(al[0] + be[0] * t, al[1] + be[1] * t), max(al[2] + be[2] * t, al[3] + be[3] * t))
+
+
+@leaf
+def _rect_depth(ax: float, ay: float, bx: float, by: float,
+                x0: float, x1: float, y0: float, y1: float) -> float:
+    """min over the segment ab of max(x0 - x, x - x1, y0 - y, y - y1): minus the depth of its
+    deepest point inside the rectangle, for a segment that meets it. That max of four linear
+    functions of the segment's parameter is convex and piecewise linear, so its minimum is at an
+    end or where two of them cross."""
+    dx = bx - ax
+    dy = by - ay
+    al = (x0 - ax, ax - x1, y0 - ay, ay - y1)     # f_k(t) = al[k] + be[k] t
+    be = (-dx, dx, -dy, dy)
+    best = min(_max4(al, be, 0.0), _max4(al, be, 1.0))
+    for i in range(3):
+        for j in range(i + 1, 4):
+            if be[i] != be[j]:
+                t = (al[j] - al[i]) / (be[i] - be[j])
+                if 0.0 < t < 1.0:
+                    best = min(best, _max4(al, be, t))
+    return best
+
+
+@leaf
+def seg_rect_signed(ax: float, ay: float, bx: float, by: float,
+                    x0: float, x1: float, y0: float, y1: float) -> float:
+    """Signed distance between segment ab and the rectangle: their distance when apart, minus the
+    depth of the segment's deepest point inside it when they meet."""
+    d2 = seg_rect_d2(ax, ay, bx, by, x0, x1, y0, y1)
+    if d2 > 0.0:
+        return math.sqrt(d2)
+    return _rect_depth(ax, ay, bx, by, x0, x1, y0, y1)
+
+
+@leaf
+def clearance_sc(model: FloatArray, arena: FloatArray, s1: float, c1: float, s2: float,
+                 c2: float, s3: float, c3: float) -> float:
+    """The arm's clearance (m) in the configuration given by :func:`link_sincos`: the smallest
+    signed distance between a link's capsule and an obstacle, or between the capsules of links 1
+    and 3 when self-contact counts (that one 0 minus two radii when their axes cross). Negative:
+    a penetration that deep; :func:`contact_sc` says contact exactly where this is <= 0."""
+    r = arena[0, 0]
+    x1, y1, x2, y2, x3, y3 = joint_points_sc(model, s1, c1, s2, c2, s3, c3)
+    best = math.inf
+    for j in range(int(arena[0, 2])):
+        bx0 = arena[1 + j, 0]
+        bx1 = arena[1 + j, 1]
+        by0 = arena[1 + j, 2]
+        by1 = arena[1 + j, 3]
+        best = min(best, seg_rect_signed(0.0, 0.0, x1, y1, bx0, bx1, by0, by1) - r)
+        best = min(best, seg_rect_signed(x1, y1, x2, y2, bx0, bx1, by0, by1) - r)
+        best = min(best, seg_rect_signed(x2, y2, x3, y3, bx0, bx1, by0, by1) - r)
+    if arena[0, 1] != 0.0:
+        best = min(best, math.sqrt(seg_seg_d2(0.0, 0.0, x1, y1, x2, y2, x3, y3)) - 2.0 * r)
+    return best
+
+
+@leaf
+def clearance_at(model: FloatArray, arena: FloatArray, q: FloatArray) -> float:
+    """:func:`clearance_sc` of configuration q."""
+    s1, c1, s2, c2, s3, c3 = link_sincos(q)
+    return clearance_sc(model, arena, s1, c1, s2, c2, s3, c3)
+
+
+@leaf
+def limit_clearance(model: FloatArray, q: FloatArray) -> float:
+    """rad from the nearest joint limit (negative: past it); inf for an arm without limits."""
+    lim = model[P_QLIM]
+    best = math.inf
+    if model[P_LIM1] != 0.0:
+        best = min(best, lim - abs(q[0]))
+    if model[P_LIM2] != 0.0:
+        best = min(best, lim - abs(q[1]))
+    if model[P_LIM3] != 0.0:
+        best = min(best, lim - abs(q[2]))
+    return best
+
+
+@leaf
+def travel_bound(model: FloatArray, qa: FloatArray, qb: FloatArray) -> float:
+    """The farthest any point of the arm moves from qa to qb along the joint-space line (m):
+    sum_i l_i |dphi_i| (module docstring)."""
+    d1 = qb[0] - qa[0]
+    d2 = d1 + qb[1] - qa[1]
+    d3 = d2 + qb[2] - qa[2]
+    return model[P_L1] * abs(d1) + model[P_L2] * abs(d2) + model[P_L3] * abs(d3)
+
+
+@leaf
+def segment_clearance(model: FloatArray, arena: FloatArray, qa: FloatArray, qb: FloatArray,
+                      step: float, scratch: FloatArray) -> float:
+    """A lower bound on the clearance along the joint-space line from qa to qb: the smallest
+    :func:`clearance_at` of configurations no more than ``step`` m of travel apart, less
+    ``step``. Clearance changes no faster than the points of the arm move, and two links' points
+    together by at most twice the travel bound, so between two checked configurations it is at
+    most ``step`` below the smaller of theirs."""
+    n = max(1, int(math.ceil(travel_bound(model, qa, qb) / step)))  # noqa: RUF046
+    best = math.inf
+    for s in range(n + 1):
+        f = s / n
+        scratch[0] = qa[0] + f * (qb[0] - qa[0])
+        scratch[1] = qa[1] + f * (qb[1] - qa[1])
+        scratch[2] = qa[2] + f * (qb[2] - qa[2])
+        best = min(best, clearance_at(model, arena, scratch))
+    return best - step
+
+
 def link_polyline(model: FloatArray, q: FloatArray) -> FloatArray:
     """(4, 2) points: shoulder, elbow, wrist, tip - for plots and markers."""
     x1, y1, x2, y2, x3, y3 = joint_points(model, np.asarray(q, dtype=np.float64))
