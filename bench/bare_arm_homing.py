@@ -182,7 +182,7 @@ def retrace_one(world: World, end: Trajectory, payload: float, plant_type: type[
             "why": move.why}
 
 
-def retrace(run: Path, world: World, every: int) -> None:
+def retrace(run: Path, world: World, every: int, arms: list[str]) -> None:
     spec = homing_spec()
     records = [json.loads(line) for line in (run / "trials.jsonl").read_text().splitlines()]
     ends: list[tuple[str, int, float, Trajectory]] = []
@@ -205,6 +205,8 @@ def retrace(run: Path, world: World, every: int) -> None:
     rows = []
     for kind, i, payload, end in ends:
         for plant_type in (Plant, MujocoPlant):
+            if plant_type.physics not in arms:
+                continue
             row = {"end": kind, "trial": i, "payload": payload,
                    **retrace_one(world, end, payload, plant_type, spec)}
             rows.append(row)
@@ -231,6 +233,8 @@ def main() -> None:
                     help="run folder of `weightlift learn`: what a tighter homing tolerance buys")
     ap.add_argument("--retrace", type=Path, metavar="RUN",
                     help="run folder of `weightlift learn`: the retrace on both arms")
+    ap.add_argument("--arm", choices=["core", "mujoco"], action="append",
+                    help="--retrace: home on this arm only (default both)")
     ap.add_argument("--every", type=int, default=50,
                     help="--tolerances: every k-th trial; --retrace: every k-th MuJoCo program")
     args = ap.parse_args()
@@ -241,7 +245,7 @@ def main() -> None:
     if args.tolerances:
         tolerances(args.tolerances, world, args.every)
     if args.retrace:
-        retrace(args.retrace, world, args.every)
+        retrace(args.retrace, world, args.every, args.arm or ["core", "mujoco"])
     if args.delays:
         for name, (q, qd) in POSTURES.items():
             for payload in (0.0, 1.5, 4.5):

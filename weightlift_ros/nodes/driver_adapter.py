@@ -10,8 +10,9 @@ full driver contract, beside it on the same topics:
   joint has stayed within the homing tolerance for ``homing_hold`` s of arm time; the answer
   names the sample at which it was done as t0. It answers ``success = false`` with why when no
   way back keeps ``homing_clearance`` within the torque limit (found once the arm is braked,
-  before it moves off: its last command holds it there), when the arm does not get there within ``homing_timeout`` s of arm time, when no sample
-  comes for ``sample_timeout`` s, or when the payload asked for is not the one mounted.
+  before it moves off: its last command holds it there), when the arm does not get there
+  within ``homing_timeout`` s of arm time, when no sample comes for ``sample_timeout`` s, or
+  when the payload asked for is not the one mounted.
 - the events: every new sample after a reset is judged against the one before it with the
   simulator's own rule (``sim.geometry.step_event`` over the arena, ``sim.events`` names), the
   first event latched until the next reset. The adapter cannot take the torque off the arm: the

@@ -50,6 +50,10 @@ from weightlift_ros.sim.geometry import (
 )
 
 HOMED = "homed"
+FOLDED = "folded"
+# (elbow, wrist) folds a heavy arm is turned in when its path back takes too much torque: the
+# tip near the shoulder (a near-triangle either way), or a Z
+FOLDS = ((2.0, 2.0), (-2.0, -2.0), (2.3, 2.3), (-2.3, -2.3), (2.4, -2.4), (-2.4, 2.4))
 BRAKE, RETRACE, SETTLE = "brake", "retrace", "settle"
 # m of arm travel between two configurations a line's clearance check looks at
 CHECK_STEP = 0.005
@@ -205,6 +209,7 @@ class Retrace:
     clearance: float
     off: float
     why: str = ""
+    kind: str = "retrace"       # or FOLDED: the path's lines would take too much torque
 
 
 def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: FloatArray,
@@ -246,6 +251,7 @@ def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: Floa
         return c
 
     i = 0
+    heavy = False
     while i < len(back) - 1:
         lo, hi = i + 1, len(back) - 1
         j, cj = lo, segment_clearance(model, arena, back[i], back[lo], CHECK_STEP, scratch)
@@ -261,8 +267,21 @@ def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: Floa
                 else:
                     hi = mid
         worst = min(worst, cj)
+        heavy = heavy or line_hold_torque(model, back[i], back[j], CHECK_STEP, payload,
+                                          scratch) > hold
         ways.append(back[j])
         i = j
+    if heavy:
+        # the path's own lines take more than the hold bound somewhere (the trial swung through
+        # there): fold the arm where it is, turn it folded - its load close to the shoulder -
+        # and unfold it hanging, if every line of that keeps the margin and the bound
+        head = ways[:2] if here < margin else ways[:1]
+        for f2, f3 in FOLDS:
+            at = head[-1]
+            legs = [at, np.array([at[0], f2, f3]), np.array([start[0], f2, f3]), start]
+            cs = [fits(a, b) for a, b in itertools.pairwise(legs)]
+            if min(cs) >= margin:
+                return Retrace(np.array([*head[:-1], *legs]), min(cs), best, kind=FOLDED)
     return Retrace(np.array(ways), worst, best)
 
 
