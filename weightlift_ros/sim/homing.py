@@ -533,5 +533,11 @@ class HomingMove:
             # before moving off: the arm stays braked where it is
             self._fail(f"homing cannot retrace: {self.profile.why}")
             return
+        left = (s.timeout_ns - (stamp - (self.first or stamp))) * 1e-9
+        if self.profile.duration > left:
+            self._fail(f"homing cannot retrace: the way back takes {self.profile.duration:.1f} s "
+                       f"within the torque limit with {self.payload:g} kg, more than the "
+                       f"{left:.1f} s of homing_timeout left")
+            return
         self.phase = RETRACE
         self.phases[RETRACE] = stamp
