@@ -48,8 +48,9 @@ from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.rosio.bag_reader import Bag
 from weightlift_ros.rosio.contract import JUDGED, BagInfo
 from weightlift_ros.rosio.stream import TrialStream
-from weightlift_ros.sim.homing import HomingMove, HomingSpec, JointPath
+from weightlift_ros.sim.homing import HomingMove, HomingSpec
 from weightlift_ros.sim.plant import Plant
+from weightlift_ros.sim.retrace import JointPath
 
 POSTURES = {"goal, at rest": ((-np.pi, 0.0, 0.0), (0.0, 0.0, 0.0)),
             "folded, moving": ((-2.5, 2.6, -2.6), (3.0, -4.0, 5.0)),

@@ -19,8 +19,9 @@ from weightlift_ros.model.world import World
 from weightlift_ros.sim.dynamics import inverse_dynamics
 from weightlift_ros.sim.events import EVENT_NONE
 from weightlift_ros.sim.geometry import clearance_at, contact_at
-from weightlift_ros.sim.homing import HomingMove, HomingSpec, JointPath, homing_torque, plan_retrace
+from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
 from weightlift_ros.sim.plant import Plant
+from weightlift_ros.sim.retrace import JointPath, plan_retrace
 
 WORLD = World.load()
 START = np.array(WORLD.task.start)

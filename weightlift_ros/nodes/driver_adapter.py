@@ -69,7 +69,8 @@ from weightlift_ros.nodes.simulator import _kv
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import step_event
-from weightlift_ros.sim.homing import HomingMove, HomingSpec, JointPath, homing_torque
+from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
+from weightlift_ros.sim.retrace import JointPath, plan_retrace
 
 ADAPTER = "driver_adapter"          # its section in config/nodes.yaml; the node is the driver
 
@@ -148,6 +149,9 @@ class DriverAdapter(runner.HotNode):
         # the arm's path since the last reset, which the next reset retraces (from the first
         # sample until then); its margin is read at start-up (homing_clearance, read-only use)
         self._path = JointPath(self._model, self._arena, self._prm["homing_clearance"])
+        self._path.restart(self._start)     # compiles the path's formulas, and the plan's:
+        plan_retrace(self._model, self._arena, self._path.points(), self._start, self._start,
+                     self._path.margin, 0.0, arm.torque_limit)
         self._path_started = False
 
         self._lock = threading.Lock()       # the sample thread's state, against ~/reset's

@@ -31,42 +31,26 @@ this law homes at every lag measured (0-30 steps, ``bench/bare_arm_homing.py --d
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from weightlift_ros.jit import leaf
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import P_G, Arena, ArmModel
 from weightlift_ros.sim.dynamics import bias_torques, mass_matrix
-from weightlift_ros.sim.geometry import (
-    clearance_at,
-    limit_clearance,
-    link_sincos,
-    segment_clearance,
-    travel_bound,
+from weightlift_ros.sim.geometry import clearance_at, link_sincos, travel_bound
+from weightlift_ros.sim.retrace import (
+    HOLD_SHARE,
+    TRACK_SHARE,
+    JointPath,
+    Profile,
+    Retrace,
+    plan_retrace,
 )
 
 HOMED = "homed"
-FOLDED = "folded"
-# (elbow, wrist) folds a heavy arm is turned in when its path back takes too much torque: the
-# tip near the shoulder (a near-triangle either way), or a Z
-FOLDS = ((2.0, 2.0), (-2.0, -2.0), (2.3, 2.3), (-2.3, -2.3), (2.4, -2.4), (-2.4, 2.4))
 BRAKE, RETRACE, SETTLE = "brake", "retrace", "settle"
-# m of arm travel between two configurations a line's clearance check looks at
-CHECK_STEP = 0.005
-# rad from an elbow or wrist limit that a path point must keep to count as clear
-LIMIT_MARGIN = 0.02
-# the share of the torque limit that holding the arm still anywhere on a line may take: the rest
-# is left for accelerating along it and for correcting
-HOLD_SHARE = 0.8
-# the share of the torque limit the retrace's planned torque may take (the rest corrects)
-TRACK_SHARE = 0.9
-# points of a line at which its profile's torque is checked; the slowest scale a line gets
-PROFILE_POINTS = 40
-MIN_SCALE = 0.05
 # m of travel the arm may trail the reference along its line before the reference slows
 LAG_ALONG = 0.1
 # per s: how fast the reference's time rate (0: waiting, 1: the profile's pace) may change
@@ -115,273 +99,6 @@ def homing_torque(model: FloatArray, target: FloatArray, target_qd: FloatArray,
         tau = m @ a + h
         tau[held] = t_held
     np.clip(tau, -limit, limit, out=out)
-
-
-@leaf
-def line_hold_torque(model: FloatArray, qa: FloatArray, qb: FloatArray, step: float,
-                     payload: float, scratch: FloatArray) -> float:
-    """The largest joint torque that holds the arm still against gravity at configurations no
-    more than ``step`` m of travel apart on the joint-space line from qa to qb."""
-    n = max(1, int(math.ceil(travel_bound(model, qa, qb) / step)))  # noqa: RUF046
-    best = 0.0
-    for s in range(n + 1):
-        f = s / n
-        scratch[0] = qa[0] + f * (qb[0] - qa[0])
-        scratch[1] = qa[1] + f * (qb[1] - qa[1])
-        scratch[2] = qa[2] + f * (qb[2] - qa[2])
-        s1, c1, s2, c2, s3, c3 = link_sincos(scratch)
-        g1, g2, g3 = bias_torques(model, s1, c1, s2, c2, s3, c3, 0.0, 0.0, 0.0, model[P_G],
-                                  payload)
-        best = max(best, max(abs(g1), max(abs(g2), abs(g3))))
-    return best
-
-
-class JointPath:
-    """The joint path of a trial since the reset, as homing retraces it: a sample is kept once
-    the arm has moved ``spacing`` m (:func:`travel_bound`) from the last one kept, so memory
-    grows with the distance travelled, not with time; past ``capacity`` points every other one is
-    dropped and the spacing doubled. The path ends at the last sample clear of every obstacle by
-    ``margin`` m and of the joint limits by LIMIT_MARGIN: after the first sample that is not, it
-    takes no more (``clear`` False)."""
-
-    def __init__(self, model: FloatArray, arena: FloatArray, margin: float,
-                 spacing: float = 0.05, capacity: int = 4000) -> None:
-        self._model, self._arena = model, arena
-        self.margin, self.spacing, self.capacity = margin, spacing, capacity
-        self._pts = np.zeros((capacity + 1, 3))
-        self.n = 0
-        self.clear = True
-        self._last = np.zeros(3)        # the newest clear sample, kept or not
-        self._have_last = False
-
-    def restart(self, q: FloatArray) -> None:
-        """A new path from q (the posture a reset homed to)."""
-        self.n = 0
-        self.clear = True
-        self._have_last = False
-        self.add(q)
-
-    def is_clear(self, q: FloatArray) -> bool:
-        return (clearance_at(self._model, self._arena, q) >= self.margin
-                and limit_clearance(self._model, q) >= LIMIT_MARGIN)
-
-    def add(self, q: FloatArray) -> None:
-        if not self.clear:
-            return
-        if not self.is_clear(q):
-            self.clear = False
-            if self._have_last:
-                self._keep(self._last)
-            return
-        self._last[:] = q
-        self._have_last = True
-        if self.n == 0 or travel_bound(self._model, self._pts[self.n - 1], q) >= self.spacing:
-            self._keep(q)
-
-    def _keep(self, q: FloatArray) -> None:
-        if self.n and np.array_equal(self._pts[self.n - 1], q):
-            return
-        if self.n == self.capacity:
-            # halve: every other point, and the newest always kept
-            kept = self._pts[0:self.n:2].copy()
-            self.n = len(kept)
-            self._pts[:self.n] = kept
-            self.spacing *= 2.0
-        self._pts[self.n] = q
-        self.n += 1
-
-    def points(self) -> FloatArray:
-        """The kept points, first to last, and the newest clear sample after them."""
-        pts = self._pts[:self.n]
-        if self._have_last and self.clear and (not self.n or not np.array_equal(pts[-1],
-                                                                               self._last)):
-            pts = np.vstack([pts, self._last])
-        return pts.copy()
-
-
-@dataclass(frozen=True)
-class Retrace:
-    """A planned way home: joint-space lines through ``waypoints`` (first: where the arm is);
-    ``clearance`` the smallest checked clearance of its lines after the first (m), ``off`` that of
-    the first (the move off a contact), or ``why`` no way was found."""
-
-    waypoints: FloatArray
-    clearance: float
-    off: float
-    why: str = ""
-    kind: str = "retrace"       # or FOLDED: the path's lines would take too much torque
-
-
-def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: FloatArray,
-                 start: FloatArray, margin: float, payload: float, hold: float) -> Retrace:
-    """The way from q back along ``path`` (its points from the start on, as :class:`JointPath`
-    keeps them) to ``start`` (module docstring, phase 2). The first line, off where the arm is,
-    may start closer than the margin (on a contact) but gets no closer than it starts; every
-    other line keeps the margin along its whole length. A shortcut is taken only where holding
-    the arm still anywhere on it takes at most ``hold`` Nm (the path's own lines are taken
-    whatever they take: the trial went that way)."""
-    scratch = np.zeros(3)
-    pts = np.asarray(path, dtype=np.float64).reshape(-1, 3)
-    if not len(pts) or not np.array_equal(pts[0], start):
-        pts = np.vstack([start, pts])
-    here = min(clearance_at(model, arena, q), margin)
-    # the move off: to the newest path point a straight line reaches without getting closer
-    off, best = -1, -math.inf
-    for i in range(len(pts) - 1, max(-1, len(pts) - 41), -1):
-        c = segment_clearance(model, arena, q, pts[i], CHECK_STEP, scratch)
-        if c >= here - CHECK_STEP:
-            off, best = i, c
-            break
-    if off < 0:
-        return Retrace(np.array([q]), -math.inf, -math.inf,
-                       f"no straight way off the posture q = {np.round(q, 3).tolist()} (clearance "
-                       f"{here * 1e3:.0f} mm) to the trial's path that stays clear")
-    # the path back from there, shortcut: from each point the farthest one toward the start
-    # whose line keeps the margin and the hold bound (found by halving; the next point is the
-    # fallback: the path's own line)
-    back = pts[off::-1]
-    ways = [q, back[0]]
-    worst = math.inf
-
-    def fits(a: FloatArray, b: FloatArray) -> float:
-        """The line's clearance if it keeps the margin and the hold bound, else -inf."""
-        c = segment_clearance(model, arena, a, b, CHECK_STEP, scratch)
-        if c < margin or line_hold_torque(model, a, b, CHECK_STEP, payload, scratch) > hold:
-            return -math.inf
-        return c
-
-    i = 0
-    heavy = False
-    while i < len(back) - 1:
-        lo, hi = i + 1, len(back) - 1
-        j, cj = lo, segment_clearance(model, arena, back[i], back[lo], CHECK_STEP, scratch)
-        c_hi = fits(back[i], back[hi])
-        if c_hi >= margin:
-            j, cj = hi, c_hi
-        else:
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                c = fits(back[i], back[mid])
-                if c >= margin:
-                    lo, j, cj = mid, mid, c
-                else:
-                    hi = mid
-        worst = min(worst, cj)
-        heavy = heavy or line_hold_torque(model, back[i], back[j], CHECK_STEP, payload,
-                                          scratch) > hold
-        ways.append(back[j])
-        i = j
-    if heavy:
-        # the path's own lines take more than the hold bound somewhere (the trial swung through
-        # there): fold the arm where it is, turn it folded - its load close to the shoulder -
-        # and unfold it hanging, if every line of that keeps the margin and the bound
-        head = ways[:2] if here < margin else ways[:1]
-        for f2, f3 in FOLDS:
-            at = head[-1]
-            legs = [at, np.array([at[0], f2, f3]), np.array([start[0], f2, f3]), start]
-            cs = [fits(a, b) for a, b in itertools.pairwise(legs)]
-            if min(cs) >= margin:
-                return Retrace(np.array([*head[:-1], *legs]), min(cs), best, kind=FOLDED)
-    return Retrace(np.array(ways), worst, best)
-
-
-def _trapezoid(t: float, dist: float, v: float, acc: float) -> tuple[float, float, float]:
-    """(s, ds/dt, d2s/dt2) at time t of a rest-to-rest move over ``dist`` at most v and acc."""
-    ta = v / acc
-    tc = dist / v - ta                 # cruise time (0 for a triangle)
-    if t < ta:
-        return 0.5 * acc * t * t, acc * t, acc
-    if t < ta + tc:
-        return 0.5 * acc * ta * ta + v * (t - ta), v, 0.0
-    r = max(0.0, 2.0 * ta + tc - t)
-    return dist - 0.5 * acc * r * r, acc * r, -acc
-
-
-class Profile:
-    """Rest-to-rest moves along the lines through ``waypoints``, each a trapezoid in the largest
-    joint's angle: at most ``speed`` rad/s and ``acceleration`` rad/s^2 on every joint, and each
-    line slowed (time-scaled by f: speed f v, acceleration f^2 a) until the torque the move takes
-    through the arm's dynamics, for ``payload``, stays within ``budget`` Nm at every one of
-    PROFILE_POINTS points of it: tau = f^2 (M qdd + c) + g along a line, so f follows from each
-    joint's bound."""
-
-    def __init__(self, model: FloatArray, waypoints: FloatArray, speed: float,
-                 acceleration: float, payload: float, budget: float) -> None:
-        w = np.asarray(waypoints, dtype=np.float64)
-        self.waypoints = w
-        self._legs: list[tuple[float, FloatArray, FloatArray, float, float, float]] = []
-        self.why = ""       # a line no slowing makes fit: holding the arm on it takes more
-        t = 0.0
-        for a, b in itertools.pairwise(w):
-            dist = float(np.max(np.abs(b - a)))
-            if dist == 0.0:
-                continue
-            f2, hold, where = self._scale(model, a, b, dist, speed, acceleration, payload,
-                                          budget)
-            if f2 <= 0.0 and not self.why:
-                self.why = (f"holding the arm still at q = {np.round(where, 2).tolist()} on the "
-                            f"way back takes {hold:.0f} Nm with {payload:g} kg, more than "
-                            f"{budget:.0f} Nm: the trial passed there only by swinging")
-            f = math.sqrt(max(f2, MIN_SCALE * MIN_SCALE))
-            acc = f * f * acceleration
-            v = min(f * speed, math.sqrt(dist * acc))    # a triangle when short
-            self._legs.append((t, a, (b - a) / dist, dist, v, acc))
-            t += dist / v + v / acc
-        self.duration = t
-
-    @staticmethod
-    def _scale(model: FloatArray, a: FloatArray, b: FloatArray, dist: float, speed: float,
-               acceleration: float, payload: float,
-               budget: float) -> tuple[float, float, FloatArray]:
-        """(f^2, the largest holding torque, where) for the line from a to b."""
-        u = (b - a) / dist
-        v = min(speed, math.sqrt(dist * acceleration))
-        ta = v / acceleration
-        dur = dist / v + ta
-        f2, hold, where = 1.0, 0.0, a
-        for t in np.linspace(0.0, dur, PROFILE_POINTS):
-            s, sd, sdd = _trapezoid(t, dist, v, acceleration)
-            q, qd, qdd = a + s * u, sd * u, sdd * u
-            s1, c1, s2, c2, s3, c3 = link_sincos(q)
-            w1 = float(qd[0])
-            w2 = w1 + float(qd[1])
-            w3 = w2 + float(qd[2])
-            full = np.array(bias_torques(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, model[P_G],
-                                         payload))
-            g = np.array(bias_torques(model, s1, c1, s2, c2, s3, c3, 0.0, 0.0, 0.0, model[P_G],
-                                      payload))
-            m11, m21, m31, m22, m32, m33 = mass_matrix(model, s1, c1, s2, c2, s3, c3, payload)
-            m = np.array([[m11, m21, m31], [m21, m22, m32], [m31, m32, m33]])
-            dyn = m @ qdd + full - g            # the part that scales with f^2
-            if float(np.max(np.abs(g))) > hold:
-                hold, where = float(np.max(np.abs(g))), q
-            for j in range(3):
-                if dyn[j] > 0.0:
-                    f2 = min(f2, (budget - g[j]) / dyn[j])
-                elif dyn[j] < 0.0:
-                    f2 = min(f2, (budget + g[j]) / -dyn[j])
-        return f2, hold, where
-
-    def _leg(self, t: float) -> int:
-        return max(i for i, lg in enumerate(self._legs) if lg[0] <= t)
-
-    def line_at(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """The ends of the line the reference is on at time t."""
-        if not self._legs:
-            return self.waypoints[-1], self.waypoints[-1]
-        _, a, u, dist, _, _ = self._legs[self._leg(min(t, self.duration))]
-        return a, a + dist * u
-
-    def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(q, qd, qdd) of the reference at time t (s from its start)."""
-        if not self._legs or t >= self.duration:
-            z = np.zeros(3)
-            return self.waypoints[-1].copy(), z, z.copy()
-        leg = self._leg(t)
-        t0, a, u, dist, v, acc = self._legs[leg]
-        s, sd, sdd = _trapezoid(t - t0, dist, v, acc)
-        return a + s * u, sd * u, sdd * u
-
 
 @dataclass(frozen=True)
 class HomingSpec:
