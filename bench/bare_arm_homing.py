@@ -164,9 +164,9 @@ def retrace_one(world: World, end: Trajectory, payload: float, plant_type: type[
     """Home the bare ``plant_type`` arm from the end of the trial ``end`` along that trial's
     path, as the adapter does (it kept the path from the samples)."""
     path = JointPath(world.arm.packed(), world.arena.packed(), spec.clearance)
-    path.restart(end.q[0])
-    for q in end.q[1:]:
-        path.add(q)
+    path.restart(end.q[0], end.qd[0])
+    for q, qd in zip(end.q[1:], end.qd[1:], strict=True):
+        path.add(q, qd)
     plant = plant_type(world, payload, events=False)
     plant.set_state(end.q[-1], end.qd[-1])
     move = HomingMove(world.arm, world.task.start, payload, spec, world.arena, path)
@@ -180,6 +180,7 @@ def retrace_one(world: World, end: Trajectory, payload: float, plant_type: type[
             "min_clearance_retrace_mm": round(move.min_clearance_retrace * 1e3, 1)
             if retrace is not None else None,
             "arm_s": round(plant.k * plant.step_ns * 1e-9, 3), "wall_s": round(wall, 3),
+            "way": "replay" if move.replay else move.plan.kind if move.plan else "",
             "why": move.why}
 
 

@@ -128,9 +128,9 @@ def _trial_end(payload: float, plant: type[Plant] = Plant) -> tuple[JointPath, n
     t = run_trial(WORLD, PROGRAM, payload, record=True, plant_factory=plant)
     assert t.trajectory is not None
     path = JointPath(MODEL, ARENA, SPEC_RETRACE.clearance)
-    path.restart(t.trajectory.q[0])
-    for q in t.trajectory.q[1:]:
-        path.add(q)
+    path.restart(t.trajectory.q[0], t.trajectory.qd[0])
+    for q, qd in zip(t.trajectory.q[1:], t.trajectory.qd[1:], strict=True):
+        path.add(q, qd)
     return path, t.trajectory.q[-1], t.trajectory.qd[-1], t.result.outcome
 
 
@@ -178,3 +178,25 @@ def test_a_retrace_that_would_need_more_than_the_torque_limit_fails_before_it_mo
     assert "\n" not in move.why
     # it ended braked, before any retrace: the arm at rest where the trial left it
     assert "retrace" not in move.phases and np.max(np.abs(plant.qd)) <= 0.05
+
+
+@pytest.mark.parametrize("arm", [Plant, MujocoPlant])
+def test_a_way_too_slow_to_retrace_replays_the_motion_backwards_clear_of_everything(
+        arm: type[Plant]) -> None:
+    # so slow a retrace that it cannot end within the time-out: the move replays the trial's
+    # motion reversed in time instead (the torques the trial took), checked on the model first
+    slow = HomingSpec(**{**SPEC_RETRACE.__dict__, "acceleration": 0.02})
+    # (one that replays: from most ends the chattering trial's torques leave no room to correct
+    # the reversed motion's drift, the check on the model sees it, and the reset fails saying so)
+    path, q, qd, outcome = _trial_end(0.25)
+    assert outcome == "goal" and path.motion() is not None
+    plant = arm(WORLD, 0.25, events=False)
+    plant.set_state(q, qd)
+    move = HomingMove(WORLD.arm, WORLD.task.start, 0.25, slow, WORLD.arena, path)
+    worst = np.inf
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        plant.apply(tau)
+        if move.phase != "brake":
+            worst = min(worst, clearance_at(MODEL, ARENA, plant.q))
+    assert move.replay and move.homed_at is not None, move.why
+    assert worst >= 0.5 * slow.clearance

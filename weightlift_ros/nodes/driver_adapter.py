@@ -242,7 +242,7 @@ class DriverAdapter(runner.HotNode):
                         self._phase = IDLE
                         self._latched = None
                         if move.homed_at is not None:
-                            self._path.restart(q)       # the next trial's path from t0
+                            self._path.restart(q, qd)   # the next trial's path from t0
                         self._homed.set()
                     else:
                         self._command.data[:] = tau
@@ -252,9 +252,9 @@ class DriverAdapter(runner.HotNode):
                 return      # a re-published copy: judged once
             else:
                 if not self._path_started:      # no reset yet: the path from here
-                    self._path.restart(q)
+                    self._path.restart(q, qd)
                     self._path_started = True
-                self._path.add(q)
+                self._path.add(q, qd)
                 if self._have_prev and self._latched is None:
                     code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
                     if code != EVENT_NONE:

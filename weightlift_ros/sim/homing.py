@@ -38,13 +38,14 @@ import numpy as np
 
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import P_G, Arena, ArmModel
-from weightlift_ros.sim.dynamics import bias_torques, mass_matrix
+from weightlift_ros.sim.dynamics import bias_torques, mass_matrix, step_inplace
 from weightlift_ros.sim.geometry import clearance_at, link_sincos, travel_bound
 from weightlift_ros.sim.retrace import (
     HOLD_SHARE,
     TRACK_SHARE,
     JointPath,
     Profile,
+    Replay,
     Retrace,
     plan_retrace,
 )
@@ -129,6 +130,10 @@ class HomingMove:
         self._model = arm.packed()
         self._arena = arena.packed() if arena is not None else None
         self._limit = arm.torque_limit
+        self._dt = arm.step
+        self._integrator = arm.integrator_code
+        self._qd_now = np.zeros(3)
+        self.replay = False                 # retracing the motion reversed in time
         self._start = np.array(start, dtype=np.float64)
         self.payload = float(payload)
         self.spec = spec
@@ -142,7 +147,7 @@ class HomingMove:
         self.answered = 0
         self.phase = BRAKE if self.path is not None else SETTLE
         self.plan: Retrace | None = None
-        self.profile: Profile | None = None
+        self.profile: Profile | Replay | None = None
         self._ref_t = 0.0                   # s of reference time along the profile
         self._rate = 0.0                    # reference time per arm time
         self._last_stamp = 0
@@ -183,10 +188,11 @@ class HomingMove:
             return None
         if self.phase == BRAKE:
             assert self.path is not None
-            self.path.add(q)
+            self.path.add(q, qd)
             if speed > REST_SPEED:
                 self._law(q, q, self._zero, self._zero, qd)
                 return self.tau
+            self._qd_now = qd
             self._begin_retrace(stamp, q)
             if self.ended:
                 return None
@@ -205,6 +211,8 @@ class HomingMove:
             along = travel_bound(self._model, near, ref)
             want = min(1.0, max(0.0, 2.0 - off / (0.25 * s.clearance)),
                        max(0.0, 2.0 - along / LAG_ALONG))
+            if self.replay:
+                want = 1.0      # the motion is feasible at its own pace only
             step = RATE_CHANGE * dt
             rate = self._rate + min(step, max(-step, want - self._rate))
             rate_dot = (rate - self._rate) / dt if dt > 0.0 else 0.0
@@ -235,26 +243,55 @@ class HomingMove:
                       s.speed, self.payload, self._limit, self.tau)
         self.answered += 1
 
+    def _predict(self, replay: Replay, q: FloatArray, qd: FloatArray) -> float:
+        """The smallest clearance of the replay tracked on the arm's model, from (q, qd)."""
+        assert self._arena is not None
+        s = self.spec
+        q, qd, tau = q.copy(), qd.copy(), np.zeros(3)
+        worst = math.inf
+        for k in range(round(replay.duration / self._dt) + 1):
+            ref, ref_qd, ref_qdd = replay.at(k * self._dt)
+            homing_torque(self._model, ref, ref_qd, ref_qdd, q, qd, s.frequency, s.damping,
+                          s.speed, self.payload, self._limit, tau)
+            step_inplace(self._model, self._integrator, self._dt, q, qd, tau, self.payload)
+            worst = min(worst, clearance_at(self._model, self._arena, q))
+        return worst
+
     def _begin_retrace(self, stamp: int, q: FloatArray) -> None:
         assert self.path is not None and self._arena is not None
         s = self.spec
         plan = plan_retrace(self._model, self._arena, self.path.points(), q, self._start,
                             s.clearance, self.payload, HOLD_SHARE * self._limit)
         self.plan = plan
-        if plan.why:
-            self._fail(f"homing cannot retrace: {plan.why}")
-            return
-        self.profile = Profile(self._model, plan.waypoints, s.speed, s.acceleration,
-                               self.payload, TRACK_SHARE * self._limit)
-        if self.profile.why:
-            # before moving off: the arm stays braked where it is
-            self._fail(f"homing cannot retrace: {self.profile.why}")
-            return
+        why = plan.why
         left = (s.timeout_ns - (stamp - (self.first or stamp))) * 1e-9
-        if self.profile.duration > left:
-            self._fail(f"homing cannot retrace: the way back takes {self.profile.duration:.1f} s "
-                       f"within the torque limit with {self.payload:g} kg, more than the "
-                       f"{left:.1f} s of homing_timeout left")
+        if not why:
+            profile = Profile(self._model, plan.waypoints, s.speed, s.acceleration,
+                              self.payload, TRACK_SHARE * self._limit)
+            why = profile.why
+            if not why and profile.duration > left:
+                why = (f"the way back takes {profile.duration:.1f} s within the torque limit "
+                       f"with {self.payload:g} kg, more than the {left:.1f} s of homing_timeout "
+                       f"left")
+            self.profile = profile
+        motion = self.path.motion()
+        if why and motion is not None:
+            # the arm's own motion since the reset (braking included), backwards: it starts
+            # where the arm rests now and takes the torques the trial took (for the payload it
+            # had: tracked first on the model, and taken only if that stays clear by half the
+            # margin all the way)
+            replay = Replay(motion, self._dt)
+            worst = self._predict(replay, q, self._qd_now)
+            if worst >= 0.5 * s.clearance:
+                self.profile = replay
+                self.replay = True
+                why = ""
+            else:
+                why += (f"; nor can its motion be replayed backwards with {self.payload:g} kg "
+                        f"(on the model it comes within {worst * 1e3:.0f} mm)")
+        if why:
+            # before moving off: the arm stays braked where it is
+            self._fail(f"homing cannot retrace: {why}")
             return
         self.phase = RETRACE
         self.phases[RETRACE] = stamp

@@ -71,27 +71,32 @@ class JointPath:
     takes no more (``clear`` False)."""
 
     def __init__(self, model: FloatArray, arena: FloatArray, margin: float,
-                 spacing: float = 0.05, capacity: int = 4000) -> None:
+                 spacing: float = 0.05, capacity: int = 4000, samples: int = 30000) -> None:
         self._model, self._arena = model, arena
         self.margin, self.spacing, self.capacity = margin, spacing, capacity
         self._pts = np.zeros((capacity + 1, 3))
         self.n = 0
+        # every sample's (q, qd) too, while they fit: the motion itself, which reversed in time
+        # takes the torques it took (the arm has no friction), for :func:`replay`
+        self._full = np.zeros((samples, 6))
+        self.m = 0
         self.clear = True
         self._last = np.zeros(3)        # the newest clear sample, kept or not
         self._have_last = False
 
-    def restart(self, q: FloatArray) -> None:
-        """A new path from q (the posture a reset homed to)."""
+    def restart(self, q: FloatArray, qd: FloatArray | None = None) -> None:
+        """A new path from q (the posture a reset homed to, at rest unless qd says)."""
         self.n = 0
+        self.m = 0
         self.clear = True
         self._have_last = False
-        self.add(q)
+        self.add(q, np.zeros(3) if qd is None else qd)
 
     def is_clear(self, q: FloatArray) -> bool:
         return (clearance_at(self._model, self._arena, q) >= self.margin
                 and limit_clearance(self._model, q) >= LIMIT_MARGIN)
 
-    def add(self, q: FloatArray) -> None:
+    def add(self, q: FloatArray, qd: FloatArray | None = None) -> None:
         if not self.clear:
             return
         if not self.is_clear(q):
@@ -99,6 +104,12 @@ class JointPath:
             if self._have_last:
                 self._keep(self._last)
             return
+        if qd is None or self.m < 0 or self.m == len(self._full):
+            self.m = -1                 # no motion to replay: a sample without speed, or full
+        else:
+            self._full[self.m, :3] = q
+            self._full[self.m, 3:] = qd
+            self.m += 1
         self._last[:] = q
         self._have_last = True
         if self.n == 0 or travel_bound(self._model, self._pts[self.n - 1], q) >= self.spacing:
@@ -115,6 +126,10 @@ class JointPath:
             self.spacing *= 2.0
         self._pts[self.n] = q
         self.n += 1
+
+    def motion(self) -> FloatArray | None:
+        """Every sample's (q, qd) since the restart, if all were kept and all clear."""
+        return self._full[:self.m].copy() if self.clear and self.m > 1 else None
 
     def points(self) -> FloatArray:
         """The kept points, first to last, and the newest clear sample after them."""
@@ -307,3 +322,32 @@ class Profile:
         t0, a, u, dist, v, acc = self._legs[leg]
         s, sd, sdd = _trapezoid(t - t0, dist, v, acc)
         return a + s * u, sd * u, sdd * u
+
+
+
+class Replay:
+    """The recorded motion reversed in time, as a reference: q(T - t), -qd(T - t), qdd(T - t),
+    one sample per ``dt`` (the interface of :class:`Profile`)."""
+
+    def __init__(self, motion: FloatArray, dt: float) -> None:
+        back = motion[::-1]
+        self._q = back[:, :3]
+        self._qd = -back[:, 3:]
+        acc = np.zeros_like(self._qd)
+        acc[:-1] = (self._qd[1:] - self._qd[:-1]) / dt
+        self._qdd = acc
+        self._dt = dt
+        self.duration = (len(back) - 1) * dt
+        self.waypoints = self._q[[0, -1]]
+        self.why = ""
+
+    def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        k = min(len(self._q) - 1, max(0, round(t / self._dt)))
+        if k == len(self._q) - 1:
+            z = np.zeros(3)
+            return self._q[k].copy(), z, z.copy()
+        return self._q[k].copy(), self._qd[k].copy(), self._qdd[k].copy()
+
+    def line_at(self, t: float) -> tuple[FloatArray, FloatArray]:
+        q, _, _ = self.at(t)
+        return q, q
