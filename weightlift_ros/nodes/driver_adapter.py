@@ -67,10 +67,11 @@ from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.markers import time_msg
 from weightlift_ros.nodes.simulator import _kv
 from weightlift_ros.rosio import cdr, contract, errors
+from weightlift_ros.sim.dynamics import step_inplace
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import step_event
 from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
-from weightlift_ros.sim.retrace import JointPath, plan_retrace
+from weightlift_ros.sim.retrace import JointPath, line_hold_torque, plan_retrace
 
 ADAPTER = "driver_adapter"          # its section in config/nodes.yaml; the node is the driver
 
@@ -152,6 +153,9 @@ class DriverAdapter(runner.HotNode):
         self._path.restart(self._start)     # compiles the path's formulas, and the plan's:
         plan_retrace(self._model, self._arena, self._path.points(), self._start, self._start,
                      self._path.margin, 0.0, arm.torque_limit)
+        line_hold_torque(self._model, self._start, self._start, 1.0, 0.0, self._scratch)
+        step_inplace(self._model, arm.integrator_code, arm.step, self._scratch.copy(),
+                     self._scratch.copy(), self._scratch, 0.0)
         self._path_started = False
 
         self._lock = threading.Lock()       # the sample thread's state, against ~/reset's
