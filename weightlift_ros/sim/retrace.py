@@ -173,6 +173,12 @@ def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: Floa
         if c >= here - CHECK_STEP:
             off, best = i, c
             break
+    if off < 0 and (clearance_at(model, arena, q) <= 0.0 or limit_clearance(model, q) < 0.0):
+        # a posture no arm with solid obstacles and hard limits is in (the core's bare arm,
+        # whose obstacles and limits are events only, went through one): straight back to the
+        # last clear sample, through what it went through; the rest keeps the margin
+        off = len(pts) - 1
+        best = segment_clearance(model, arena, q, pts[off], CHECK_STEP, scratch)
     if off < 0:
         return Retrace(np.array([q]), -math.inf, -math.inf,
                        f"no straight way off the posture q = {np.round(q, 3).tolist()} (clearance "
