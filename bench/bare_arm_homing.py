@@ -195,7 +195,9 @@ def retrace(run: Path, world: World, every: int, arms: list[str]) -> None:
         assert t.trajectory is not None
         ends.append((f"core:{t.result.outcome}", i, float(records[i]["payload"]), t.trajectory))
     found = 0
-    for i in range(0, len(records), every):
+    # every k-th program first, then the others, until 50 have ended in a contact
+    order = [*range(0, len(records), every), *(i for i in range(len(records)) if i % every)]
+    for i in order:
         if found == 50:
             break
         rec = records[i]
