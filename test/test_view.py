@@ -42,6 +42,14 @@ from weightlift_ros.rosio.urdf import payload_diameter, robot_description
 from weightlift_ros.sim.geometry import joint_points
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def rest_of_output(p: subprocess.Popen[str]) -> str:
+    """What a stopped process wrote after the lines already read. Not ``communicate(timeout=)``:
+    it reads the pipe's file descriptor and so loses what ``readline`` left in the buffer."""
+    p.wait(timeout=30)
+    assert p.stdout is not None
+    return p.stdout.read()
 WORLD = World.load()
 PERIOD_NS = 20_000_000          # config/nodes.yaml: view.rate_hz 50
 JS, TRIALS = contract.JOINT_STATES, contract.TRIALS
@@ -202,7 +210,7 @@ def test_a_bag_played_to_a_foxglove_client(bag: tuple[Path, Any, Any], subprotoc
                       subprotocols=[Subprotocol(subprotocol)])
     finally:
         os.killpg(p.pid, signal.SIGINT)
-        out, _ = p.communicate(timeout=30)
+        out = rest_of_output(p)
     assert p.returncode == 0, out
     assert f"view: layout: {LAYOUT_FILE}" in out
     assert got.subprotocol == subprotocol
@@ -266,7 +274,7 @@ def test_replay_view_plays_the_bag_to_a_foxglove_client(bag: tuple[Path, Any, An
         got = collect(m.group(1), played_whole(path), within=120, subprotocols=[LEGACY])
     finally:
         os.killpg(p.pid, signal.SIGINT)
-        out, _ = p.communicate(timeout=30)
+        out = rest_of_output(p)
     out = "".join(lines) + out
     assert p.returncode == 0, out
     assert f"replay: layout: {LAYOUT_FILE}" in out and "replayed " in out
