@@ -217,8 +217,16 @@ class DriverAdapter(runner.HotNode):
         hot, stop = self.hot, self.loop.stop
         while not stop.is_set():
             hot.wait(200_000_000)
-            while (b := hot.take(0)) is not None:
+            b = hot.take(0)
+            while b is not None:
+                nxt = hot.take(0)
+                if nxt is not None and self._phase == HOMING and self.mode != "lockstep":
+                    # a realtime arm's backlog (the plan took a while): homing answers the
+                    # newest sample only - an old one's command would land many steps late
+                    b = nxt
+                    continue
                 self._on_sample(b)
+                b = nxt
 
     def _on_sample(self, b: bytes) -> None:
         try:
