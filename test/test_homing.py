@@ -185,7 +185,7 @@ def test_a_way_too_slow_to_retrace_replays_the_motion_backwards_clear_of_everyth
         arm: type[Plant]) -> None:
     # so slow a retrace that it cannot end within the time-out: the move replays the trial's
     # motion reversed in time instead (the torques the trial took), checked on the model first
-    slow = HomingSpec(**{**SPEC_RETRACE.__dict__, "acceleration": 0.02})
+    slow = HomingSpec(**{**SPEC_RETRACE.__dict__, "acceleration": 0.02, "replay": True})
     # (one that replays: from most ends the chattering trial's torques leave no room to correct
     # the reversed motion's drift, the check on the model sees it, and the reset fails saying so)
     path, q, qd, outcome = _trial_end(0.25)

@@ -114,6 +114,9 @@ class HomingSpec:
     timeout_ns: int             # arm time before the move fails
     acceleration: float = 4.0   # rad/s^2, the largest joint acceleration the retrace asks for
     clearance: float = 0.02     # m, the margin every line of the retrace keeps
+    # replay the motion backwards where no slow way fits: off by default, since tracked on a
+    # model it can still touch on an arm whose dynamics differ (1 of 2 tried on MuJoCo's)
+    replay: bool = False
 
 
 class HomingMove:
@@ -275,7 +278,7 @@ class HomingMove:
                        f"left")
             self.profile = profile
         motion = self.path.motion()
-        if why and motion is not None:
+        if why and motion is not None and s.replay:
             # the arm's own motion since the reset (braking included), backwards: it starts
             # where the arm rests now and takes the torques the trial took (for the payload it
             # had: tracked first on the model, and taken only if that stays clear by half the
@@ -285,6 +288,7 @@ class HomingMove:
             if worst >= 0.5 * s.clearance:
                 self.profile = replay
                 self.replay = True
+                self._rate = 1.0    # at its own pace from the first sample, as on the model
                 why = ""
             else:
                 why += (f"; nor can its motion be replayed backwards with {self.payload:g} kg "
