@@ -44,9 +44,6 @@ NODES: dict[str, tuple[str, list[str]]] = {
 RCLPY_OWN = {"use_sim_time", "start_type_description_service"}
 # The simulator's descriptions that do not yet say when a value takes effect (nodes/simulator.py
 # is being rewritten elsewhere; each is taken while the node runs): the walk holds exactly these.
-PENDING = {"simulator": {contract.NOISE_Q_STD, contract.NOISE_QD_STD, contract.NOISE_SEED,
-                         "watchdog_timeout", "marker_period"}}
-PENDING["mujoco_driver"] = PENDING["simulator"]
 TAKES_EFFECT = "takes effect"
 
 
@@ -187,7 +184,7 @@ def test_every_parameter_of_every_node_says_what_a_set_does(
                 # a live parameter takes a valid value (the small step of another() keeps the
                 # controller's program one it can run)
                 assert did == "taken", (fqn, name, did)
-        assert undocumented == PENDING.get(exe, set()), (fqn, sorted(undocumented))
+        assert not undocumented, (fqn, sorted(undocumented))
         if exe == "learner":
             live = {n for n, (d, _) in found.items() if not d.read_only} - RCLPY_OWN
             assert live == set(LIVE), sorted(live)

@@ -27,12 +27,15 @@ PRIORITY_RANGE = (0, 98)          # the other threads of the process run one bel
 FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
     contract.PAYLOAD_MASS: (*PAYLOAD_RANGE,
                             "kg, point mass at the tip; takes effect at the next ~/reset"),
-    contract.NOISE_Q_STD: (*NOISE_STD_RANGE, "rad, sensor noise on the measured angles; next ~/reset"),
+    contract.NOISE_Q_STD: (*NOISE_STD_RANGE,
+                           "rad, sensor noise on the measured angles; takes effect at the next ~/reset"),
     contract.NOISE_QD_STD: (*NOISE_STD_RANGE,
-                            "rad/s, sensor noise on the measured velocities; next ~/reset"),
+                            "rad/s, sensor noise on the measured velocities; takes effect at the next "
+                            "~/reset"),
     "watchdog_timeout": (0.001, 10.0,
-                         "s, realtime: a command older than this is replaced by zero torque"),
-    "marker_period": (0.01, 10.0, "s between /arm/markers messages (wall clock)"),
+                         "s, realtime: a command older than this is replaced by zero torque; takes "
+                         "effect at once"),
+    "marker_period": (0.01, 10.0, "s between /arm/markers messages (wall clock); takes effect at once"),
 }
 
 
@@ -50,7 +53,7 @@ def _declare(node: Node, d: Defaults) -> None:
         node.declare_parameter(name, float(d[name]), descriptors.float_descriptor(text, lo, hi))
     node.declare_parameter(contract.NOISE_SEED, int(d[contract.NOISE_SEED]),
                            descriptors.int_descriptor(
-                               "seed of the sensor noise stream; next ~/reset",
+                               "seed of the sensor noise stream; takes effect at the next ~/reset",
                                *DERIVED_SEED_RANGE))
     node.declare_parameter("rt_priority", int(d["rt_priority"]), descriptors.int_descriptor(
         "realtime mode: SCHED_FIFO priority of the step thread, as ros2_control's controller "
