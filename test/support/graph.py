@@ -36,7 +36,8 @@ learner:
 TRIALS = 18
 # One payload, 2 timing + 3 PD trials: 5 trials, for the graph tests whose assertions hold for
 # a run of any length (a run equal to its in-process twin, each record served or judged as the
-# live run had it); TINY where a run is interrupted part-way and must still have trials to go.
+# live run had it); TINY where a run is interrupted part-way, or must still be running when
+# something else looks at it, and so needs trials to go.
 SHORT = """\
 learner:
   ros__parameters:
