@@ -48,9 +48,11 @@ lint: $(STAMP)
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q test
 
-# The core alone: no ROS process, no process pool, no build (about a minute); `make test` runs all.
+# The core alone: no ROS process, no process pool, no build; `make test` runs all. Two workers:
+# these tests are CPU-bound and in-process (83 s on one, 59 s on two here); the real-process
+# suite stays serial, as two graphs at once on 2 cores is the load that makes them flaky.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not ros and not slow" test
+	$(BIN)/python -m pytest -q -n 2 -m "not ros and not slow" test
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kernel.py
