@@ -15,9 +15,9 @@ import pytest
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
-from test.conftest import Processes
 from test.ros_graph_client import GraphClient
-from test.test_simulator_node import DT, newest, status_with, step
+from test.support.driver import DT, newest, status_with, step
+from test.support.procs import Processes
 from weightlift_ros.rosio import contract
 
 pytestmark = [pytest.mark.ros]

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from test.conftest import Processes
 from test.ros_graph_client import GraphClient
-from test.test_learner_graph import GRAPH_CONFIG, TINY, check_run, n_records, node_cmd, wait_for
+from test.support.graph import GRAPH_CONFIG, TINY, check_run, n_records, node_cmd, wait_for
+from test.support.procs import Processes
 from weightlift_ros.driver.core import RECORDER_TIMEOUT_NS
 from weightlift_ros.rosio import contract
 from weightlift_ros.run.records import RunFolder

@@ -22,23 +22,19 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
-from test.conftest import Processes
 from test.ros_graph_client import GraphClient
+from test.support.driver import DT, JOINT_NAMES, WORLD, status_with, step
+from test.support.procs import Processes
 from weightlift_ros.driver.core import DriverCore
 from weightlift_ros.driver.status import Status
-from weightlift_ros.model.world import World
 from weightlift_ros.nodes import qos
 from weightlift_ros.rosio import cdr, contract, frames
 from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.sim.noise import SensorNoise
 
-# the arm's joints, as config/arm.yaml names them
-JOINT_NAMES = World.load().arm.joint_names
 
 pytestmark = [pytest.mark.ros]
 
-WORLD = World.load()
-DT = WORLD.arm.dt_ns
 NODE = "arm_simulator"
 STAMP = slice(4, 12)        # a serialized JointState's header stamp (after the encapsulation)
 
@@ -63,31 +59,6 @@ def realtime(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
     client = start_sim(processes, ros_domain, "mode:=realtime", "watchdog_timeout:=0.05")
     yield client
     client.close()
-
-
-def newest(client: GraphClient) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    msgs = client.wait_for(lambda: client.raw(contract.JOINT_STATES), 10, "a sample", 0.0002)
-    reader = cdr.JointStateReader(JOINT_NAMES)
-    stamp = reader.read(msgs[-1][1])
-    return stamp, reader.q.copy(), reader.qd.copy(), reader.effort.copy()
-
-
-def step(client: GraphClient, command: list[float] | bytes, after_ns: int) -> tuple[int, np.ndarray,
-                                                                                    np.ndarray, np.ndarray]:
-    """Lockstep: answer the newest sample with ``command``, return the sample it produced."""
-    if isinstance(command, bytes):
-        client.cmd_pub.publish(command)
-    else:
-        client.send_command(command)
-    return client.wait_for(lambda: (s := newest(client))[0] > after_ns and s, 10,
-                           "the next sample", interval=0.0002)
-
-
-def status_with(client: GraphClient, cond: object, timeout: float = 5.0) -> dict[str, str]:
-    """The first 1 Hz driver status (recorded from now on) for which ``cond(status)`` holds."""
-    n0 = len(client.statuses())
-    return client.wait_for(lambda: next((s for s in client.statuses()[n0:] if cond(s)),  # type: ignore[operator]
-                                        None), timeout, "a matching driver status", 0.05)
 
 
 class Core:

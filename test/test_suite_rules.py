@@ -20,7 +20,6 @@ from test.support.procs import REPO
 TEST = REPO / "test"
 # Until the driver-core tests replace them (issue 17, deliverable 1), these real-process simulator
 # tests still import helpers from test modules; each entry must go when its file is clean.
-PENDING = {"test_simulator_node.py", "test_lockstep_flow.py", "test_lifecycle.py"}
 
 
 def sources() -> list[Path]:
@@ -62,10 +61,7 @@ def test_no_test_module_imports_another_test_module_or_conftest() -> None:
         names = sorted({m for m in imported_modules(p) if forbidden(m)})
         if names:
             bad[p.name] = names
-    unexpected = {k: v for k, v in bad.items() if k not in PENDING}
-    assert not unexpected, f"import shared test code from test/support/, not {unexpected}"
-    done = sorted(n for n in PENDING if n not in bad)
-    assert not done, f"{done} import no test module any more (or are gone): remove them from PENDING"
+    assert not bad, f"import shared test code from test/support/, not {bad}"
 
 
 def test_the_import_rule_sees_every_form(tmp_path: Path) -> None:
