@@ -32,7 +32,6 @@ from weightlift_ros.rosio import cdr, contract, frames
 from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.sim.noise import SensorNoise
 
-
 pytestmark = [pytest.mark.ros]
 
 NODE = "arm_simulator"
