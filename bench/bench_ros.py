@@ -20,8 +20,8 @@ equals, test/test_learner_graph.py):
 
     nice -n 10 .venv/bin/python bench/bench_ros.py --load-graphs 2 --hog 2
 
-Targets: realtime mean rate within 1 % of 1 kHz and p99 period < 2 ms; lockstep >= 3x real time;
-under load 0 lost messages and records equal to the in-process run.
+Targets (SPEC §7): realtime mean rate within 0.5 % of 1 kHz and p99 period < 2 ms; lockstep >= 8x
+real time; under load 0 lost messages and records equal to the in-process run.
 """
 
 from __future__ import annotations
@@ -216,16 +216,22 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
     return out
 
 
+# SPEC §7's targets
+REALTIME_RATE_TOLERANCE_HZ = 5.0    # mean rate within 0.5 % of 1 kHz
+REALTIME_P99_MS = 2.0
+LOCKSTEP_FACTOR = 8.0               # lockstep at least 8x real time
+
 def report(mode: str, path: str, r: dict[str, Any], seconds: float, learner: bool) -> None:
     where = f"{seconds:g} s, learner {'on' if learner else 'off'}, hot path {path} ({r['nodes']})"
     if mode == "realtime":
-        ok = abs(r["rate_hz"] - 1000.0) <= 10.0 and r["period_p99_ms"] < 2.0
+        ok = (abs(r["rate_hz"] - 1000.0) <= REALTIME_RATE_TOLERANCE_HZ
+              and r["period_p99_ms"] < REALTIME_P99_MS)
         print(f"realtime (independent subscriber, {where}): rate {r['rate_hz']:.2f} Hz, period mean "
               f"{r['period_mean_ms']:.4f} ms, p50 {r['period_p50_ms']:.4f} ms, p99 "
               f"{r['period_p99_ms']:.3f} ms, max {r['period_max_ms']:.3f} ms, "
               f"stamp gaps {r['stamp_gaps']} -> target {'met' if ok else 'NOT met'}")
     else:
-        ok = r["real_time_factor"] >= 3.0
+        ok = r["real_time_factor"] >= LOCKSTEP_FACTOR
         print(f"lockstep ({where}): {r['steps_per_s']:.0f} steps/s, {r['us_per_step']:.1f} us/step, "
               f"{r['real_time_factor']:.2f}x real time -> target {'met' if ok else 'NOT met'}")
 
