@@ -135,9 +135,12 @@ def test_a_process_fixture_without_its_marker_fails_before_it_starts(
     assert probe.returncode == 1, out + probe.stderr
     assert "1 failed, 2 passed, 3 errors" in out, out
     assert "test_unmarked uses ros_domain but is not marked `ros`" in out, out
-    (line,) = [x for x in out.splitlines() if "test_unmarked_through_another_fixture uses" in x]
-    assert "but is not marked `ros`" in line and all(
-        f in line for f in ("processes", "ros_env", "ros_domain")), line
+    # the error's own line, and its short summary's too where pytest does not cut it (CI=true)
+    lines = [x for x in out.splitlines() if "test_unmarked_through_another_fixture uses" in x]
+    assert lines, out
+    for line in lines:
+        assert "but is not marked `ros`" in line and all(
+            f in line for f in ("processes", "ros_env", "ros_domain")), line
     assert "test_marked_ros_but_not_slow uses install but is not marked `slow`" in out, out
     assert "set up although" not in out
     assert "PASSED test_probe.py::test_marked" in out and "PASSED test_probe.py::test_plain" in out
