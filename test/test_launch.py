@@ -223,9 +223,9 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
     from weightlift_ros.rosio import contract
 
     schedule = tmp_path / "tiny.yaml"
-    # long enough (16 trials) for `ros2 topic list` (3-5 s) to see the graph still up
-    schedule.write_text(TINY.replace("timing_trials: 2", "timing_trials: 8")
-                        .replace("pd_trials: 2", "pd_trials: 8"))
+    # long enough (40 trials) for a few `ros2 topic list` (3-5 s each) to see the graph still up
+    schedule.write_text(TINY.replace("timing_trials: 2", "timing_trials: 20")
+                        .replace("pd_trials: 2", "pd_trials: 20"))
     log = open(tmp_path / "launch.log", "wb")
     p = subprocess.Popen(_in_env(install, [*LAUNCH, "namespace:=arm1", f"schedule:={schedule}",
                                            "output_dir:=out"]),
@@ -237,9 +237,13 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
         while not (trials.is_file() and trials.read_text().strip()) and p.poll() is None:
             assert time.monotonic() < deadline, "no trial within 300 s"
             time.sleep(0.2)
-        listed = subprocess.run(_in_env(install, ["ros2", "topic", "list", "--no-daemon"]),
-                                env=_clean_env(ros_env), capture_output=True, text=True,
-                                timeout=120).stdout.split()
+        # a listing can be taken before discovery has met every node: list again while the
+        # launch runs, until the driver's and the learner's names are there
+        listed: list[str] = []
+        while p.poll() is None and not {"/arm1/clock", "/arm1/learner/trials"} <= set(listed):
+            listed = subprocess.run(_in_env(install, ["ros2", "topic", "list", "--no-daemon"]),
+                                    env=_clean_env(ros_env), capture_output=True, text=True,
+                                    timeout=120).stdout.split()
         assert p.wait(timeout=600) == 0, (tmp_path / "launch.log").read_text()
     finally:
         if p.poll() is None:
@@ -253,4 +257,4 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
         assert contract.resolve(name, "/arm1") in listed, (name, listed)
         assert name not in listed, (name, listed)
     assert "/arm1/learner/trials" in listed and "/arm1/clock" in listed
-    assert len((tmp_path / "out" / "run_000" / "trials.jsonl").read_text().splitlines()) == 16
+    assert len((tmp_path / "out" / "run_000" / "trials.jsonl").read_text().splitlines()) == 40
