@@ -24,8 +24,7 @@ from weightlift_ros.run.exit_codes import ExitCode
 N = TypeVar("N", bound=Node)
 # A node's exit codes (run/exit_codes.py): DONE after SIGINT/SIGTERM, FAILED its hot loop
 # failed, BAD_INPUT a bad parameter, NOT_ALONE another graph or driver holds this domain and
-# namespace. EXIT_NOT_ALONE: the simulator's name for the last.
-EXIT_NOT_ALONE = ExitCode.NOT_ALONE
+# namespace.
 
 
 def run_node(node_cls: Callable[..., N], args: list[str] | None = None,

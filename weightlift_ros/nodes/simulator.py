@@ -37,6 +37,7 @@ from weightlift_ros.nodes.managed import ManagedHotNode
 from weightlift_ros.nodes.markers import ArmMarkers
 from weightlift_ros.rosio import cdr, contract
 from weightlift_ros.rosio.urdf import robot_description
+from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
 
@@ -179,7 +180,7 @@ class ArmSimulator(ManagedHotNode):
     # --- services -----------------------------------------------------------------------
     def _not_alone(self, other: str) -> None:
         self.get_logger().error(f"not starting: {other}")
-        self.loop.exit_code = runner.EXIT_NOT_ALONE
+        self.loop.exit_code = ExitCode.NOT_ALONE
         os.kill(os.getpid(), signal.SIGTERM)
 
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
