@@ -72,6 +72,22 @@ def test_sigint_stops_a_sleeping_child() -> None:
     assert child.status() == "killed by SIGINT"
 
 
+def test_a_supervisor_started_with_sigint_ignored_still_stops_its_children_by_sigint() -> None:
+    """As a background job of a shell without job control (a script's `cmd &`, a CI step) is
+    started: SIGINT ignored. Its children must still take SIGINT as the request to stop."""
+    code = ("import signal, sys\n"
+            "from weightlift_ros.run import processes\n"
+            "assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN\n"
+            f"c = processes.start('sleeps', [sys.executable, '-c', {SLEEPS!r}], "
+            "on_line=lambda line: print(line, flush=True))\n"
+            "while not c.lines: c.wait(0.05)\n"
+            "print(c.stop(grace=120.0), flush=True)\n")
+    parent = ["sh", "-c", 'trap "" INT; exec "$0" -c "$1"', sys.executable, code]
+    out = processes.start("parent", parent, on_line=lambda line: None)
+    assert out.wait(2 * READY_WAIT) == 0, out.lines
+    assert out.lines[-1] == str(-signal.SIGINT), out.lines
+
+
 def test_a_child_that_handles_sigint_ends_cleanly_within_the_grace_period() -> None:
     child = ready_child("traps", TRAPS)
     killed: list[str] = []

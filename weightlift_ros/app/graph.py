@@ -81,16 +81,19 @@ class Session:
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
+    # Every refusal that needs no ROS comes first: a bad --out or --schedule costs no domain probe.
     config, schedule = parameter_files(args)
-    env = ros_env()
-    env["ROS_DOMAIN_ID"] = str(domain_for(env, args.namespace))  # before anything is made or started
     try:
         check_writable(Path(args.out))
     except OSError as e:
         print(f"weightlift: error: --out: {output_error(e)}", file=sys.stderr)
         return ExitCode.OUTPUT
+    folder, skipped = choose_run(args, schedule)
+    env = ros_env()
+    env["ROS_DOMAIN_ID"] = str(domain_for(env, args.namespace))  # before any node is started
     graph = Graph(env, quiet=args.quiet)
-    folder = choose_run(args, schedule, graph)
+    if skipped:
+        graph.say(skipped_line(Path(args.out), skipped, folder))
     settings = node_settings(args, config)
     with tempfile.TemporaryDirectory(prefix="weightlift_graph_") as tmp:
         session = run_session(graph, args, settings, config, schedule, folder, Path(tmp))
@@ -110,9 +113,9 @@ def parameter_files(args: argparse.Namespace) -> tuple[Path, Path]:
         fail(f"--config/--schedule: {e}")
 
 
-def choose_run(args: argparse.Namespace, schedule: Path, graph: Graph) -> RunFolder:
-    """The run folder: ``--run``'s, or the first free one or one this run resumes (said when
-    folders of other runs were passed over)."""
+def choose_run(args: argparse.Namespace, schedule: Path) -> tuple[RunFolder, list[int]]:
+    """The run folder: ``--run``'s, or the first free one or one this run resumes, with the
+    folders of other runs it passed over (to be said)."""
     out = Path(args.out)
     skipped: list[int] = []
     if args.run is None:
@@ -120,10 +123,7 @@ def choose_run(args: argparse.Namespace, schedule: Path, graph: Graph) -> RunFol
             args.run, skipped = pick_run(out, str(schedule), args.seed)
         except ConfigError as e:
             fail(str(e) if str(e).startswith("--run") else f"--schedule: {e}")
-    folder = RunFolder(out, args.run)
-    if skipped:
-        graph.say(skipped_line(out, skipped, folder))
-    return folder
+    return RunFolder(out, args.run), skipped
 
 
 def node_settings(args: argparse.Namespace, config: Path) -> NodeSettings:

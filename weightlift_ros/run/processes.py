@@ -119,15 +119,24 @@ def start(name: str, argv: Sequence[str], *, env: Mapping[str, str] | None = Non
     if log is not None and on_line is not None:
         raise ValueError("start: a child's output goes to a log file or to on_line, not both")
     env_ = None if env is None else dict(env)
+    # SIGINT is how the supervisor asks a child to stop. A process started in the background by a
+    # shell without job control (`cmd &` in a script, CI) inherits SIGINT ignored and would pass it
+    # on: each child would then sit out the grace period and be killed, never shutting down cleanly.
+    restore = _default_sigint if signal.getsignal(signal.SIGINT) == signal.SIG_IGN else None
     if log is not None:
         with open(log, "wb") as out:        # the child holds its own copy of the descriptor
             p = subprocess.Popen(list(argv), env=env_, cwd=cwd, stdin=subprocess.DEVNULL,
-                                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+                                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                                 preexec_fn=restore)
     else:
         p = subprocess.Popen(list(argv), env=env_, cwd=cwd, stdin=subprocess.DEVNULL,
                              stdout=subprocess.PIPE if on_line else subprocess.DEVNULL,
-                             stderr=subprocess.STDOUT, start_new_session=True)
+                             stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=restore)
     return Child(name, p, log, on_line)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def stop(children: Sequence[Child], grace: float = GRACE,
