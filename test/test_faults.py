@@ -29,7 +29,7 @@ from weightlift_ros.model.world import World
 from weightlift_ros.rosio import bag_writer, contract
 from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.run.learn import learn_run
-from weightlift_ros.run.records import RunFolder
+from weightlift_ros.run.records import RunFolder, check_writable
 from weightlift_ros.search.schedule import ShapingSchedule
 
 WORLD = World.load()
@@ -136,6 +136,19 @@ def test_an_unwritable_output_folder_is_refused_before_anything_starts(
         assert_one_line(capsys.readouterr().err, "cannot write the output", progress=True)
     figure(f"unwritable output folder ({kind})", f"`weightlift graph` refused in {wall * 1e3:.0f} "
                                                  f"ms, exit {code}, no node started: {line}")
+
+
+def test_the_early_output_check_makes_nothing(tmp_path: Path) -> None:
+    """`weightlift graph` checks --out before its domain probe without making it (a graph refused
+    later, e.g. for a busy namespace, leaves no folder behind), and makes it after."""
+    out = tmp_path / "a" / "b" / "out"
+    check_writable(out, make=False)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(NotADirectoryError) as e:
+        check_writable(_not_a_folder(tmp_path) / "deeper", make=False)
+    assert e.value.filename == str(tmp_path / "a_file")
+    check_writable(out)
+    assert out.is_dir() and list(out.iterdir()) == []
 
 
 # --- bad CLI input ------------------------------------------------------------------------------
@@ -301,8 +314,8 @@ def test_the_watchdog_zeroes_a_held_command_at_its_timeout(processes: Processes,
             last_sent = time.monotonic_ns()
 
             def zeroed(value: list[float] = value) -> int | None:
-                s = c.samples()
-                got = c.raw(contract.JOINT_STATES)
+                s = c.samples()     # first: `got`, taken after, is at least as long
+                got = c.raw(contract.JOINT_STATES)[:len(s.stamps)]
                 i = np.flatnonzero(np.all(s.effort == value, axis=1))
                 if len(i) == 0:
                     return None

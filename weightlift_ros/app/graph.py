@@ -83,14 +83,13 @@ class Session:
 def cmd_graph(args: argparse.Namespace) -> int:
     # Every refusal that needs no ROS comes first: a bad --out or --schedule costs no domain probe.
     config, schedule = parameter_files(args)
-    try:
-        check_writable(Path(args.out))
-    except OSError as e:
-        print(f"weightlift: error: --out: {output_error(e)}", file=sys.stderr)
+    if not writable(args.out, make=False):
         return ExitCode.OUTPUT
     folder, skipped = choose_run(args, schedule)
     env = ros_env()
-    env["ROS_DOMAIN_ID"] = str(domain_for(env, args.namespace))  # before any node is started
+    env["ROS_DOMAIN_ID"] = str(domain_for(env, args.namespace))  # before anything is made
+    if not writable(args.out, make=True):
+        return ExitCode.OUTPUT
     graph = Graph(env, quiet=args.quiet)
     if skipped:
         graph.say(skipped_line(Path(args.out), skipped, folder))
@@ -98,6 +97,16 @@ def cmd_graph(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="weightlift_graph_") as tmp:
         session = run_session(graph, args, settings, config, schedule, folder, Path(tmp))
     return report(graph, args, folder, session)
+
+
+def writable(out: str, make: bool) -> bool:
+    """Whether ``--out`` can be written (made if ``make``); if not, says why in one line."""
+    try:
+        check_writable(Path(out), make=make)
+    except OSError as e:
+        print(f"weightlift: error: --out: {output_error(e)}", file=sys.stderr)
+        return False
+    return True
 
 
 def parameter_files(args: argparse.Namespace) -> tuple[Path, Path]:

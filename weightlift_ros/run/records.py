@@ -41,11 +41,19 @@ def output_error(e: OSError) -> str:
             f"choose another output folder, then run the same command again to resume")
 
 
-def check_writable(folder: str | os.PathLike[str]) -> None:
+def check_writable(folder: str | os.PathLike[str], make: bool = True) -> None:
     """Create ``folder`` if needed and write a probe file in it; raises OSError if either fails,
-    so an unwritable output is refused before anything starts."""
+    so an unwritable output is refused before anything starts. With ``make=False`` nothing is
+    left behind: the probe goes into the nearest folder that exists on the way to ``folder``
+    (for a refusal that must come before anything is made, and before slower checks)."""
     path = Path(folder)
-    path.mkdir(parents=True, exist_ok=True)
+    if not make:
+        while not path.exists() and path.parent != path:
+            path = path.parent
+        if not path.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(path))
+    else:
+        path.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path, prefix=".write_probe_"):
         pass
 
