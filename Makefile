@@ -45,14 +45,17 @@ lint: $(STAMP)
 	$(BIN)/ruff check weightlift_ros test bench
 	$(BIN)/mypy
 
+# Two xdist workers, tests handed out as workers come free (worksteal: a few real-process tests
+# take a minute, most take milliseconds). Each test that joins ROS holds a domain of its own
+# (test/support/procs.py), so the two workers' graphs never meet; a real-process test waits
+# mostly on its processes' round trips, so two at once on 2 cores take about 1.5x less wall time
+# than one after the other (13 min against 20 for the real-process tests here).
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal test
 
-# The core alone: no ROS process, no process pool, no build; `make test` runs all. Two workers:
-# these tests are CPU-bound and in-process (83 s on one, 59 s on two here); the real-process
-# suite stays serial, as two graphs at once on 2 cores is the load that makes them flaky.
+# The core alone: no ROS process, no process pool, no build; `make test` runs all.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 -m "not ros and not slow" test
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal -m "not ros and not slow" test
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kernel.py
