@@ -33,6 +33,13 @@ def missing_markers(item: pytest.Item) -> dict[str, list[str]]:
     return out
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    # Slow tests (graphs, pools, builds: up to a minute or two each) first, the rest in file
+    # order after them: the two xdist workers of `make test` then end together instead of one
+    # finishing a late graph test alone.
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item: pytest.Item) -> None:
     # before any fixture is set up: an unmarked test fails without starting anything
