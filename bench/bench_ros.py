@@ -7,9 +7,11 @@ process, which takes every sample through its own rcl wait set (so its own overh
 
     nice -n 10 .venv/bin/python bench/bench_ros.py --seconds 20
 
-``--paths private,public`` runs each mode twice: with the nodes' hot path on the private-rclpy
-wait set (the default) and on its public-rclpy fallback (``WEIGHTLIFT_RCLPY_PUBLIC=1`` in the node
-processes, :mod:`weightlift_ros.nodes.hot`), and reports the ratio of the two from the same run.
+``--paths dds,private,public`` runs each mode once per path: with the nodes' hot path in the DDS
+receive thread (the default, where a node offers it: lockstep's simulator and the controller), on
+the private-rclpy wait set (``WEIGHTLIFT_DDS_THREAD=0``) and on its public-rclpy fallback
+(``WEIGHTLIFT_RCLPY_PUBLIC=1`` in the node processes, :mod:`weightlift_ros.nodes.hot`);
+``--rounds N`` repeats that list N times, interleaved, and prints each path's median.
 
 ``--load-graphs N`` (issue 10, "Lockstep loses nothing") runs N whole lockstep sessions at once,
 ``weightlift graph --config graph_lockstep.yaml`` each in a ROS domain of its own, beside a CPU hog
@@ -168,8 +170,8 @@ def node_paths(logdir: Path, names: tuple[str, ...] = ("simulator", "controller"
     said = []
     for name in names:
         text = (logdir / f"{name}.log").read_text(errors="replace")
-        path = ("public" if hot.EXECUTOR in text else "private" if hot.WAIT_SET in text
-                else "unknown")
+        path = ("public" if hot.EXECUTOR in text else "dds" if hot.DDS_THREAD in text
+                else "private" if hot.WAIT_SET in text else "unknown")
         said.append(f"{name} {path}")
     return ", ".join(said)
 
@@ -215,6 +217,11 @@ def run_mode(mode: str, seconds: float, learner: bool, env: dict[str, str], logd
     out["nodes"] = node_paths(logdir)
     return out
 
+
+# the node processes' environment for each --paths entry (nodes/hot.py)
+PATHS = {"dds": {hot.PUBLIC_ENV: "0", hot.DDS_THREAD_ENV: "1"},
+         "private": {hot.PUBLIC_ENV: "0", hot.DDS_THREAD_ENV: "0"},
+         "public": {hot.PUBLIC_ENV: "1", hot.DDS_THREAD_ENV: "0"}}
 
 # SPEC §7's targets
 REALTIME_RATE_TOLERANCE_HZ = 5.0    # mean rate within 0.5 % of 1 kHz
@@ -316,8 +323,12 @@ def main() -> None:
                     help="also run the learner node (recording bags) instead of one armed trial")
     ap.add_argument("--listener-priority", type=int, default=40,
                     help="SCHED_FIFO priority of this listener's threads in realtime (0: none)")
-    ap.add_argument("--paths", default="private",
-                    help="comma list: private (rcl wait set), public (WEIGHTLIFT_RCLPY_PUBLIC=1)")
+    ap.add_argument("--paths", default="dds",
+                    help="comma list: dds (the DDS receive thread where a node offers it, else the "
+                         "wait set), private (the rcl wait set: WEIGHTLIFT_DDS_THREAD=0), public "
+                         "(WEIGHTLIFT_RCLPY_PUBLIC=1)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="run the --paths list this many times, interleaved (an A/B under one load)")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "40")))
     ap.add_argument("--load-graphs", type=int, default=0,
                     help="run this many whole lockstep sessions at once instead (domains --domain, "
@@ -341,8 +352,10 @@ def main() -> None:
     if not 0 < args.seconds <= 600:
         sys.exit("error: --seconds must be in (0, 600]")
     paths = args.paths.split(",")
-    if not paths or any(p not in ("private", "public") for p in paths):
-        sys.exit(f"error: --paths: {args.paths!r}: expected a comma list of private, public")
+    if not paths or any(p not in PATHS for p in paths):
+        sys.exit(f"error: --paths: {args.paths!r}: expected a comma list of {', '.join(PATHS)}")
+    if not 1 <= args.rounds <= 10:
+        sys.exit("error: --rounds must be in [1, 10]")
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(args.domain),
                PYTHONUNBUFFERED="1")
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(args.domain))
@@ -354,16 +367,19 @@ def main() -> None:
             print(f"platform floor (bare SCHED_FIFO 1 kHz sleeper, no ROS): rate {f['rate_hz']:.2f} Hz, "
                   f"period p99 {f['period_p99_ms']:.3f} ms, max {f['period_max_ms']:.3f} ms")
         for mode in args.modes.split(","):
-            results = {}
-            for path in paths:
-                penv = dict(env, **{hot.PUBLIC_ENV: "1" if path == "public" else "0"})
-                r = run_mode(mode, args.seconds, args.learner, penv, logdir, args.listener_priority)
-                results[path] = r
-                print(f"load average after {mode} ({path}): {_loadavg()}")
-                report(mode, path, r, args.seconds, args.learner)
-            if mode == "lockstep" and len(results) == 2:
-                ratio = results["public"]["us_per_step"] / results["private"]["us_per_step"]
-                print(f"lockstep: public / private us per step = {ratio:.2f}")
+            results: dict[str, list[float]] = {p: [] for p in paths}
+            for _ in range(args.rounds):
+                for path in paths:
+                    r = run_mode(mode, args.seconds, args.learner, dict(env, **PATHS[path]), logdir,
+                                 args.listener_priority)
+                    print(f"load average after {mode} ({path}): {_loadavg()}")
+                    report(mode, path, r, args.seconds, args.learner)
+                    if mode == "lockstep":
+                        results[path].append(r["us_per_step"])
+            if mode == "lockstep" and len(results) > 1:
+                print("lockstep us/step by path (median of rounds; rounds): " + "; ".join(
+                    f"{p} {np.median(v):.1f} ({', '.join(f'{x:.0f}' for x in v)})"
+                    for p, v in results.items()))
     finally:
         if not os.environ.get("BENCH_KEEP_LOGS"):
             shutil.rmtree(logdir, ignore_errors=True)

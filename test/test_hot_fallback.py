@@ -1,11 +1,14 @@
-"""The hot subscriptions' two implementations (nodes/hot.py) in this process's real rclpy: the
+"""The hot subscriptions' implementations (nodes/hot.py) in this process's real rclpy: the
 probe of the private API picks the public fallback when what it needs is missing or broken (or
-when forced), and both deliver the same bytes in the same order, wake on ``wake()``, and lose
-no transient-local message to the probe. (The lockstep graph on the fallback:
-test_lockstep_equality.py.)"""
+when forced), and each path delivers the same bytes in the same order, wakes on ``wake()``, and
+loses no transient-local message to the probe; the DDS-thread delivery (nodes/receive.py) runs
+its function in a thread Python did not start, for messages from another process, falls back to
+the wait set when its probe fails or ``WEIGHTLIFT_DDS_THREAD=0``, and calls no more once
+stopped. (The lockstep graph on each path: test_lockstep_equality.py.)"""
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -14,6 +17,7 @@ from typing import Any
 
 import pytest
 
+from test.support.procs import Processes
 from weightlift_ros.nodes.errors import StartupError
 
 pytestmark = [pytest.mark.ros]
@@ -33,7 +37,7 @@ class Rig:
     stop: threading.Event
     thread: threading.Thread
 
-    def subscribe(self, settle: bool = False) -> Any:
+    def subscribe(self, settle: bool = False, dds_thread: bool = False) -> Any:
         """Hot subscriptions on TOPIC; with ``settle``, built only once the subscription has
         matched the publisher and had a moment to receive what it holds (so that the probe of
         the private path finds messages to take)."""
@@ -49,7 +53,7 @@ class Rig:
         if settle:
             _wait_matched(self)
             time.sleep(0.5)
-        return hot.HotSubscriptions(self.node, [sub], group)
+        return hot.HotSubscriptions(self.node, [sub], group, dds_thread=dds_thread)
 
 
 @pytest.fixture
@@ -124,15 +128,17 @@ def _wait_matched(rig: Rig) -> None:
         time.sleep(0.01)
 
 
-@pytest.mark.parametrize("force", ["0", "1"])
-def test_both_paths_deliver_the_same_messages_in_order(rig: Rig, force: str,
-                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("force", ["0", "1", "dds"])
+def test_every_path_delivers_the_same_messages_in_order(rig: Rig, force: str,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """(Publisher and subscription in one process: Fast DDS delivers in the publishing thread, so
+    the DDS-thread path only wakes the waiter here, which takes.)"""
     from weightlift_ros.nodes import hot
 
-    monkeypatch.setenv(hot.PUBLIC_ENV, force)
+    monkeypatch.setenv(hot.PUBLIC_ENV, "0" if force == "dds" else force)
     early = _publish(rig, range(3))            # latched before the subscription exists
-    hs = rig.subscribe(settle=True)
-    assert hs.path == (hot.EXECUTOR if force == "1" else hot.WAIT_SET)
+    hs = rig.subscribe(settle=True, dds_thread=force == "dds")
+    assert hs.path == {"0": hot.WAIT_SET, "1": hot.EXECUTOR, "dds": hot.DDS_THREAD}[force]
     rig.thread.start()
     _wait_matched(rig)
     got = _take_all(hs, 3)
@@ -182,6 +188,91 @@ def test_the_probe_picks_the_fallback_when_the_private_api_is_broken(
         hs = rig.subscribe()
     assert hs.path == hot.EXECUTOR
     assert len(list(rig.node.guards)) == guards      # the probe's guard condition was destroyed
+    rig.thread.start()
+    _wait_matched(rig)
+    sent = _publish(rig, range(20))
+    _same_messages(_take_all(hs, 20), sent)
+
+
+PUBLISHER = f"""
+import time
+import rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_msgs.msg import Header
+rclpy.init()
+node = rclpy.create_node("hot_fallback_publisher")
+pub = node.create_publisher(Header, "{TOPIC}",
+                            QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+while pub.get_subscription_count() < 1:
+    time.sleep(0.01)
+time.sleep(0.5)
+for k in range(300):
+    m = Header(frame_id=f"m{{k}}")
+    m.stamp.nanosec = k
+    pub.publish(m)
+    if k % 50 == 49:
+        time.sleep(0.01)
+print("published", flush=True)
+time.sleep(60)
+"""
+
+
+def test_the_dds_thread_serves_messages_from_another_process(
+        rig: Rig, processes: Processes, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Header
+
+    from weightlift_ros.nodes import hot
+
+    monkeypatch.delenv(hot.PUBLIC_ENV, raising=False)
+    monkeypatch.delenv(hot.DDS_THREAD_ENV, raising=False)
+    hs = rig.subscribe(dds_thread=True)
+    assert hs.path == hot.DDS_THREAD
+    got: list[int] = []
+    threads: set[int] = set()
+
+    def serve() -> None:
+        threads.add(threading.get_ident())
+        while (b := hs.take(0)) is not None:
+            got.append(deserialize_message(b, Header).stamp.nanosec)
+
+    assert hs.deliver(serve)
+    rig.thread.start()
+    processes.start("publisher", [sys.executable, "-c", PUBLISHER])
+    deadline = time.monotonic() + 60
+    while len(got) < 300 and time.monotonic() < deadline:
+        hs.wait(50_000_000)         # the waiter takes nothing: the DDS thread must
+    assert got == list(range(300))
+    python = {t.ident for t in threading.enumerate()}
+    assert threads and not threads & python, "served in a thread Python started"
+    # Once stopped, nothing more is delivered: what arrives is left for the waiter's take.
+    hs.stop_delivery()
+    n = len(got)
+    processes.start("publisher2", [sys.executable, "-c", PUBLISHER.replace("publisher\"", "publisher2\"")])
+    later: list[int] = []
+    deadline = time.monotonic() + 60
+    while len(later) < 300 and time.monotonic() < deadline:
+        hs.wait(50_000_000)
+        while (b := hs.take(0)) is not None:
+            later.append(deserialize_message(b, Header).stamp.nanosec)
+    assert len(got) == n and sorted(set(later)) == list(range(300))
+
+
+@pytest.mark.parametrize("why", ["WEIGHTLIFT_DDS_THREAD=0", "no librcl"])
+def test_the_dds_thread_falls_back_to_the_wait_set(rig: Rig, why: str,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    from weightlift_ros.nodes import hot, receive
+
+    monkeypatch.delenv(hot.PUBLIC_ENV, raising=False)
+    if why == "no librcl":
+        def missing(name: str) -> Any:
+            raise OSError(f"{name} is not loaded in this process")
+        monkeypatch.setattr(receive, "loaded", missing)
+    else:
+        monkeypatch.setenv(hot.DDS_THREAD_ENV, "0")
+    hs = rig.subscribe(dds_thread=True)
+    assert hs.path == hot.WAIT_SET
+    assert not hs.deliver(lambda: None)
     rig.thread.start()
     _wait_matched(rig)
     sent = _publish(rig, range(20))

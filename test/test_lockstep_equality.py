@@ -1,9 +1,9 @@
 """A lockstep trial through the real simulator and controller processes gives the same outcome,
 cost and samples as the in-process core evaluation (trial.run_trial) of the same policy - to 1e-9
 (in fact bit for bit): for the imitation program at 0 kg, at 1 kg where it hits the support
-structure, and with sensor noise on - with the nodes' hot path on the private rcl wait set and on
-its public-rclpy fallback. The trial is driven from this test's rclpy node the way the
-learner drives it (reset, parameter services, start/stop) and judged from the recorded
+structure, and with sensor noise on - with the nodes' hot path in the DDS receive thread, on
+the private rcl wait set and on its public-rclpy fallback. The trial is driven from this test's
+rclpy node the way the learner drives it (reset, parameter services, start/stop) and judged from the recorded
 /joint_states, /diagnostics and /motor_program/trial_start with task.judge_stream."""
 
 from __future__ import annotations
@@ -27,11 +27,14 @@ WORLD = World.load()
 PROGRAM = imitation_program(WORLD)
 
 
-@pytest.fixture(params=[hot.WAIT_SET, hot.EXECUTOR], ids=["private-rclpy", "public-rclpy"])
+@pytest.fixture(params=[hot.DDS_THREAD, hot.WAIT_SET, hot.EXECUTOR],
+                ids=["dds-thread", "wait-set", "public-rclpy"])
 def graph(request: pytest.FixtureRequest, processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
-    """The graph with the nodes' hot path on the rcl wait set, or forced onto the public-rclpy
-    fallback (nodes/hot.py): both must give the in-process trial bit for bit."""
+    """The graph with the nodes' hot path in the DDS receive thread (the default), forced onto
+    the rcl wait set, or onto the public-rclpy fallback (nodes/hot.py): each must give the
+    in-process trial bit for bit."""
     processes.env[hot.PUBLIC_ENV] = "1" if request.param == hot.EXECUTOR else "0"
+    processes.env[hot.DDS_THREAD_ENV] = "1" if request.param == hot.DDS_THREAD else "0"
     processes.start_module("simulator", "weightlift_ros.nodes.simulator",
                            "--ros-args", "-p", "mode:=lockstep")
     processes.start_module("controller", "weightlift_ros.nodes.controller")

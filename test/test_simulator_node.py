@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from lifecycle_msgs.srv import GetState
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
@@ -177,6 +178,20 @@ def test_lockstep_node_serves_its_interfaces_and_publishes_what_the_core_compute
     assert (s["rejected_commands"], s["commands"]) == (str(ref.core.rejected),
                                                        str(ref.core.commands)) == ("3", "152")
     assert "rejected command" in processes.log("simulator")
+
+    # /clock is written only while read: a reader that joins the idle driver gets the newest
+    # stamp at once (and again while it stays idle), then the stamp of every sample.
+    ticks: list[int] = []
+    def on_clock(m: Clock) -> None:
+        ticks.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec)
+
+    c.node.create_subscription(Clock, contract.CLOCK, on_clock, qos.CLOCK_QOS)
+    c.wait_for(lambda: ticks, 10, "/clock for a reader that joined an idle driver")
+    assert set(ticks) == {stamp}
+    for b in commands[:20]:
+        stamp = step(c, b, stamp)[0]
+    c.wait_for(lambda: ticks[-1] == stamp, 10, "/clock at the newest sample")
+    assert ticks == sorted(ticks) and len(set(ticks)) > 10
     # Sim time goes on across resets: sample 0 of the next trial is one dt after the newest.
     t1 = c.reset()
     assert t1 == stamp + DT

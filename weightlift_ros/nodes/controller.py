@@ -14,8 +14,11 @@ below ``convergence_threshold_deg`` of ``arm_file``; the policy's gains and swit
 used. ``~/stop`` then also answers ``switch_times=[...]``: the times (s since t = 0) at which the
 controllers converged, for the learner to build the initial motor program from.
 
-The samples are served by a thread of its own (:class:`~weightlift_ros.nodes.hot.HotSubscriptions`),
-the services and parameters by the executor; arming and disarming are handed to that thread.
+The samples are answered in the DDS receive thread as they arrive where the private rcl API
+allows it (nodes/receive.py), else by a thread of its own
+(:class:`~weightlift_ros.nodes.hot.HotSubscriptions`); the services and parameters by the
+executor; arming and disarming are handed to that thread, which holds the hot loop's lock while
+it runs them.
 """
 
 from __future__ import annotations
@@ -101,7 +104,7 @@ class MotorProgramController(runner.HotNode):
                                                lambda _m: None,
                                                qos.JOINT_STATES_QOS, callback_group=self.hot_group,
                                                raw=True)
-        self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group)
+        self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group, dds_thread=True)
         self.requests = hot.HotRequests(self.hot)
         self.create_service(Trigger, contract.private(contract.START_TRIAL_SERVICE), self._on_start)
         self.create_service(Trigger, contract.private(contract.START_IMITATION_SERVICE),
@@ -119,7 +122,7 @@ class MotorProgramController(runner.HotNode):
         self.command = cdr.CommandWriter()
         self.tau = np.zeros(3)
         self.loop = hot.HotThread("motor_program command loop", self._loop, self.hot,
-                                  self.get_logger())
+                                  self.get_logger(), serve=self._answer)
         self.loop.start(int(self.get_parameter("rt_priority").value))
         self.get_logger().info(
             f"motor program ready: {self.program.n_controllers} controllers, switch times "
@@ -189,32 +192,39 @@ class MotorProgramController(runner.HotNode):
 
     # --- the hot loop -------------------------------------------------------------------
     def _loop(self) -> None:
-        hot, stop, reader, tau, command = self.hot, self.loop.stop, self.reader, self.tau, self.command
+        hot, stop, lock, pending, answer = (self.hot, self.loop.stop, self.loop.lock,
+                                            self.requests.run_pending, self._answer)
         while not stop.is_set():
             hot.wait(200_000_000)
-            self.requests.run_pending()
-            while (b := hot.take(0)) is not None:
-                if not self.armed:
-                    continue
-                try:
-                    stamp = reader.read(b)
-                except errors.CdrError as e:
-                    self.bad_samples += 1
-                    self.get_logger().warn(f"ignored a sample: {e}", throttle_duration_sec=1.0)
-                    continue
-                if self.t0_ns is None:
-                    self.t0_ns = stamp
-                    self._announce(stamp)
-                elif self.last_ns is not None and stamp <= self.last_ns:
-                    continue            # answered already (lockstep re-publishes sample 0)
-                self.last_ns = stamp
-                # The program is read per sample: a policy set while armed takes effect at once
-                # (an imitation trial keeps the targets it was armed with).
-                policy: Policy = self.imitation or self.program
-                policy.command(seconds(stamp - self.t0_ns), reader.q, reader.qd, tau)
-                command.data[:] = tau
-                self.cmd_pub.publish(command.serialized())
-                self.answered += 1
+            with lock:
+                pending()
+                answer()
+
+    def _answer(self) -> None:
+        """Every sample waiting, answered (under the loop's lock, in whichever thread has it)."""
+        hot, reader, tau, command = self.hot, self.reader, self.tau, self.command
+        while (b := hot.take(0)) is not None:
+            if not self.armed:
+                continue
+            try:
+                stamp = reader.read(b)
+            except errors.CdrError as e:
+                self.bad_samples += 1
+                self.get_logger().warn(f"ignored a sample: {e}", throttle_duration_sec=1.0)
+                continue
+            if self.t0_ns is None:
+                self.t0_ns = stamp
+                self._announce(stamp)
+            elif self.last_ns is not None and stamp <= self.last_ns:
+                continue            # answered already (lockstep re-publishes sample 0)
+            self.last_ns = stamp
+            # The program is read per sample: a policy set while armed takes effect at once
+            # (an imitation trial keeps the targets it was armed with).
+            policy: Policy = self.imitation or self.program
+            policy.command(seconds(stamp - self.t0_ns), reader.q, reader.qd, tau)
+            command.data[:] = tau
+            self.cmd_pub.publish(command.serialized())
+            self.answered += 1
 
     def _announce(self, stamp: int) -> None:
         msg = Header()

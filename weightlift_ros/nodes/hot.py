@@ -33,9 +33,12 @@ from rclpy.qos import HistoryPolicy
 from rclpy.subscription import Subscription
 
 from weightlift_ros.nodes.errors import StartupError
+from weightlift_ros.nodes.receive import ReceivePath
 from weightlift_ros.run.exit_codes import ExitCode
 
 PUBLIC_ENV = "WEIGHTLIFT_RCLPY_PUBLIC"
+DDS_THREAD_ENV = "WEIGHTLIFT_DDS_THREAD"
+DDS_THREAD = "DDS receive thread (private rcl API)"
 WAIT_SET = "rcl wait set (private rclpy API)"
 EXECUTOR = "executor callbacks (public rclpy API)"
 _announced = False          # which path is in use is logged once per process
@@ -153,12 +156,22 @@ class _ExecutorPath:
             self._cond.notify()
 
 
+def _flag(name: str, unset: bool) -> bool:
+    v = os.environ.get(name, "")
+    if v not in ("", "0", "1"):
+        raise StartupError(f"{name}: {v!r} is not one of 0, 1")
+    return unset if v == "" else v == "1"
+
+
 def forced_public() -> bool:
     """Whether ``WEIGHTLIFT_RCLPY_PUBLIC`` asks for the public path (``1``; unset or ``0``: no)."""
-    v = os.environ.get(PUBLIC_ENV, "")
-    if v not in ("", "0", "1"):
-        raise StartupError(f"{PUBLIC_ENV}: {v!r} is not one of 0, 1")
-    return v == "1"
+    return _flag(PUBLIC_ENV, False)
+
+
+def dds_thread_allowed() -> bool:
+    """Whether ``WEIGHTLIFT_DDS_THREAD`` allows the DDS-thread delivery (unset or ``1``; ``0``:
+    the wait set instead, for an A/B or should it misbehave)."""
+    return _flag(DDS_THREAD_ENV, True)
 
 
 class HotSubscriptions:
@@ -170,9 +183,13 @@ class HotSubscriptions:
       (never blocks);
     - ``wake()``: end a ``wait`` now (from any thread).
 
-    ``path`` says which implementation serves them: the rcl wait set (:data:`WAIT_SET`) or, if
-    the probe of the private API fails or :data:`PUBLIC_ENV` is 1, the node's executor
+    ``path`` says which implementation serves them: with ``dds_thread``, the DDS receive thread
+    (:data:`DDS_THREAD`, nodes/receive.py: a function given to :meth:`deliver` takes the
+    messages there, and ``wait`` ends only on ``wake()`` or its timeout); else, or if that
+    probe fails or :data:`DDS_THREAD_ENV` is 0, the rcl wait set (:data:`WAIT_SET`); if the
+    probe of the private API fails or :data:`PUBLIC_ENV` is 1, the node's executor
     (:data:`EXECUTOR`; the node must then be spun by an executor, as every node's ``main`` does).
+    ``take`` is for one thread at a time.
     """
 
     wait: Callable[[int], None]
@@ -180,13 +197,26 @@ class HotSubscriptions:
     wake: Callable[[], None]
 
     def __init__(self, node: Node, subscriptions: Sequence[Subscription],
-                 group: HotCallbackGroup) -> None:
+                 group: HotCallbackGroup, dds_thread: bool = False) -> None:
         subs = list(subscriptions)
         for s in subs:
             if s.callback_group is not group:
                 raise ValueError(f"{s.topic_name}: a hot subscription must be created with the "
                                  f"HotCallbackGroup passed here")
         why = f"{PUBLIC_ENV}=1" if forced_public() else None
+        self._receive: ReceivePath | None = None
+        slower: str | None = None       # why the wait set serves what the DDS thread could
+        if why is None and dds_thread and dds_thread_allowed():
+            try:
+                self._receive = ReceivePath(subs)
+            except Exception as e:  # noqa: BLE001 - any failure of the probe: degrade, say why
+                slower = f"the DDS-thread delivery failed its probe ({type(e).__name__}: {e})"
+        if self._receive is not None:
+            self.path = DDS_THREAD
+            r = self._receive
+            self.wait, self.take, self.wake = r.wait, r.take, r.wake
+            _announce(node, self.path, None)
+            return
         impl: _WaitSetPath | _ExecutorPath | None = None
         if why is None:
             try:
@@ -197,11 +227,24 @@ class HotSubscriptions:
             self.path = WAIT_SET
             self.wait, self.wake = impl.wait, impl.wake
             self.take = impl.take if not any(impl.early) else self._early_first(impl)
+            why = slower
         else:
             pub = _ExecutorPath(node, subs)
             self.path = EXECUTOR
             self.wait, self.take, self.wake = pub.wait, pub.take, pub.wake
         _announce(node, self.path, why)
+
+    def deliver(self, fn: Callable[[], None]) -> bool:
+        """On the DDS-thread path, have ``fn`` (which must neither block nor raise) run in the
+        DDS receive thread whenever a message arrives, and return True; else False."""
+        if self._receive is None:
+            return False
+        self._receive.deliver(fn)
+        return True
+
+    def stop_delivery(self) -> None:
+        if self._receive is not None:
+            self._receive.stop_delivery()
 
     def _early_first(self, impl: _WaitSetPath) -> Callable[[int], bytes | None]:
         """``take`` that hands out the messages the probe took first, then steps aside."""
@@ -324,14 +367,21 @@ class HotThread:
     """A node's hot loop in a thread of its own: 1 us timer slack, SCHED_FIFO at ``priority`` when
     permitted (0: normal scheduling) with the process's other threads one below, and a loop that
     raises takes the whole node down (``exit_code`` 1, SIGTERM to the process) - a driver or
-    controller that stopped stepping must not look alive."""
+    controller that stopped stepping must not look alive.
+
+    ``serve``: the work a message calls for. On the DDS-thread path (:data:`DDS_THREAD`) the DDS
+    receive thread runs it as the message arrives, if it gets :attr:`lock` at once; if the loop
+    holds it, the loop is woken to do the work instead, so the DDS thread never waits. The loop
+    must then hold :attr:`lock` around everything it does with the node's hot state."""
 
     def __init__(self, name: str, loop: Callable[[], None], subscriptions: HotSubscriptions,
-                 logger: Any) -> None:
+                 logger: Any, serve: Callable[[], None] | None = None) -> None:
         self.name = name
         self._loop = loop
         self._subs = subscriptions
         self._logger = logger
+        self._serve = serve
+        self.lock = threading.Lock()
         self.stop = threading.Event()
         self.exit_code: int = ExitCode.DONE
         self.rt_priority = 0
@@ -346,6 +396,21 @@ class HotThread:
         if self.rt_priority:
             fifo_other_threads(self.rt_priority - 1, self._logger,
                                keep=[self._thread.native_id or 0])
+        if self._serve is not None:
+            self._subs.deliver(self._from_dds)
+
+    def _from_dds(self) -> None:
+        if not self.lock.acquire(blocking=False):
+            self._subs.wake()           # the loop holds it: it does this work next
+            return
+        try:
+            if not self.stop.is_set():
+                assert self._serve is not None
+                self._serve()
+        except Exception:  # noqa: BLE001 - report, then take the whole node down
+            self._fail()
+        finally:
+            self.lock.release()
 
     def _main(self) -> None:
         lower_timer_slack()
@@ -354,12 +419,17 @@ class HotThread:
         try:
             self._loop()
         except Exception:  # noqa: BLE001 - report, then take the whole node down
-            if not self.stop.is_set():
-                self._logger.fatal(f"{self.name} failed:\n" + traceback.format_exc())
-                self.exit_code = ExitCode.FAILED
-                os.kill(os.getpid(), signal.SIGTERM)
+            self._fail()
+
+    def _fail(self) -> None:
+        if not self.stop.is_set():
+            self._logger.fatal(f"{self.name} failed:\n" + traceback.format_exc())
+            self.exit_code = ExitCode.FAILED
+            self.stop.set()
+            os.kill(os.getpid(), signal.SIGTERM)
 
     def close(self) -> None:
+        self._subs.stop_delivery()
         self.stop.set()
         self._subs.wake()
         self._thread.join(timeout=2.0)

@@ -6,8 +6,19 @@ its watchdog, command validation, the protective stop, reset, the counters and s
 This node holds the parameters, the interfaces and the lifecycle. One thread of its own (the hot
 loop) owns the core: it waits on the command subscription (and, in lockstep, the recorder's
 acknowledgements), hands the core what it takes and publishes ``/joint_states`` and ``/clock``
-when the core says so. Services, parameters, the 1 Hz status and the markers run on the
-executor; a reset is handed to the hot loop, which performs it between steps.
+when the core says so. In lockstep the DDS receive thread steps the core as each command or
+acknowledgement arrives when it can (nodes/hot.py's ``HotThread``, nodes/receive.py), under the
+loop's lock; a command the flow window holds waits in the core for the next acknowledgement or
+the loop's next wake, so that thread never waits. Services, parameters, the 1 Hz status and the
+markers run on the executor; a reset is handed to the hot loop, which performs it between steps.
+
+``/clock`` is written only while it has a reader: a write per step costs about 40 us of a
+lockstep round trip (docs/ros_performance.md), and lockstep graphs rarely have one. The readers
+are counted every ``CLOCK_RECOUNT`` samples and whenever one matches (a publisher event). The
+hot loop, when it wakes and nothing was written for ``CLOCK_IDLE_NS``, writes the newest stamp
+again: a new reader of an idle driver gets the time at once (and again at the next idle wake,
+should the first write have reached it before its side of discovery was done), and never a time
+older than one it had.
 """
 
 from __future__ import annotations
@@ -16,9 +27,12 @@ import gc
 import os
 import signal
 import sys
+import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -40,6 +54,9 @@ from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
+
+CLOCK_RECOUNT = 500     # samples between two counts of /clock's readers (a count is a few us)
+CLOCK_IDLE_NS = 100_000_000     # an idle driver's newest stamp again on /clock after this long
 
 
 class ArmSimulator(ManagedHotNode):
@@ -80,8 +97,10 @@ class ArmSimulator(ManagedHotNode):
                                                 qos.JOINT_STATES_QOS), pub)
         # A bare arm offers what ros2_control offers: /joint_states and the command topic.
         full = not self.bare
-        self.clock_pub = own(self.create_publisher(ClockMsg, rel(contract.CLOCK), qos.CLOCK_QOS),
-                             pub) if full else None
+        self.clock_pub = own(self._clock_publisher(), pub) if full else None
+        self._clock_readers = 0
+        self._clock_recount = 0             # samples until the next count (<= 0: count now)
+        self._clock_sent = 0                # monotonic ns of the last idle write
         self.diag_pub = own(self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS),
                                                   qos.DIAGNOSTICS_QOS), pub) if full else None
         self.marker_pub = own(self.create_publisher(MarkerArray, rel(contract.MARKERS),
@@ -100,7 +119,8 @@ class ArmSimulator(ManagedHotNode):
                 qos.profile(contract.RECORDED_THROUGH), callback_group=self.hot_group, raw=True),
                 self.destroy_subscription)
             hot_subs.append(self.recorded_sub)
-        self.hot = hot.HotSubscriptions(self, hot_subs, self.hot_group)
+        self.hot = hot.HotSubscriptions(self, hot_subs, self.hot_group,
+                                        dds_thread=self.mode == "lockstep")
         if full:
             own(self.create_service(Trigger, contract.private(contract.RESET_SERVICE),
                                     self._on_reset), self.destroy_service)
@@ -134,7 +154,7 @@ class ArmSimulator(ManagedHotNode):
         self.loop = hot.HotThread(
             "arm_simulator step loop",
             self._lockstep_loop if self.mode == "lockstep" else self._realtime_loop, self.hot,
-            self.get_logger())
+            self.get_logger(), serve=self.core.lockstep_wake if self.mode == "lockstep" else None)
         # lockstep never raises the priority: it waits for each command, it keeps no deadline
         self.loop.start(int(self.get_parameter("rt_priority").value)
                         if self.mode == "realtime" else 0)
@@ -226,6 +246,42 @@ class ArmSimulator(ManagedHotNode):
     def _publish_sample(self) -> None:
         self.js_pub.publish(self.core.sample.serialized())
         if self.clock_pub is not None:
+            self._clock_recount -= 1
+            if self._clock_recount <= 0:
+                self._count_clock_readers()
+            if self._clock_readers:
+                self.clock_pub.publish(self.clock.serialized(self.core.stamp_ns))
+
+    def _clock_publisher(self) -> Any:
+        try:
+            return self.create_publisher(ClockMsg, contract.relative(contract.CLOCK), qos.CLOCK_QOS,
+                                         event_callbacks=PublisherEventCallbacks(
+                                             matched=self._clock_matched))
+        except UnsupportedEventTypeError:   # an RMW without it: the periodic count alone
+            return self.create_publisher(ClockMsg, contract.relative(contract.CLOCK), qos.CLOCK_QOS)
+
+    def _clock_matched(self, _info: Any) -> None:
+        """(executor) A reader came or went: count again at the next sample or wake."""
+        self._clock_recount = 0
+        hot_subs = getattr(self, "hot", None)   # None while a configure is creating it
+        if hot_subs is not None:
+            hot_subs.wake()
+
+    def _count_clock_readers(self) -> None:
+        assert self.clock_pub is not None
+        self._clock_recount = CLOCK_RECOUNT
+        self._clock_readers = self.clock_pub.get_subscription_count()
+
+    def _clock_now(self) -> None:
+        """(hot loop, between steps) The newest stamp again for /clock's readers if nothing was
+        written for CLOCK_IDLE_NS: an idle lockstep driver may not step for a long time."""
+        if self.clock_pub is None:
+            return
+        if self._clock_recount <= 0:
+            self._count_clock_readers()
+        if self._clock_readers and time.monotonic_ns() - max(
+                self.core.last_publish, self._clock_sent) >= CLOCK_IDLE_NS:
+            self._clock_sent = time.monotonic_ns()
             self.clock_pub.publish(self.clock.serialized(self.core.stamp_ns))
 
     def _event(self, status: Status) -> None:
@@ -241,10 +297,13 @@ class ArmSimulator(ManagedHotNode):
 
     def _lockstep_loop(self) -> None:
         hot, stop, core, pending = self.hot, self.loop.stop, self.core, self.requests.run_pending
+        lock, clock_now = self.loop.lock, self._clock_now
         while not stop.is_set():
             hot.wait(core.wait_ns)
-            pending()
-            core.lockstep_wake()
+            with lock:
+                pending()
+                clock_now()
+                core.lockstep_wake()
 
     def _realtime_loop(self) -> None:
         hot, stop, core, pending = self.hot, self.loop.stop, self.core, self.requests.run_pending
@@ -254,6 +313,7 @@ class ArmSimulator(ManagedHotNode):
             if wait > 0:
                 hot.wait(wait)
                 pending()
+                self._clock_now()
                 core.take_commands()
                 continue
             pending()     # also while catching up
