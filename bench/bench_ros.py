@@ -7,10 +7,10 @@ process, which takes every sample through its own rcl wait set (so its own overh
 
     nice -n 10 .venv/bin/python bench/bench_ros.py --seconds 20
 
-``--paths dds,private,public`` runs each mode once per path: with the nodes' hot path in the DDS
-receive thread (the default, where a node offers it: lockstep's simulator and the controller), on
-the private-rclpy wait set (``WEIGHTLIFT_DDS_THREAD=0``) and on its public-rclpy fallback
-(``WEIGHTLIFT_RCLPY_PUBLIC=1`` in the node processes, :mod:`weightlift_ros.nodes.hot`);
+``--paths private,dds,public`` runs each mode once per path: with the nodes' hot path on the
+private-rclpy wait set (the default), in the DDS receive thread where a node offers it
+(lockstep's simulator and the controller; ``WEIGHTLIFT_DDS_THREAD=1``) and on its public-rclpy
+fallback (``WEIGHTLIFT_RCLPY_PUBLIC=1`` in the node processes, :mod:`weightlift_ros.nodes.hot`);
 ``--rounds N`` repeats that list N times, interleaved, and prints each path's median.
 
 ``--load-graphs N`` (issue 10, "Lockstep loses nothing") runs N whole lockstep sessions at once,
@@ -323,9 +323,9 @@ def main() -> None:
                     help="also run the learner node (recording bags) instead of one armed trial")
     ap.add_argument("--listener-priority", type=int, default=40,
                     help="SCHED_FIFO priority of this listener's threads in realtime (0: none)")
-    ap.add_argument("--paths", default="dds",
-                    help="comma list: dds (the DDS receive thread where a node offers it, else the "
-                         "wait set), private (the rcl wait set: WEIGHTLIFT_DDS_THREAD=0), public "
+    ap.add_argument("--paths", default="private",
+                    help="comma list: private (the rcl wait set, the default), dds (the DDS receive "
+                         "thread where a node offers it: WEIGHTLIFT_DDS_THREAD=1), public "
                          "(WEIGHTLIFT_RCLPY_PUBLIC=1)")
     ap.add_argument("--rounds", type=int, default=1,
                     help="run the --paths list this many times, interleaved (an A/B under one load)")

@@ -3,8 +3,8 @@ probe of the private API picks the public fallback when what it needs is missing
 when forced), and each path delivers the same bytes in the same order, wakes on ``wake()``, and
 loses no transient-local message to the probe; the DDS-thread delivery (nodes/receive.py) runs
 its function in a thread Python did not start, for messages from another process, falls back to
-the wait set when its probe fails or ``WEIGHTLIFT_DDS_THREAD=0``, and calls no more once
-stopped. (The lockstep graph on each path: test_lockstep_equality.py.)"""
+the wait set when its probe fails or ``WEIGHTLIFT_DDS_THREAD`` is not 1, and calls no more
+once stopped. (The lockstep graph on each path: test_lockstep_equality.py.)"""
 
 from __future__ import annotations
 
@@ -136,6 +136,7 @@ def test_every_path_delivers_the_same_messages_in_order(rig: Rig, force: str,
     from weightlift_ros.nodes import hot
 
     monkeypatch.setenv(hot.PUBLIC_ENV, "0" if force == "dds" else force)
+    monkeypatch.setenv(hot.DDS_THREAD_ENV, "1")     # asked for by the "dds" case alone
     early = _publish(rig, range(3))            # latched before the subscription exists
     hs = rig.subscribe(settle=True, dds_thread=force == "dds")
     assert hs.path == {"0": hot.WAIT_SET, "1": hot.EXECUTOR, "dds": hot.DDS_THREAD}[force]
@@ -225,7 +226,7 @@ def test_the_dds_thread_serves_messages_from_another_process(
     from weightlift_ros.nodes import hot
 
     monkeypatch.delenv(hot.PUBLIC_ENV, raising=False)
-    monkeypatch.delenv(hot.DDS_THREAD_ENV, raising=False)
+    monkeypatch.setenv(hot.DDS_THREAD_ENV, "1")
     hs = rig.subscribe(dds_thread=True)
     assert hs.path == hot.DDS_THREAD
     got: list[int] = []
@@ -258,7 +259,7 @@ def test_the_dds_thread_serves_messages_from_another_process(
     assert len(got) == n and sorted(set(later)) == list(range(300))
 
 
-@pytest.mark.parametrize("why", ["WEIGHTLIFT_DDS_THREAD=0", "no librcl"])
+@pytest.mark.parametrize("why", ["WEIGHTLIFT_DDS_THREAD unset", "no librcl"])
 def test_the_dds_thread_falls_back_to_the_wait_set(rig: Rig, why: str,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     from weightlift_ros.nodes import hot, receive
@@ -268,8 +269,9 @@ def test_the_dds_thread_falls_back_to_the_wait_set(rig: Rig, why: str,
         def missing(name: str) -> Any:
             raise OSError(f"{name} is not loaded in this process")
         monkeypatch.setattr(receive, "loaded", missing)
+        monkeypatch.setenv(hot.DDS_THREAD_ENV, "1")
     else:
-        monkeypatch.setenv(hot.DDS_THREAD_ENV, "0")
+        monkeypatch.delenv(hot.DDS_THREAD_ENV, raising=False)
     hs = rig.subscribe(dds_thread=True)
     assert hs.path == hot.WAIT_SET
     assert not hs.deliver(lambda: None)

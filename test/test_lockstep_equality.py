@@ -30,9 +30,9 @@ PROGRAM = imitation_program(WORLD)
 @pytest.fixture(params=[hot.DDS_THREAD, hot.WAIT_SET, hot.EXECUTOR],
                 ids=["dds-thread", "wait-set", "public-rclpy"])
 def graph(request: pytest.FixtureRequest, processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
-    """The graph with the nodes' hot path in the DDS receive thread (the default), forced onto
-    the rcl wait set, or onto the public-rclpy fallback (nodes/hot.py): each must give the
-    in-process trial bit for bit."""
+    """The graph with the nodes' hot path in the DDS receive thread (``WEIGHTLIFT_DDS_THREAD=1``),
+    on the rcl wait set (the default), or forced onto the public-rclpy fallback (nodes/hot.py):
+    each must give the in-process trial bit for bit."""
     processes.env[hot.PUBLIC_ENV] = "1" if request.param == hot.EXECUTOR else "0"
     processes.env[hot.DDS_THREAD_ENV] = "1" if request.param == hot.DDS_THREAD else "0"
     processes.start_module("simulator", "weightlift_ros.nodes.simulator",

@@ -14,8 +14,9 @@ below ``convergence_threshold_deg`` of ``arm_file``; the policy's gains and swit
 used. ``~/stop`` then also answers ``switch_times=[...]``: the times (s since t = 0) at which the
 controllers converged, for the learner to build the initial motor program from.
 
-The samples are answered in the DDS receive thread as they arrive where the private rcl API
-allows it (nodes/receive.py), else by a thread of its own
+The samples are answered in the DDS receive thread as they arrive with
+``WEIGHTLIFT_DDS_THREAD=1`` where the private rcl API allows it (nodes/receive.py), else by a
+thread of its own
 (:class:`~weightlift_ros.nodes.hot.HotSubscriptions`); the services and parameters by the
 executor; arming and disarming are handed to that thread, which holds the hot loop's lock while
 it runs them.

@@ -169,9 +169,10 @@ def forced_public() -> bool:
 
 
 def dds_thread_allowed() -> bool:
-    """Whether ``WEIGHTLIFT_DDS_THREAD`` allows the DDS-thread delivery (unset or ``1``; ``0``:
-    the wait set instead, for an A/B or should it misbehave)."""
-    return _flag(DDS_THREAD_ENV, True)
+    """Whether ``WEIGHTLIFT_DDS_THREAD`` turns the DDS-thread delivery on (``1``; unset or ``0``:
+    the wait set). Off by default: it halves a bare round trip's hand-offs, but did not make a
+    lockstep graph measurably faster (docs/ros_performance.md, "Built into the nodes")."""
+    return _flag(DDS_THREAD_ENV, False)
 
 
 class HotSubscriptions:
@@ -183,10 +184,10 @@ class HotSubscriptions:
       (never blocks);
     - ``wake()``: end a ``wait`` now (from any thread).
 
-    ``path`` says which implementation serves them: with ``dds_thread``, the DDS receive thread
-    (:data:`DDS_THREAD`, nodes/receive.py: a function given to :meth:`deliver` takes the
-    messages there, and ``wait`` ends only on ``wake()`` or its timeout); else, or if that
-    probe fails or :data:`DDS_THREAD_ENV` is 0, the rcl wait set (:data:`WAIT_SET`); if the
+    ``path`` says which implementation serves them: with ``dds_thread`` and
+    :data:`DDS_THREAD_ENV` 1, the DDS receive thread (:data:`DDS_THREAD`, nodes/receive.py: a
+    function given to :meth:`deliver` takes the messages there, and ``wait`` ends only on
+    ``wake()`` or its timeout); else, or if that probe fails, the rcl wait set (:data:`WAIT_SET`); if the
     probe of the private API fails or :data:`PUBLIC_ENV` is 1, the node's executor
     (:data:`EXECUTOR`; the node must then be spun by an executor, as every node's ``main`` does).
     ``take`` is for one thread at a time.

@@ -6,10 +6,11 @@ its watchdog, command validation, the protective stop, reset, the counters and s
 This node holds the parameters, the interfaces and the lifecycle. One thread of its own (the hot
 loop) owns the core: it waits on the command subscription (and, in lockstep, the recorder's
 acknowledgements), hands the core what it takes and publishes ``/joint_states`` and ``/clock``
-when the core says so. In lockstep the DDS receive thread steps the core as each command or
-acknowledgement arrives when it can (nodes/hot.py's ``HotThread``, nodes/receive.py), under the
-loop's lock; a command the flow window holds waits in the core for the next acknowledgement or
-the loop's next wake, so that thread never waits. Services, parameters, the 1 Hz status and the
+when the core says so. In lockstep, with ``WEIGHTLIFT_DDS_THREAD=1``, the DDS receive thread
+steps the core as each command or acknowledgement arrives when it can (nodes/hot.py's
+``HotThread``, nodes/receive.py), under the loop's lock; a command the flow window holds
+waits in the core for the next acknowledgement or the loop's next wake, so that thread never
+waits. Services, parameters, the 1 Hz status and the
 markers run on the executor; a reset is handed to the hot loop, which performs it between steps.
 
 ``/clock`` is written only while it has a reader: a write per step costs about 40 us of a
