@@ -10,16 +10,9 @@ when the core says so. In lockstep, with ``WEIGHTLIFT_DDS_THREAD=1``, the DDS re
 steps the core as each command or acknowledgement arrives when it can (nodes/hot.py's
 ``HotThread``, nodes/receive.py), under the loop's lock; a command the flow window holds
 waits in the core for the next acknowledgement or the loop's next wake, so that thread never
-waits. Services, parameters, the 1 Hz status and the
-markers run on the executor; a reset is handed to the hot loop, which performs it between steps.
-
-``/clock`` is written only while it has a reader: a write per step costs about 40 us of a
-lockstep round trip (docs/ros_performance.md), and lockstep graphs rarely have one. The readers
-are counted every ``CLOCK_RECOUNT`` samples and whenever one matches (a publisher event). The
-hot loop, when it wakes and nothing was written for ``CLOCK_IDLE_NS``, writes the newest stamp
-again: a new reader of an idle driver gets the time at once (and again at the next idle wake,
-should the first write have reached it before its side of discovery was done), and never a time
-older than one it had.
+waits. ``/clock`` is written only while it has a reader (nodes/sim_clock.py). Services,
+parameters, the 1 Hz status and the markers run on the executor; a reset is handed to the hot
+loop, which performs it between steps.
 """
 
 from __future__ import annotations
@@ -28,14 +21,10 @@ import gc
 import os
 import signal
 import sys
-import time
-from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, String
 from std_srvs.srv import Trigger
@@ -50,14 +39,12 @@ from weightlift_ros.nodes.defaults import graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.managed import ManagedHotNode
 from weightlift_ros.nodes.markers import ArmMarkers
-from weightlift_ros.rosio import cdr, contract
+from weightlift_ros.nodes.sim_clock import SimClock
+from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.urdf import robot_description
 from weightlift_ros.run.exit_codes import ExitCode
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant
-
-CLOCK_RECOUNT = 500     # samples between two counts of /clock's readers (a count is a few us)
-CLOCK_IDLE_NS = 100_000_000     # an idle driver's newest stamp again on /clock after this long
 
 
 class ArmSimulator(ManagedHotNode):
@@ -98,10 +85,9 @@ class ArmSimulator(ManagedHotNode):
                                                 qos.JOINT_STATES_QOS), pub)
         # A bare arm offers what ros2_control offers: /joint_states and the command topic.
         full = not self.bare
-        self.clock_pub = own(self._clock_publisher(), pub) if full else None
-        self._clock_readers = 0
-        self._clock_recount = 0             # samples until the next count (<= 0: count now)
-        self._clock_sent = 0                # monotonic ns of the last idle write
+        self.sim_clock = SimClock(self, self._wake_loop) if full else None
+        if self.sim_clock is not None:
+            own(self.sim_clock.pub, pub)
         self.diag_pub = own(self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS),
                                                   qos.DIAGNOSTICS_QOS), pub) if full else None
         self.marker_pub = own(self.create_publisher(MarkerArray, rel(contract.MARKERS),
@@ -134,7 +120,6 @@ class ArmSimulator(ManagedHotNode):
             self._sole = own(presence.SoleDriver(self, self._not_alone, steady),
                              presence.SoleDriver.destroy)
 
-        self.clock = cdr.ClockWriter()
         self.requests = hot.HotRequests(self.hot)
         before = getattr(self, "core", None)
         self.core = DriverCore(
@@ -246,44 +231,17 @@ class ArmSimulator(ManagedHotNode):
     # --- the hot loop: what the core says to send ---------------------------------------
     def _publish_sample(self) -> None:
         self.js_pub.publish(self.core.sample.serialized())
-        if self.clock_pub is not None:
-            self._clock_recount -= 1
-            if self._clock_recount <= 0:
-                self._count_clock_readers()
-            if self._clock_readers:
-                self.clock_pub.publish(self.clock.serialized(self.core.stamp_ns))
+        if self.sim_clock is not None:
+            self.sim_clock.sample(self.core.stamp_ns)
 
-    def _clock_publisher(self) -> Any:
-        try:
-            return self.create_publisher(ClockMsg, contract.relative(contract.CLOCK), qos.CLOCK_QOS,
-                                         event_callbacks=PublisherEventCallbacks(
-                                             matched=self._clock_matched))
-        except UnsupportedEventTypeError:   # an RMW without it: the periodic count alone
-            return self.create_publisher(ClockMsg, contract.relative(contract.CLOCK), qos.CLOCK_QOS)
-
-    def _clock_matched(self, _info: Any) -> None:
-        """(executor) A reader came or went: count again at the next sample or wake."""
-        self._clock_recount = 0
+    def _wake_loop(self) -> None:
         hot_subs = getattr(self, "hot", None)   # None while a configure is creating it
         if hot_subs is not None:
             hot_subs.wake()
 
-    def _count_clock_readers(self) -> None:
-        assert self.clock_pub is not None
-        self._clock_recount = CLOCK_RECOUNT
-        self._clock_readers = self.clock_pub.get_subscription_count()
-
     def _clock_now(self) -> None:
-        """(hot loop, between steps) The newest stamp again for /clock's readers if nothing was
-        written for CLOCK_IDLE_NS: an idle lockstep driver may not step for a long time."""
-        if self.clock_pub is None:
-            return
-        if self._clock_recount <= 0:
-            self._count_clock_readers()
-        if self._clock_readers and time.monotonic_ns() - max(
-                self.core.last_publish, self._clock_sent) >= CLOCK_IDLE_NS:
-            self._clock_sent = time.monotonic_ns()
-            self.clock_pub.publish(self.clock.serialized(self.core.stamp_ns))
+        if self.sim_clock is not None:
+            self.sim_clock.idle(self.core.stamp_ns, self.core.last_publish)
 
     def _event(self, status: Status) -> None:
         """A part's status at once, when it changes (one of contract.DRIVER_STATUSES)."""
