@@ -7,7 +7,10 @@ itself agrees with the contact test."""
 
 from __future__ import annotations
 
+import itertools
+import json
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,12 +19,20 @@ from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.mjsim.plant import MujocoPlant
 from weightlift_ros.model.world import World
+from weightlift_ros.policy.motor_program import MotorProgram
 from weightlift_ros.sim.dynamics import inverse_dynamics
 from weightlift_ros.sim.events import EVENT_NONE
-from weightlift_ros.sim.geometry import clearance_at, contact_at
+from weightlift_ros.sim.geometry import clearance_at, contact_at, segment_clearance
 from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
 from weightlift_ros.sim.plant import Plant
-from weightlift_ros.sim.retrace import JointPath, plan_retrace
+from weightlift_ros.sim.retrace import (
+    CHECK_STEP,
+    HOLD_SHARE,
+    PLANNED,
+    JointPath,
+    line_hold_torque,
+    plan_retrace,
+)
 
 WORLD = World.load()
 START = np.array(WORLD.task.start)
@@ -204,3 +215,64 @@ def test_a_way_too_slow_to_retrace_replays_the_motion_backwards_clear_of_everyth
             worst = min(worst, clearance_at(MODEL, ARENA, plant.q))
     assert move.replay and move.homed_at is not None, move.why
     assert worst >= 0.5 * slow.clearance
+
+
+HEAVY = json.loads((Path(__file__).parent / "fixtures" / "heavy_trial_programs.json")
+                   .read_text())["ends"]
+
+
+def _heavy_end(trial: int) -> tuple[JointPath, np.ndarray, np.ndarray, float]:
+    end = next(e for e in HEAVY if e["trial"] == trial)
+    t = run_trial(WORLD, MotorProgram.from_json(end["program"]), float(end["payload"]),
+                  record=True)
+    assert t.trajectory is not None and t.result.outcome == "goal"
+    path = JointPath(MODEL, ARENA, SPEC_RETRACE.clearance)
+    path.restart(t.trajectory.q[0], t.trajectory.qd[0])
+    for q, qd in zip(t.trajectory.q[1:], t.trajectory.qd[1:], strict=True):
+        path.add(q, qd)
+    return path, t.trajectory.q[-1], t.trajectory.qd[-1], float(end["payload"])
+
+
+def _home_along(arm: type[Plant], trial: int) -> tuple[HomingMove, Plant, float]:
+    path, q, qd, payload = _heavy_end(trial)
+    plant = arm(WORLD, payload, events=False)
+    plant.set_state(q, qd)
+    move = HomingMove(WORLD.arm, WORLD.task.start, payload, SPEC_RETRACE, WORLD.arena, path)
+    worst = np.inf
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        assert np.all(np.abs(tau) <= WORLD.arm.torque_limit)
+        plant.apply(tau)
+        if move.phase != "brake":
+            worst = min(worst, clearance_at(MODEL, ARENA, plant.q))
+    return move, plant, worst
+
+
+@pytest.mark.parametrize("arm", [Plant, pytest.param(MujocoPlant, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("trial", [1500, pytest.param(3500, marks=pytest.mark.slow)])
+def test_a_heavy_arm_the_trial_swung_up_comes_down_a_way_it_can_be_held_on(
+        arm: type[Plant], trial: int) -> None:
+    # A learned trial's end at the goal with 1.5 / 3.5 kg: the trial's own path back cannot be
+    # held within the limit anywhere slow (it swung through there at the full limit), so the
+    # way is planned through postures the arm can be held in, each line checked as the
+    # retrace's are: the clearance margin and the hold bound along its whole length.
+    move, plant, worst = _home_along(arm, trial)
+    assert move.homed_at is not None, move.why
+    assert move.plan is not None and move.plan.kind == PLANNED
+    assert np.max(np.abs(plant.q - START)) <= SPEC.position_tolerance
+    payload, scratch = plant.payload, np.zeros(3)
+    hold = HOLD_SHARE * WORLD.arm.torque_limit
+    for a, b in itertools.pairwise(move.plan.waypoints):
+        assert segment_clearance(MODEL, ARENA, a, b, CHECK_STEP, scratch) >= 0.02
+        assert line_hold_torque(MODEL, a, b, CHECK_STEP, payload, scratch) <= hold
+    assert worst >= 0.5 * SPEC_RETRACE.clearance
+
+
+def test_an_arm_too_heavy_to_bring_down_slowly_fails_in_one_line_and_holds() -> None:
+    # With 4 kg the wrist alone needs 44 Nm to hold link 3 level, which every way down from
+    # the goal passes: more than the hold bound. The reset fails before the arm moves off.
+    move, plant, _ = _home_along(Plant, 4000)
+    assert move.homed_at is None
+    assert move.why.startswith("homing cannot retrace: holding the arm still at q = ")
+    assert "holding it level takes 44 Nm at the wrist with 4 kg" in move.why
+    assert "\n" not in move.why
+    assert "retrace" not in move.phases and np.max(np.abs(plant.qd)) <= 0.05

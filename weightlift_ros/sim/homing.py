@@ -271,7 +271,7 @@ class HomingMove:
         if not why:
             profile = Profile(self._model, plan.waypoints, s.speed, s.acceleration,
                               self.payload, TRACK_SHARE * self._limit)
-            why = profile.why
+            why = profile.why + (f"; {plan.note}" if profile.why and plan.note else "")
             if not why and profile.duration > left:
                 why = (f"the way back takes {profile.duration:.1f} s within the torque limit "
                        f"with {self.payload:g} kg, more than the {left:.1f} s of homing_timeout "

@@ -7,6 +7,7 @@ Plain numpy and the core's compiled formulas, no ROS.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -24,8 +25,12 @@ from weightlift_ros.sim.geometry import (
     segment_clearance,
     travel_bound,
 )
+from weightlift_ros.sim.holdable import holdable_way, unholdable_note
 
 FOLDED = "folded"
+PLANNED = "planned"
+# shares of the hold bound the planned way (sim/holdable.py) tries, in turn
+PLANNED_HOLD = (0.75, 1.0)
 # (elbow, wrist) folds a heavy arm is turned in when its path back takes too much torque: the
 # tip near the shoulder (a near-triangle either way), or a Z
 FOLDS = ((2.0, 2.0), (-2.0, -2.0), (2.3, 2.3), (-2.3, -2.3), (2.4, -2.4), (-2.4, 2.4))
@@ -150,7 +155,8 @@ class Retrace:
     clearance: float
     off: float
     why: str = ""
-    kind: str = "retrace"       # or FOLDED: the path's lines would take too much torque
+    kind: str = "retrace"       # or FOLDED, PLANNED: the path's lines would take too much torque
+    note: str = ""              # why no other way was found either, for the failure's line
 
 
 def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: FloatArray,
@@ -190,10 +196,10 @@ def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: Floa
     ways = [q, back[0]]
     worst = math.inf
 
-    def fits(a: FloatArray, b: FloatArray) -> float:
+    def fits(a: FloatArray, b: FloatArray, bound: float = hold) -> float:
         """The line's clearance if it keeps the margin and the hold bound, else -inf."""
         c = segment_clearance(model, arena, a, b, CHECK_STEP, scratch)
-        if c < margin or line_hold_torque(model, a, b, CHECK_STEP, payload, scratch) > hold:
+        if c < margin or line_hold_torque(model, a, b, CHECK_STEP, payload, scratch) > bound:
             return -math.inf
         return c
 
@@ -229,6 +235,18 @@ def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: Floa
             cs = [fits(a, b) for a, b in itertools.pairwise(legs)]
             if min(cs) >= margin:
                 return Retrace(np.array([*head[:-1], *legs]), min(cs), best, kind=FOLDED)
+        # nor folded: a way planned through the postures the arm can be held in, at a lower
+        # hold bound first (more of the limit left to move it with, so a faster way)
+        for share in PLANNED_HOLD:
+            bound = share * hold
+            way = holdable_way(model, arena, head[-1], start, margin, payload, bound,
+                               functools.partial(fits, bound=bound))
+            if way is not None:
+                legs = [*head[:-1], *way]
+                cs = [fits(a, b, bound) for a, b in itertools.pairwise(way)]
+                return Retrace(np.array(legs), min(cs), best, kind=PLANNED)
+        return Retrace(np.array(ways), worst, best,
+                       note=unholdable_note(model, head[-1], payload, hold))
     return Retrace(np.array(ways), worst, best)
 
 
