@@ -1,6 +1,7 @@
 """What the adapter's homing changes, measured (docs/interfaces.md, "A bare arm and its adapter").
 
     .venv/bin/python bench/bare_arm_homing.py --run bags/run_000      # a run over bare + adapter
+    .venv/bin/python bench/bare_arm_homing.py --run RUN --driver mujoco   # ... over MuJoCo's arm
     .venv/bin/python bench/bare_arm_homing.py --delays                # homing vs command delay
     .venv/bin/python bench/bare_arm_homing.py --tolerances RUN        # what tighter homing buys
     .venv/bin/python bench/bare_arm_homing.py --retrace RUN           # the retrace, both arms
@@ -40,8 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-from weightlift_ros.engine.trial import Trajectory, run_trial
-from weightlift_ros.mjsim.plant import MujocoPlant
+from weightlift_ros.engine.trial import PlantFactory, Trajectory, run_trial
+from weightlift_ros.mjsim.plant import AdaptedMujocoPlant, MujocoPlant
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes.defaults import Defaults
 from weightlift_ros.policy.motor_program import MotorProgram
@@ -57,11 +58,12 @@ POSTURES = {"goal, at rest": ((-np.pi, 0.0, 0.0), (0.0, 0.0, 0.0)),
             "(1, 1, 1) rad, at rest": ((1.0, 1.0, 1.0), (0.0, 0.0, 0.0))}
 
 
-def homed_starts(run: Path, world: World) -> list[dict[str, float | str | int]]:
+def homed_starts(run: Path, world: World,
+                 plant: PlantFactory = Plant) -> list[dict[str, float | str | int | bool]]:
     records = {int(r["trial"]): r for r in map(json.loads, (run / "trials.jsonl").read_text()
                                                    .splitlines())}
     start = np.array(world.task.start)
-    rows: list[dict[str, float | str | int]] = []
+    rows: list[dict[str, float | str | int | bool]] = []
     for path in sorted((run / "bags").iterdir()):
         bag = Bag.open(path)
         info = BagInfo.from_custom_data(bag.custom_data)
@@ -74,13 +76,17 @@ def homed_starts(run: Path, world: World) -> list[dict[str, float | str | int]]:
         i = int(np.searchsorted(stamps, stream.t0_ns))
         rec = records[info.trial]
         program = MotorProgram.from_json(rec["program"])
-        homed = run_trial(world, program, float(rec["payload"]), start=(q[i], qd[i])).result
-        exact = run_trial(world, program, float(rec["payload"])).result
+        homed = run_trial(world, program, float(rec["payload"]), start=(q[i], qd[i]),
+                          plant_factory=plant).result
+        exact = run_trial(world, program, float(rec["payload"]), plant_factory=plant).result
         rows.append({"trial": info.trial, "payload": float(rec["payload"]),
                      "q_offset": float(np.max(np.abs(q[i] - start))),
                      "qd_offset": float(np.max(np.abs(qd[i]))),
                      "outcome": str(rec["outcome"]), "cost": float(rec["cost"]),
-                     "cost_from_homed": homed.cost, "outcome_exact": exact.outcome,
+                     "cost_from_homed": homed.cost,
+                     "equal": (str(rec["outcome"]), int(rec["steps"]), float(rec["cost"]))
+                     == (homed.outcome, homed.steps, homed.cost),
+                     "outcome_exact": exact.outcome,
                      "cost_exact": exact.cost, "homing_changes": float(rec["cost"]) - exact.cost})
     return rows
 
@@ -232,6 +238,9 @@ def retrace(run: Path, world: World, every: int, arms: list[str]) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run", type=Path, help="run folder of a learner run over bare + adapter")
+    ap.add_argument("--driver", choices=["core", "mujoco"], default="core",
+                    help="--run: the physics the run's bare arm had (mujoco: judged as the "
+                         "adapter judges it, mjsim AdaptedMujocoPlant)")
     ap.add_argument("--delays", action="store_true", help="homing steps vs command delay")
     ap.add_argument("--tolerances", type=Path, metavar="RUN",
                     help="run folder of `weightlift learn`: what a tighter homing tolerance buys")
@@ -244,8 +253,12 @@ def main() -> None:
     args = ap.parse_args()
     world = World.load()
     if args.run:
-        for row in homed_starts(args.run, world):
+        rows = homed_starts(args.run, world,
+                            AdaptedMujocoPlant if args.driver == "mujoco" else Plant)
+        for row in rows:
             print(json.dumps(row))
+        print(f"{sum(bool(r['equal']) for r in rows)} of {len(rows)} records equal the "
+              f"in-process {args.driver} trial from the homed start the bag recorded")
     if args.tolerances:
         tolerances(args.tolerances, world, args.every)
     if args.retrace:

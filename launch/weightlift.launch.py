@@ -81,10 +81,6 @@ def _graph(context: LaunchContext) -> list[Action]:
         description = f.read()
 
     bare = IfCondition(LaunchConfiguration("bare")).evaluate(context)
-    if bare and driver != DRIVERS["core"]:
-        raise ConfigError("bare:=true: the core driver only (the adapter's homing move goes "
-                          "straight to the start posture, and on MuJoCo's arm the obstacles stop "
-                          "it; docs/interfaces.md, \"A bare arm and its adapter\")")
     driver_params = [*_params([graph_file], contract.DRIVER_NODE, namespace), {contract.MODE: mode}]
     adapter: list[Action] = []
     if bare:
@@ -160,7 +156,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="the driver as a bare ros2_control arm (node bare_arm: "
                                           "/joint_states and the command topic only) made whole "
                                           "by driver_adapter, which homes it on each reset "
-                                          "(core driver only)"),
+                                          "(either driver)"),
         DeclareLaunchArgument("rsp", default_value="false", choices=["true", "false"],
                               description="also start robot_state_publisher with the arm's URDF "
                                           "(TF of world, link1..3, payload from /joint_states); "

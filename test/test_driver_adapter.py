@@ -265,19 +265,25 @@ def test_a_realtime_bare_arm_homes_after_a_trial(bare_realtime: GraphClient,
 
 
 @pytest.mark.timeout(900)   # its graph's own budget: homing between trials
+@pytest.mark.parametrize("driver", ["core", "mujoco"])
 def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, str],
-                                                            tmp_path: Path) -> None:
-    """``weightlift graph --bare``: the simulator as a bare arm, made whole by the adapter; every
-    SRS trial equals the in-process trial of the same program from the state the bag recorded at
-    t0, and every bag agrees with the live run."""
+                                                            tmp_path: Path, driver: str) -> None:
+    """``weightlift graph --bare [--driver mujoco]``: the driver as a bare arm, made whole by the
+    adapter; every SRS trial equals the in-process trial of the same program on the same physics
+    (MuJoCo's judged as the adapter judges it) from the state the bag recorded at t0, and every
+    bag agrees with the live run."""
     import os
     import subprocess
 
     from test.support.procs import REPO
     from weightlift_ros.app.bagtools import evaluate
     from weightlift_ros.engine.trial import run_trial
+    from weightlift_ros.mjsim.plant import AdaptedMujocoPlant
     from weightlift_ros.policy.motor_program import MotorProgram
     from weightlift_ros.run.records import RunFolder
+    from weightlift_ros.sim.plant import Plant
+
+    twin = AdaptedMujocoPlant if driver == "mujoco" else Plant
 
     schedule = tmp_path / "schedule.yaml"
     # one payload (2 timing + 2 PD trials): every trial is checked alone, so a longer run adds
@@ -287,7 +293,7 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
     out = tmp_path / "bags"
     env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--bare",
-                        "--schedule", str(schedule), "--out", str(out),
+                        "--driver", driver, "--schedule", str(schedule), "--out", str(out),
                         "--check", "2", "--json"],
                        env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
@@ -301,5 +307,5 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
         q0, qd0 = homed_start(folder.path, rec.trial)
         assert np.max(np.abs(q0 - START)) <= TOL and np.max(np.abs(qd0)) <= 0.01
         program = MotorProgram.from_json(rec.program)
-        ref = run_trial(WORLD, program, rec.payload, start=(q0, qd0)).result
+        ref = run_trial(WORLD, program, rec.payload, start=(q0, qd0), plant_factory=twin).result
         assert (rec.outcome, rec.steps, rec.cost) == (ref.outcome, ref.steps, ref.cost), rec.trial

@@ -137,14 +137,15 @@ def test_a_tiny_schedule_runs_to_its_end(install: Path, ros_env: dict[str, str],
     assert "process has finished cleanly" in log
 
 
+@pytest.mark.parametrize("driver", ["core", "mujoco"])
 def test_a_bare_arm_with_its_adapter_runs_a_tiny_schedule(install: Path, ros_env: dict[str, str],
-                                                          tmp_path: Path) -> None:
-    """``bare:=true``: the simulator as ``bare_arm`` (the ros2_control topics only) and
+                                                          tmp_path: Path, driver: str) -> None:
+    """``bare:=true``: the driver (either) as ``bare_arm`` (the ros2_control topics only) and
     ``driver_adapter`` as the driver; every reset a homing move, every record and bag as usual."""
     schedule = tmp_path / "tiny.yaml"
     schedule.write_text(TINY)
-    r = _launch(install, ros_env, tmp_path, "bare:=true", f"schedule:={schedule}",
-                "output_dir:=out")
+    r = _launch(install, ros_env, tmp_path, "bare:=true", f"driver:={driver}",
+                f"schedule:={schedule}", "output_dir:=out")
     log = r.stdout + r.stderr
     assert r.returncode == 0, log
     assert "(bare, with driver_adapter)" in log and "adapter up (lockstep)" in log
@@ -153,8 +154,6 @@ def test_a_bare_arm_with_its_adapter_runs_a_tiny_schedule(install: Path, ros_env
     assert len(records) == 4 and all(rec["lost_messages"] == 0 for rec in records)
     # a homed start, not the exact one: every trial after the first starts a little off it
     assert all(rec["t0_ns"] > 0 for rec in records)
-    r = _launch(install, ros_env, tmp_path, "bare:=true", "driver:=mujoco", timeout=120)
-    assert r.returncode != 0 and "bare:=true: the core driver only" in r.stdout + r.stderr
 
 
 def test_a_failing_learner_fails_the_launch(install: Path, ros_env: dict[str, str],

@@ -100,10 +100,6 @@ def cmd_graph(args: argparse.Namespace) -> int:
 def parameter_files(args: argparse.Namespace) -> tuple[Path, Path]:
     """The graph's parameter file and the learner's schedule file, refused (exit 2) before
     anything starts if they cannot be used."""
-    if args.bare and args.driver != "core":
-        fail("--bare: the core driver only (the adapter's homing move goes straight to the start "
-             "posture, and on MuJoCo's arm the obstacles stop it; docs/interfaces.md, \"A bare "
-             "arm and its adapter\")")
     try:
         return resolve(args.config or config_for(args.mode or "lockstep")), resolve(args.schedule)
     except ConfigError as e:

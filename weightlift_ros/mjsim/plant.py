@@ -54,7 +54,7 @@ from weightlift_ros.sim.events import (
     EVENT_SELF_CONTACT,
     event_name,
 )
-from weightlift_ros.sim.geometry import joint_points
+from weightlift_ros.sim.geometry import joint_points, step_event
 from weightlift_ros.sim.noise import SensorNoise
 from weightlift_ros.sim.plant import Plant, saturate
 
@@ -193,3 +193,30 @@ class MujocoPlant(Plant):
             return None
         self.stop_event = event_name(code, self.world.arena.names)
         return self.stop_event
+
+
+class AdaptedMujocoPlant(MujocoPlant):
+    """MuJoCo's bare arm as ``driver_adapter`` makes it whole: the in-process twin of a trial
+    over ``weightlift graph --bare --driver mujoco``. MuJoCo's contacts and limits act as forces;
+    the events are the adapter's - each state judged against the one before by the core's rule
+    (``sim.geometry.step_event``, swept motion), not MuJoCo's detection - and no protective stop
+    takes the torque off (the learner stops the controller; the trial is decided by then)."""
+
+    def __init__(self, world: World, payload: float, noise: SensorNoise | None = None) -> None:
+        super().__init__(world, payload, noise, events=False)
+        self.judged: str | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        self.judged = None
+
+    def apply(self, tau: FloatArray) -> str | None:
+        self._q_prev[:] = self.q
+        super().apply(tau)
+        if self.judged is not None:
+            return None
+        code = step_event(self._model, self._arena, self._q_prev, self.q, self._scratch)
+        if code == EVENT_NONE:
+            return None
+        self.judged = event_name(code, self.world.arena.names)
+        return self.judged
