@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from collections import deque
 from dataclasses import replace
@@ -180,11 +181,13 @@ def retrace_one(world: World, end: Trajectory, payload: float, plant_type: type[
     while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
         plant.apply(tau)
     wall = time.perf_counter() - wall
-    retrace = move.phases.get("retrace")
+    retrace = move.phases.get("retrace") or (move.phases.get("settle") if move.plan else None)
     return {"arm": plant.physics, "homed": move.homed_at is not None,
             "min_clearance_mm": round(move.min_clearance * 1e3, 1),
             "min_clearance_retrace_mm": round(move.min_clearance_retrace * 1e3, 1)
             if retrace is not None else None,
+            "min_clearance_clear_mm": round(move.min_clearance_clear * 1e3, 1)
+            if math.isfinite(move.min_clearance_clear) else None,
             "arm_s": round(plant.k * plant.step_ns * 1e-9, 3), "wall_s": round(wall, 3),
             "way": "replay" if move.replay else move.plan.kind if move.plan else "",
             "why": move.why}
@@ -225,11 +228,12 @@ def retrace(run: Path, world: World, every: int, arms: list[str]) -> None:
         for arm in ("core", "mujoco"):
             sel = [r for r in rows if str(r["end"]).startswith(kind) and r["arm"] == arm]
             homed = [r for r in sel if r["homed"]]
-            clr = [float(r["min_clearance_retrace_mm"]) for r in sel
-                   if r["min_clearance_retrace_mm"] is not None]
+            clr = [float(r["min_clearance_clear_mm"]) for r in sel
+                   if r["min_clearance_clear_mm"] is not None]
             whys = sorted({str(r["why"]).split(":")[1].strip()[:60] for r in sel if r["why"]})
             print(f"{kind} trial ends ({len(sel)}) on the {arm} arm: homed {len(homed)}; smallest "
-                  f"clearance while retracing {min(clr) if clr else float('nan'):g} mm; arm time "
+                  f"clearance once clear of the end's contact "
+                  f"{min(clr) if clr else float('nan'):g} mm; arm time "
                   f"median {np.median([r['arm_s'] for r in homed]) if homed else 0:.2f} s, wall "
                   f"median {np.median([r['wall_s'] for r in homed]) if homed else 0:.2f} s; "
                   f"failed: {whys}")

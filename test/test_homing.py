@@ -29,6 +29,7 @@ from weightlift_ros.sim.retrace import (
     CHECK_STEP,
     HOLD_SHARE,
     PLANNED,
+    STRAIGHT,
     JointPath,
     line_hold_torque,
     plan_retrace,
@@ -276,3 +277,28 @@ def test_an_arm_too_heavy_to_bring_down_slowly_fails_in_one_line_and_holds() -> 
     assert "holding it level takes 44 Nm at the wrist with 4 kg" in move.why
     assert "\n" not in move.why
     assert "retrace" not in move.phases and np.max(np.abs(plant.qd)) <= 0.05
+
+
+def test_an_arm_against_the_obstacle_it_swung_into_falls_away_folded_clear_of_everything() -> None:
+    # On MuJoCo's arm this 0.75 kg trial ends against the striped obstacle, which holds the arm
+    # up: no way off it can be held within the limit. The straight move, folded first where the
+    # shoulder hangs, is taken because on the model it gets off and then keeps half the margin.
+    end = next(e for e in HEAVY if e["trial"] == 801)
+    payload = float(end["payload"])
+    t = run_trial(WORLD, MotorProgram.from_json(end["program"]), payload, record=True,
+                  plant_factory=MujocoPlant)
+    assert t.trajectory is not None and t.result.outcome == "contact:striped_obstacle"
+    path = JointPath(MODEL, ARENA, SPEC_RETRACE.clearance)
+    path.restart(t.trajectory.q[0], t.trajectory.qd[0])
+    for q, qd in zip(t.trajectory.q[1:], t.trajectory.qd[1:], strict=True):
+        path.add(q, qd)
+    plant = MujocoPlant(WORLD, payload, events=False)
+    plant.set_state(t.trajectory.q[-1], t.trajectory.qd[-1])
+    move = HomingMove(WORLD.arm, WORLD.task.start, payload, SPEC_RETRACE, WORLD.arena, path)
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        assert np.all(np.abs(tau) <= WORLD.arm.torque_limit)
+        plant.apply(tau)
+    assert move.homed_at is not None, move.why
+    assert move.plan is not None and move.plan.kind == STRAIGHT
+    assert move.min_clearance < 0.0                 # it began on the obstacle ...
+    assert move.min_clearance_clear >= 0.5 * SPEC_RETRACE.clearance    # ... and got clear

@@ -41,7 +41,10 @@ from weightlift_ros.model.world import P_G, Arena, ArmModel
 from weightlift_ros.sim.dynamics import bias_torques, mass_matrix, step_inplace
 from weightlift_ros.sim.geometry import clearance_at, link_sincos, travel_bound
 from weightlift_ros.sim.retrace import (
+    CHECK_STEP,
+    FOLDS,
     HOLD_SHARE,
+    STRAIGHT,
     TRACK_SHARE,
     JointPath,
     Profile,
@@ -56,6 +59,8 @@ BRAKE, RETRACE, SETTLE = "brake", "retrace", "settle"
 LAG_ALONG = 0.1
 # per s: how fast the reference's time rate (0: waiting, 1: the profile's pace) may change
 RATE_CHANGE = 4.0
+# rad and rad/s: the straight move is near one of its postures on the way, and on to the next
+VIA_TOLERANCE = 0.05
 # rad/s: braking is done when every joint is slower (the reference starts from rest)
 REST_SPEED = 0.05
 
@@ -157,7 +162,11 @@ class HomingMove:
         self.min_clearance = math.inf       # m, over the samples the move answered
         self.max_off = 0.0                  # m, the farthest the arm got off a retrace line
         self.min_clearance_retrace = math.inf   # m, from the retrace on (after the brake)
+        # m, after the move first cleared the margin (off a contact it starts on)
+        self.min_clearance_clear = math.inf
+        self._cleared = False
         self.phases: dict[str, int] = {}    # stamp each phase began
+        self._via: list[FloatArray] = []    # the straight move's postures before the start
 
     @property
     def ended(self) -> bool:
@@ -181,6 +190,9 @@ class HomingMove:
             self.min_clearance = min(self.min_clearance, c)
             if self.phase != BRAKE:
                 self.min_clearance_retrace = min(self.min_clearance_retrace, c)
+                self._cleared = self._cleared or c >= s.clearance
+                if self._cleared:
+                    self.min_clearance_clear = min(self.min_clearance_clear, c)
         speed = float(np.max(np.abs(qd)))
         if stamp - self.first >= s.timeout_ns:
             err = float(np.max(np.abs(self._start - q)))
@@ -236,7 +248,7 @@ class HomingMove:
                 return None
         else:
             self.inside_since = None
-        self._law(q, self._start, self._zero, self._zero, qd)
+        self._law(q, self._target(q, qd, self._via), self._zero, self._zero, qd)
         return self.tau
 
     def _law(self, q: FloatArray, target: FloatArray, target_qd: FloatArray,
@@ -259,6 +271,48 @@ class HomingMove:
             step_inplace(self._model, self._integrator, self._dt, q, qd, tau, self.payload)
             worst = min(worst, clearance_at(self._model, self._arena, q))
         return worst
+
+    def _target(self, q: FloatArray, qd: FloatArray, targets: list[FloatArray]) -> FloatArray:
+        """The straight move's target now: the first of ``targets`` (dropped once the arm is
+        near it and slow), the start after them."""
+        if targets and (float(np.max(np.abs(targets[0] - q))) <= VIA_TOLERANCE
+                        and float(np.max(np.abs(qd))) <= VIA_TOLERANCE):
+            targets.pop(0)
+        return targets[0] if targets else self._start
+
+    def _predict_straight(self, q: FloatArray, qd: FloatArray, left: float,
+                          targets: list[FloatArray]) -> tuple[float, bool]:
+        """(the smallest clearance that counts, homed) of the straight move through ``targets``
+        from (q, qd) on the arm's model within ``left`` s: until the arm is clear by the margin
+        its clearance may not drop more than CHECK_STEP below where it starts (then: -inf),
+        after that it counts."""
+        assert self._arena is not None
+        s = self.spec
+        q, qd, tau, z = q.copy(), qd.copy(), np.zeros(3), np.zeros(3)
+        targets = list(targets)
+        c0 = clearance_at(self._model, self._arena, q)
+        off = c0 >= s.clearance
+        worst = math.inf
+        inside = 0
+        for _ in range(int(left / self._dt)):
+            homing_torque(self._model, self._target(q, qd, targets), z, z, q, qd, s.frequency,
+                          s.damping, s.speed, self.payload, self._limit, tau)
+            step_inplace(self._model, self._integrator, self._dt, q, qd, tau, self.payload)
+            c = clearance_at(self._model, self._arena, q)
+            if not off:
+                if c < c0 - CHECK_STEP:
+                    return -math.inf, False
+                off = c >= s.clearance
+                continue
+            worst = min(worst, c)
+            if worst < 0.5 * s.clearance:
+                return worst, False
+            held = (float(np.max(np.abs(self._start - q))) <= s.position_tolerance
+                    and float(np.max(np.abs(qd))) <= s.velocity_tolerance)
+            inside = inside + 1 if held else 0
+            if inside * self._dt * 1e9 >= s.hold_ns:
+                return worst, True
+        return worst, False
 
     def _begin_retrace(self, stamp: int, q: FloatArray) -> None:
         assert self.path is not None and self._arena is not None
@@ -293,6 +347,26 @@ class HomingMove:
             else:
                 why += (f"; nor can its motion be replayed backwards with {self.payload:g} kg "
                         f"(on the model it comes within {worst * 1e3:.0f} mm)")
+        if why:
+            # no way that can be held: the straight move (the law on the start, letting a heavy
+            # arm fall the way it pulls), taken only if on the model from here it homes and
+            # keeps clear - off a contact first getting no closer than it starts, then by half
+            # the margin (the arm against an obstacle it swung into, which holds it up)
+            # straight to the start, or first folded where the shoulder hangs (the load near
+            # the shoulder, the links far from every obstacle)
+            for targets in [[], *([np.array([self._start[0], f2, f3])] for f2, f3 in FOLDS)]:
+                worst, homes = self._predict_straight(q, self._qd_now, left, targets)
+                if homes:
+                    break
+            if homes:
+                self._via = targets
+                self.plan = Retrace(np.array([q, self._start]), worst,
+                                    clearance_at(self._model, self._arena, q), kind=STRAIGHT)
+                self.profile = None
+                self.phase = SETTLE
+                self.phases[SETTLE] = stamp
+                return
+            why += f"; nor does the straight move keep clear ({worst * 1e3:.0f} mm on the model)"
         if why:
             # before moving off: the arm stays braked where it is
             self._fail(f"homing cannot retrace: {why}")

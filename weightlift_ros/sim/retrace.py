@@ -29,6 +29,7 @@ from weightlift_ros.sim.holdable import holdable_way, unholdable_note
 
 FOLDED = "folded"
 PLANNED = "planned"
+STRAIGHT = "straight"   # no way found: the straight move, if on the model it keeps clear
 # shares of the hold bound the planned way (sim/holdable.py) tries, in turn
 PLANNED_HOLD = (0.75, 1.0)
 # (elbow, wrist) folds a heavy arm is turned in when its path back takes too much torque: the
