@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -70,10 +71,17 @@ def test_two_namespaced_graphs_share_a_domain_and_equal_their_solo_runs(
         assert not (tmp_path / "third").exists()
         outs = {ns: p.communicate(timeout=900)[0] for ns, p in procs.items()}
     finally:
-        for p in procs.values():
-            if p.poll() is None:
+        # A failed assertion leaves the graphs running: SIGINT first, so each `weightlift graph`
+        # stops its nodes (a SIGKILL of the command alone would leave them running, orphaned).
+        running = [p for p in procs.values() if p.poll() is None]
+        for p in running:
+            p.send_signal(signal.SIGINT)
+        for p in running:
+            try:
+                p.communicate(timeout=60)
+            except subprocess.TimeoutExpired:
                 p.kill()
-                p.wait()
+                p.communicate()
     for ns, seed in (("arm1", 3), ("arm2", 4)):
         assert procs[ns].returncode == 0, outs[ns][-4000:]
         info = json.loads(outs[ns].strip().splitlines()[-1])
