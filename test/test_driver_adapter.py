@@ -254,7 +254,9 @@ def test_a_realtime_bare_arm_homes_after_a_trial(bare_realtime: GraphClient,
         c.reset(HOMING_WAIT)
         _, q, qd, _ = newest(c)
         assert np.max(np.abs(q - START)) <= 10 * TOL and np.max(np.abs(qd)) <= 0.1, (q, qd)
-        done = c.statuses(contract.RESET_STATUS)
+        # the reset's status goes out on /diagnostics beside the service's answer: it may come
+        # after it
+        done = c.wait_for(lambda: c.statuses(contract.RESET_STATUS), 10, "the reset's status")
         assert done and int(done[-1]["homing_steps"]) >= 0
         c.clear()
         assert c.trigger("/motor_program/start_trial").success
