@@ -167,15 +167,7 @@ def test_every_line_of_a_retrace_keeps_the_margin() -> None:
 def test_the_retrace_homes_both_arms_clear_of_everything(
         arm: type[Plant], payload: float, trial_arm: type[Plant]) -> None:
     path, q, qd, outcome = _trial_end(payload, trial_arm)
-    plant = arm(WORLD, payload, events=False)
-    plant.set_state(q, qd)
-    move = HomingMove(WORLD.arm, WORLD.task.start, payload, SPEC_RETRACE, WORLD.arena, path)
-    worst = np.inf
-    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
-        assert np.all(np.abs(tau) <= WORLD.arm.torque_limit)
-        plant.apply(tau)
-        if move.phase != "brake":
-            worst = min(worst, clearance_at(MODEL, ARENA, plant.q))
+    move, plant, worst = _home(arm, path, q, qd, payload)
     assert move.homed_at is not None, (outcome, move.why)
     assert np.max(np.abs(plant.q - START)) <= SPEC.position_tolerance
     # the arm stays within half the margin of the checked lines: clear by at least the rest
@@ -236,6 +228,13 @@ def _heavy_end(trial: int) -> tuple[JointPath, np.ndarray, np.ndarray, float]:
 
 def _home_along(arm: type[Plant], trial: int) -> tuple[HomingMove, Plant, float]:
     path, q, qd, payload = _heavy_end(trial)
+    return _home(arm, path, q, qd, payload)
+
+
+def _home(arm: type[Plant], path: JointPath, q: np.ndarray, qd: np.ndarray, payload: float
+          ) -> tuple[HomingMove, Plant, float]:
+    """The homing move run on ``arm`` from (q, qd), the torque limit checked at every step; the
+    move, the plant and the least clearance on the way (braking excluded)."""
     plant = arm(WORLD, payload, events=False)
     plant.set_state(q, qd)
     move = HomingMove(WORLD.arm, WORLD.task.start, payload, SPEC_RETRACE, WORLD.arena, path)
