@@ -187,3 +187,13 @@ def test_requirements_dev_installs_every_extra_the_tests_use() -> None:
     missing = {extra: [r for r in reqs if re.split(r"[=<>\[ ]", r)[0].lower() not in pinned]
                for extra, reqs in extras.items() if extra not in bench_only}
     assert not any(missing.values()), missing
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)   # mypy from a cold cache: about a minute alone, more beside the workers
+def test_the_code_is_ruff_and_mypy_clean() -> None:
+    """`make lint` as a test: `make test` then runs it on a worker beside the real-process tests."""
+    bin_dir = Path(sys.executable).parent
+    for tool, *args in (["ruff", "check", "weightlift_ros", "test", "bench"], ["mypy"]):
+        r = subprocess.run([str(bin_dir / tool), *args], cwd=REPO, capture_output=True, text=True)
+        assert r.returncode == 0, f"{tool}:\n{r.stdout[-6000:]}{r.stderr[-2000:]}"

@@ -13,7 +13,7 @@ import hashlib
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -47,14 +47,14 @@ try:
     _drop_stale_cache()
 
     def njit(fn: F) -> F:
-        return _numba.njit(cache=True, nogil=True)(fn)  # type: ignore[return-value]
+        return cast(F, _numba.njit(cache=True, nogil=True)(fn))
 
     def leaf(fn: F) -> F:
         """:func:`njit` for a formula that allocates nothing: compiled without the runtime's
         reference counting. A compiled caller then passes it arrays without two atomic calls per
         array and call, and LLVM inlines it - most of the compiled trial's speed (docs/performance.md).
         A leaf that allocated would fail to compile, loudly."""
-        return _numba.njit(cache=True, nogil=True, _nrt=False)(fn)  # type: ignore[call-overload]
+        return cast(F, _numba.njit(cache=True, nogil=True, _nrt=False)(fn))
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps a pure install usable
