@@ -49,19 +49,20 @@ lint: $(STAMP)
 	$(BIN)/ruff check weightlift_ros test bench
 	$(BIN)/mypy
 
-# Two xdist workers, tests handed out as workers come free (worksteal: a few real-process tests
-# take a minute, most take milliseconds). Each test that joins ROS holds a domain of its own
-# (test/support/procs.py), so the two workers' graphs never meet; a real-process test waits
-# mostly on its processes' round trips, so two at once on 2 cores take about 1.5x less wall time
-# than one after the other (13 min against 20 for the real-process tests here).
+# Two xdist workers, tests handed out as workers come free (the slow ones first: test/conftest.py);
+# `loadgroup` keeps a module that shares one costly fixture on one worker (test_ray.py: one Ray).
+# Each test that joins ROS holds a domain of its own (test/support/procs.py), so the two
+# workers' graphs never meet; a real-process test waits mostly on its processes' round trips, so
+# two at once on 2 cores take about 1.5x less wall time than one after the other (13 min against
+# 20 for the real-process tests here).
 # Lint is a test of the suite (test/test_suite_rules.py): mypy's cold minute runs on a worker
 # beside the real-process tests rather than before them.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist worksteal test
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup test
 
 # The core alone: no ROS process, no process pool, no build; `make test` runs all.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist worksteal -m "not ros and not slow" test
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "not ros and not slow" test
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_kernel.py

@@ -23,33 +23,31 @@ from weightlift_ros.sim.noise import SensorNoise
 ray = optional_extra("ray", "ray", "ray")
 from weightlift_ros.run import ray_backend  # noqa: E402
 
-pytestmark = [pytest.mark.slow]   # starts Ray: not in make test-fast
-
-
-def test_using_backend_connects_once_for_its_block() -> None:
-    """(First in the module: it needs Ray not yet running.) An experiment's batches share one
-    local Ray, started and stopped by the block."""
-    assert not ray.is_initialized()
-    sp = short_specs(2)
-    with parallel.using_backend("ray", workers=2):
-        assert ray.is_initialized()
-        node = ray.get_runtime_context().get_node_id()
-        first = parallel.run_many(sp[:1], workers=2, progress=False)
-        second = parallel.run_many(sp[1:], workers=2, progress=False)
-        assert ray.is_initialized() and ray.get_runtime_context().get_node_id() == node
-    assert not ray.is_initialized()
-    pool = parallel.run_many(sp, workers=1, progress=False)
-    assert [comparable(r) for r in first + second] == [comparable(r) for r in pool]
+# starts Ray: not in make test-fast; one xdist worker runs the module (`--dist loadgroup`), so
+# the module starts one Ray, not one per worker
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("ray")]
 
 
 @pytest.fixture(scope="module")
-def local_ray() -> Iterator[None]:
-    """One local Ray for the module (its start-up is the slow part: a few seconds)."""
-    assert ray_backend.init(2, None)
-    try:
-        yield
-    finally:
-        ray.shutdown()
+def local_ray() -> Iterator[str]:
+    """One local Ray for the module, as an experiment has it: a ``using_backend("ray")`` block
+    (Ray's start-up is the slow part, 15-25 s here). Yields the Ray node's id; the block's end
+    stops Ray. Inside it, a ``run_many`` naming no backend runs on Ray, so the tests' pool
+    references name theirs."""
+    assert not ray.is_initialized()
+    with parallel.using_backend("ray", workers=2):
+        assert ray.is_initialized()
+        yield ray.get_runtime_context().get_node_id()
+    assert not ray.is_initialized(), "the using_backend block left Ray running"
+
+
+def test_using_backend_connects_once_for_its_block(local_ray: str, pool: list[batch.RunResult]) -> None:
+    """An experiment's batches share the block's one local Ray (its stop: the fixture's end)."""
+    sp = short_specs(2)
+    first = parallel.run_many(sp[:1], workers=2, progress=False)
+    second = parallel.run_many(sp[1:], workers=2, progress=False)
+    assert ray.is_initialized() and ray.get_runtime_context().get_node_id() == local_ray
+    assert [comparable(r) for r in first + second] == [comparable(r) for r in pool[:2]]
 
 
 def _descendants(root: int) -> set[int]:
@@ -91,7 +89,7 @@ def _listening(pids: set[int]) -> list[str]:
 
 
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux's /proc")
-def test_local_ray_listens_on_loopback_only(local_ray: None) -> None:
+def test_local_ray_listens_on_loopback_only(local_ray: str) -> None:
     loopback = {"0100007F",                                 # 127.0.0.1
                 "0000000000000000FFFF00000100007F",         # ::ffff:127.0.0.1
                 "00000000000000000000000001000000"}         # ::1
@@ -112,9 +110,15 @@ def short_specs(runs: int = 3) -> list[batch.RunSpec]:
                           trace_every=16)
 
 
-def test_ray_equals_the_pool(local_ray: None) -> None:
+@pytest.fixture(scope="module")
+def pool() -> list[batch.RunResult]:
+    """The process pool's results for ``short_specs()``, in this process: the reference the Ray
+    runs must equal (``short_specs(n)`` is its first ``n``)."""
+    return parallel.run_many(short_specs(), workers=1, progress=False, backend="pool")
+
+
+def test_ray_equals_the_pool(local_ray: str, pool: list[batch.RunResult]) -> None:
     sp = short_specs()
-    pool = parallel.run_many(sp, workers=1, progress=False)
     seen: list[int] = []
     on_ray = parallel.run_many(sp, workers=2, progress=False, backend="ray",
                                on_result=lambda r: seen.append(r.run))
@@ -126,7 +130,8 @@ def test_ray_equals_the_pool(local_ray: None) -> None:
     assert comparable(again[0]) == comparable(pool[0])
 
 
-def test_a_run_whose_worker_dies_is_retried_once_counted(local_ray: None, tmp_path: Path) -> None:
+def test_a_run_whose_worker_dies_is_retried_once_counted(local_ray: str, pool: list[batch.RunResult],
+                                                        tmp_path: Path) -> None:
     sp = short_specs(2)
     marker = str(tmp_path / "killed")
 
@@ -143,8 +148,7 @@ def test_a_run_whose_worker_dies_is_retried_once_counted(local_ray: None, tmp_pa
 
     on_ray = ray_backend.run_many_ray(sp, 2, progress=False, work=dies_once)
     assert os.path.exists(marker)
-    pool = parallel.run_many(sp, workers=1, progress=False)
-    assert [comparable(r) for r in on_ray] == [comparable(r) for r in pool]
+    assert [comparable(r) for r in on_ray] == [comparable(r) for r in pool[:2]]
 
 
 def test_progress_counts_a_retried_run_once() -> None:
@@ -155,7 +159,7 @@ def test_progress_counts_a_retried_run_once() -> None:
     assert count.report(1, 96) == 0
 
 
-def test_learn_cli_on_ray(local_ray: None, capsys: pytest.CaptureFixture[str]) -> None:
+def test_learn_cli_on_ray(local_ray: str, capsys: pytest.CaptureFixture[str]) -> None:
     args = ["learn", "--runs", "2", "--seed", "9", "--schedule", "learning_short.yaml",
             "--max-payload", "0.25", "--json"]
     assert main(args) == 0
@@ -166,7 +170,7 @@ def test_learn_cli_on_ray(local_ray: None, capsys: pytest.CaptureFixture[str]) -
         assert on_ray[key] == serial[key]
 
 
-def test_experiment_cli_on_ray(local_ray: None, tmp_path: Path) -> None:
+def test_experiment_cli_on_ray(local_ray: str, tmp_path: Path) -> None:
     tiny = ["--schedule", "learning_short.yaml", "--no-progress", "--seed", "3", "--runs", "2",
             "--max-payload", "0.5", "--conditions", "standard"]
     assert main(["experiment", "fig5", "--out", str(tmp_path / "pool"), "--workers", "1", *tiny]) == 0
