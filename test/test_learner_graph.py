@@ -19,7 +19,18 @@ from typing import Any
 
 import pytest
 
-from test.support.graph import GRAPH_CONFIG, TINY, TRIALS, WORLD, check_run, n_records, node_cmd, wait_for
+from test.support.graph import (
+    GRAPH_CONFIG,
+    ONE_PAYLOAD,
+    ONE_PAYLOAD_TRIALS,
+    TINY,
+    TRIALS,
+    WORLD,
+    check_run,
+    n_records,
+    node_cmd,
+    wait_for,
+)
 from test.support.procs import Processes
 from test.support.scene import assert_scene_is_the_recorded_arm
 from weightlift_ros.app.bagtools import evaluate
@@ -123,8 +134,8 @@ def _children_gone(pids: list[int], timeout: float) -> bool:
 
 @pytest.mark.timeout(600)   # a graph run, twice
 def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Path) -> None:
-    schedule = tmp_path / "tiny.yaml"
-    schedule.write_text(TINY)
+    schedule = tmp_path / "one_payload.yaml"
+    schedule.write_text(ONE_PAYLOAD)
     out = tmp_path / "bags"
     folder = RunFolder(out, 0)
     argv = [str(Path(sys.executable).parent / "weightlift"), "graph", "--schedule", str(schedule),
@@ -147,17 +158,18 @@ def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Pat
     assert _children_gone(pids, 5), "a node outlived `weightlift graph`"
     assert "[learner]" in text and "graph: stopping the nodes" in text
     info = json.loads(text.strip().splitlines()[-1])
-    assert info["interrupted"] is True and info["trials"] == n_records(folder) < TRIALS
+    assert info["interrupted"] is True and info["trials"] == n_records(folder) < ONE_PAYLOAD_TRIALS
     assert all(c["agrees"] for c in info["checks"])
     # Run again: it resumes and finishes the schedule.
     r = subprocess.run(argv, env=ros_env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
-    assert info["trials"] == TRIALS and info["finished"] is True and info["interrupted"] is False
-    assert info["max_payload"] == 0.25 and info["bags"] == str(folder.path / "bags")
+    assert info["trials"] == ONE_PAYLOAD_TRIALS and info["finished"] is True
+    assert info["interrupted"] is False
+    assert info["max_payload"] == 0.0 and info["bags"] == str(folder.path / "bags")
     assert len(info["checks"]) == 3 and all(c["agrees"] for c in info["checks"])
-    assert "graph: done after" in r.stdout and "max payload 0.25 kg" in r.stdout
-    assert [rec.trial for rec in folder.records()] == list(range(TRIALS))
+    assert "graph: done after" in r.stdout and "max payload 0 kg" in r.stdout
+    assert [rec.trial for rec in folder.records()] == list(range(ONE_PAYLOAD_TRIALS))
 
 
 @pytest.mark.parametrize(("params", "field"), [

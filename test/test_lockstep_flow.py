@@ -15,7 +15,16 @@ from pathlib import Path
 import pytest
 
 from test.ros_graph_client import GraphClient
-from test.support.graph import GRAPH_CONFIG, TINY, check_run, n_records, node_cmd, wait_for
+from test.support.graph import (
+    GRAPH_CONFIG,
+    ONE_PAYLOAD,
+    ONE_PAYLOAD_TRIALS,
+    TINY,
+    check_run,
+    n_records,
+    node_cmd,
+    wait_for,
+)
 from test.support.procs import Processes
 from weightlift_ros.driver.core import RECORDER_TIMEOUT_NS
 from weightlift_ros.rosio import contract
@@ -24,9 +33,10 @@ from weightlift_ros.run.records import RunFolder
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-def _start_graph(processes: Processes, tmp_path: Path) -> tuple[subprocess.Popen[bytes], RunFolder]:
-    schedule = tmp_path / "tiny.yaml"
-    schedule.write_text(TINY)
+def _start_graph(processes: Processes, tmp_path: Path, schedule_text: str
+                 ) -> tuple[subprocess.Popen[bytes], RunFolder]:
+    schedule = tmp_path / "schedule.yaml"
+    schedule.write_text(schedule_text)
     out = tmp_path / "bags"
     cfg = str(GRAPH_CONFIG)
     processes.start("simulator", node_cmd("weightlift_ros.nodes.simulator", "--params-file", cfg))
@@ -55,6 +65,28 @@ def _freeze_mid_trial(learner: subprocess.Popen[bytes], graph: GraphClient, seco
         learner.send_signal(signal.SIGCONT)
 
 
+def _freeze_past_the_timeout(learner: subprocess.Popen[bytes], graph: GraphClient) -> None:
+    """SIGSTOP the learner mid-trial past the driver's wait for its recorder, and until the driver
+    has gone on by more samples than the writer keeps for it (then the trial has lost some, on
+    any machine's speed) or has ended the trial first (samples stop: no loss this time)."""
+    before = _steps(graph)
+    wait_for(lambda: _steps(graph) > before + 200, 60, "the driver stepping a trial")
+    learner.send_signal(signal.SIGSTOP)
+    try:
+        lost_beyond = _steps(graph) + contract.FLOW_WINDOW + contract.TOPICS[contract.JOINT_STATES].depth
+        time.sleep(RECORDER_TIMEOUT_NS * 1e-9)
+        deadline = time.monotonic() + 120.0      # only a bound for a broken driver
+        seen, moved = _steps(graph), time.monotonic()
+        while _steps(graph) <= lost_beyond + 50 and time.monotonic() < deadline:
+            if _steps(graph) != seen:
+                seen, moved = _steps(graph), time.monotonic()
+            elif time.monotonic() - moved > 3.0:
+                break                            # the trial ended before a loss
+            time.sleep(0.05)
+    finally:
+        learner.send_signal(signal.SIGCONT)
+
+
 def _recorder_waits(graph: GraphClient) -> int:
     status = graph.statuses()
     return int(status[-1]["recorder_waits"]) if status else 0
@@ -62,7 +94,7 @@ def _recorder_waits(graph: GraphClient) -> int:
 
 def test_a_frozen_recorder_holds_the_lockstep_driver_and_loses_nothing(
         processes: Processes, ros_domain: int, tmp_path: Path) -> None:
-    learner, folder = _start_graph(processes, tmp_path)
+    learner, folder = _start_graph(processes, tmp_path, ONE_PAYLOAD)
     graph = GraphClient(ros_domain, publishers=False)
     try:
         wait_for(lambda: n_records(folder) >= 1, 180, "the first trial", processes)
@@ -81,18 +113,20 @@ def test_a_frozen_recorder_holds_the_lockstep_driver_and_loses_nothing(
         graph.close()
     assert learner.returncode == 0, processes.log("learner")[-3000:]
     assert "lost in transport" not in processes.log("learner")
-    check_run(folder, tmp_path / "tiny.yaml")      # lost_messages 0, equal to the in-process run
+    # lost_messages 0, equal to the in-process run
+    check_run(folder, tmp_path / "schedule.yaml", ONE_PAYLOAD_TRIALS)
 
 
 def test_a_recorder_frozen_past_the_timeout_fails_the_run_in_one_line(
         processes: Processes, ros_domain: int, tmp_path: Path) -> None:
-    learner, folder = _start_graph(processes, tmp_path)
+    # TINY: up to ten freezes may be needed before one falls mid-trial, and the run must last
+    learner, folder = _start_graph(processes, tmp_path, TINY)
     graph = GraphClient(ros_domain, publishers=False)
     try:
         wait_for(lambda: n_records(folder) >= 1, 180, "the first trial", processes)
         for _ in range(10):
             done = n_records(folder)
-            _freeze_mid_trial(learner, graph, RECORDER_TIMEOUT_NS * 1e-9 + 2.0)
+            _freeze_past_the_timeout(learner, graph)
             wait_for(lambda done=done: learner.poll() is not None or n_records(folder) > done + 1, 120,
                      "the learner to fail or go on", processes)
             if learner.poll() is not None:

@@ -10,7 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from test.support.graph import GRAPH_CONFIG, TINY, TRIALS, check_run, n_records, node_cmd, wait_for
+from test.support.graph import (
+    GRAPH_CONFIG,
+    ONE_PAYLOAD,
+    ONE_PAYLOAD_TRIALS,
+    check_run,
+    n_records,
+    node_cmd,
+    wait_for,
+)
 from test.support.procs import Processes
 from weightlift_ros.run.records import RunFolder
 
@@ -22,8 +30,8 @@ TIMED_OUT = "no answer within"      # what a service time-out says (CallError)
 def start(processes: Processes, tmp_path: Path, vanished_wait: float, suffix: str = ""
           ) -> tuple[RunFolder, Path]:
     cfg = str(GRAPH_CONFIG)
-    schedule = tmp_path / "tiny.yaml"
-    schedule.write_text(TINY)
+    schedule = tmp_path / "one_payload.yaml"
+    schedule.write_text(ONE_PAYLOAD)
     out = tmp_path / "bags"
     mine = tmp_path / "learner.yaml"
     # a service time-out far beyond the liveliness lease: what surfaces first tells which one acted
@@ -61,10 +69,10 @@ def test_a_killed_driver_is_named_and_a_restarted_one_lets_the_run_go_on(
     back = [i for i, ln in enumerate(lines) if "the graph is back" in ln]
     again = [i for i, ln in enumerate(lines) if "repeating trial" in ln]
     assert back and again and gone[0] < back[0] < again[0], log[-4000:]
-    assert killed_at < TRIALS
+    assert killed_at < ONE_PAYLOAD_TRIALS
     # the repeated trial is run from its reset on the new driver: the run equals the
     # uninterrupted one, record for record (lockstep: a trial depends only on what it is sent)
-    check_run(folder, schedule)
+    check_run(folder, schedule, ONE_PAYLOAD_TRIALS)
 
 
 def test_a_killed_controller_stops_the_learner_at_once_with_its_name(

@@ -51,6 +51,11 @@ learner:
       pd_trials: 3
 """
 SHORT_TRIALS = 5
+# One payload, 3 timing + 6 PD trials: 9 trials, for the tests that interrupt a run part-way
+# (a freeze, a killed node, Ctrl-C) and then let it finish: enough trials left to interrupt, half
+# TINY's to finish. TINY stays where the run must cross a payload.
+ONE_PAYLOAD = TINY.replace("max_payload: 0.25", "max_payload: 0.0")
+ONE_PAYLOAD_TRIALS = 9
 GRAPH_CONFIG = REPO / "config" / "graph_lockstep.yaml"
 
 
@@ -73,11 +78,11 @@ def n_records(folder: RunFolder) -> int:
     return len(folder.records())
 
 
-def check_run(folder: RunFolder, schedule_file: Path) -> list[TrialRecord]:
+def check_run(folder: RunFolder, schedule_file: Path, trials: int = TRIALS) -> list[TrialRecord]:
     """Every trial exactly once and in order, each with a bag that both readers read and that
     `weightlift evaluate` judges as the live run did; the run equals the in-process run."""
     recs = folder.records()
-    assert [r.trial for r in recs] == list(range(TRIALS))
+    assert [r.trial for r in recs] == list(range(trials))
     assert (folder.path / "summary.json").exists()
     assert not list((folder.path / "bags").glob(".*"))         # no partial or stale bag left
     for r in recs:
@@ -92,7 +97,7 @@ def check_run(folder: RunFolder, schedule_file: Path) -> list[TrialRecord]:
     schedule = ShapingSchedule.load(str(schedule_file))
     ref = learn_run(WORLD, schedule, seed=3, run=0, out=folder.path.parent / "in_process")
     ref_recs = RunFolder(folder.path.parent / "in_process", 0).records()
-    assert ref["trials"] == TRIALS
+    assert ref["trials"] == trials
     for a, b in zip(recs, ref_recs, strict=True):
         assert a.outcome == b.outcome, (a.trial, a.outcome, b.outcome)
         assert abs(a.cost - b.cost) <= 1e-9, (a.trial, a.cost, b.cost)
