@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from test.support.graph import GRAPH_CONFIG, SHORT, TINY, TRIALS, WORLD, node_cmd, wait_for
+from test.support.graph import GRAPH_CONFIG, ONE_PAYLOAD, ONE_PAYLOAD_TRIALS, SHORT, WORLD, node_cmd, wait_for
 from test.support.procs import Processes
 from weightlift_ros.rosio import bag_reader, contract
 from weightlift_ros.run.learn import learn_run
@@ -48,9 +48,9 @@ def test_two_namespaced_graphs_share_a_domain_and_equal_their_solo_runs(
     schedules = {}
     for ns, seed in (("arm1", 3), ("arm2", 4)):      # other seeds: crossed streams would show
         schedules[ns] = tmp_path / f"{ns}.yaml"
-        # TINY, not SHORT: /arm1 must still be running when the third graph looks (a quiet
-        # machine runs a short schedule in seconds)
-        schedules[ns].write_text(TINY.replace("seed: 3", f"seed: {seed}"))
+        # ONE_PAYLOAD, not SHORT: /arm1 must still be running when the third graph looks (a
+        # quiet machine runs a short schedule in seconds)
+        schedules[ns].write_text(ONE_PAYLOAD.replace("seed: 3", f"seed: {seed}"))
     procs = {ns: subprocess.Popen(graph_argv(schedules[ns], tmp_path / ns, ns), env=ros_env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                   start_new_session=True, cwd=tmp_path)
@@ -85,13 +85,13 @@ def test_two_namespaced_graphs_share_a_domain_and_equal_their_solo_runs(
     for ns, seed in (("arm1", 3), ("arm2", 4)):
         assert procs[ns].returncode == 0, outs[ns][-4000:]
         info = json.loads(outs[ns].strip().splitlines()[-1])
-        assert info["namespace"] == f"/{ns}" and info["trials"] == TRIALS
+        assert info["namespace"] == f"/{ns}" and info["trials"] == ONE_PAYLOAD_TRIALS
         assert info["ros_domain_id"] == int(ros_env["ROS_DOMAIN_ID"])
         folder = RunFolder(tmp_path / ns, 0)
         # the solo run: the same schedule and seed, in process
         ref = learn_run(WORLD, ShapingSchedule.load(str(schedules[ns])), seed=seed, run=0,
                         out=tmp_path / f"{ns}_solo")
-        assert ref["trials"] == TRIALS
+        assert ref["trials"] == ONE_PAYLOAD_TRIALS
         solo = RunFolder(tmp_path / f"{ns}_solo", 0)
         mine, theirs = folder.records(), solo.records()
         for a, b in zip(mine, theirs, strict=True):

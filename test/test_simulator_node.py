@@ -214,7 +214,10 @@ def test_realtime_node_publishes_what_the_core_computes(realtime: GraphClient) -
     n0 = len(c.diagnostics())
     periodic = c.wait_for(lambda: (a := [m for m in c.diagnostics()[n0:] if len(m.status) == 4])
                           and a, 10, "a status array after the trip", 0.05)
-    msgs = c.raw(contract.JOINT_STATES)
+    # The rate over 3 s of receptions: a stall of a few 100 ms and the burst that catches up
+    # after it (a loaded machine) move it by a tenth, where over 1 s they moved it by a third.
+    msgs = c.wait_for(lambda: (m := c.raw(contract.JOINT_STATES)) and m[-1][0] - m[0][0] >= 3e9
+                      and m, 20, "3 s of samples", 0.05)
     node = [b for _, b in msgs if cdr.read_header_stamp(b) >= t0]
     stamps = np.array([cdr.read_header_stamp(b) for b in node])
     assert stamps[0] == t0 and np.all(np.diff(stamps) == DT)   # no sample lost, sim time exact

@@ -49,6 +49,8 @@ from weightlift_ros.rosio import cdr, contract, errors
 POLICY_PARAMS = tuple(PROGRAM_FIELDS)
 ARRAY_PARAMS = ("via_points", "goal", "gains", "switch_times", "final_target")
 SIZE_HINT = " (set via_points, gains and switch_times together, atomically, when N changes)"
+# samples answered in one go before the loop runs the requests handed over (nodes/hot.py)
+ANSWER_BATCH = 64
 
 
 # The program's fields are swapped in whole when a set is accepted (_after_set); the learner
@@ -202,9 +204,14 @@ class MotorProgramController(runner.HotNode):
                 answer()
 
     def _answer(self) -> None:
-        """Every sample waiting, answered (under the loop's lock, in whichever thread has it)."""
+        """The samples waiting, answered (under the loop's lock, in whichever thread has it), at
+        most ANSWER_BATCH before the loop runs the requests handed over again: on a realtime arm
+        a controller slower than 1 kHz (a loaded machine) always has another sample waiting,
+        and a stop would never get its turn."""
         hot, reader, tau, command = self.hot, self.reader, self.tau, self.command
-        while (b := hot.take(0)) is not None:
+        for _ in range(ANSWER_BATCH):
+            if (b := hot.take(0)) is None:
+                return
             if not self.armed:
                 continue
             try:
@@ -226,6 +233,7 @@ class MotorProgramController(runner.HotNode):
             command.data[:] = tau
             self.cmd_pub.publish(command.serialized())
             self.answered += 1
+        hot.wake()                  # more may be waiting: the loop comes back for them
 
     def _announce(self, stamp: int) -> None:
         msg = Header()
