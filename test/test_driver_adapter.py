@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from collections.abc import Generator, Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -62,12 +60,6 @@ def bare_lockstep(processes: Processes, ros_domain: int) -> Iterator[GraphClient
 @pytest.fixture
 def bare_realtime(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
     yield from bare_client(processes, ros_domain, "realtime")
-
-
-@pytest.fixture
-def bare_lockstep_watching(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
-    """A client that only watches: the learner refuses a second command publisher."""
-    yield from bare_client(processes, ros_domain, "lockstep", publishers=False)
 
 
 def topics_of(c: GraphClient, node: str) -> set[str]:
@@ -178,7 +170,6 @@ LEARNER_SCHEDULE = """\
 learner:
   ros__parameters:
     seed: 5
-    max_trials: 6
     service_timeout: 300.0         # a reset over the bare arm homes it first (HOMING_WAIT)
     schedule:
       payload_start: 0.0
@@ -187,23 +178,6 @@ learner:
       timing_trials: 2
       pd_trials: 2
 """
-
-
-def run_learner(processes: Processes, tmp_path: Path, name: str) -> list[dict[str, Any]]:
-    params = tmp_path / "learner.yaml"
-    params.write_text(LEARNER_SCHEDULE)
-    out = tmp_path / name
-    processes.start(name, [sys.executable, "-m", "weightlift_ros.nodes.learner", "--ros-args",
-                           "--params-file", str(params), "-p", f"output_dir:={out}",
-                           "-p", "imitation:=in_process"])
-    learner = next(p for n, p, _ in processes.procs if n == name)
-    deadline = time.monotonic() + 300
-    while learner.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert learner.poll() == 0, processes.log(name)[-3000:]
-    [trials] = list(out.glob("run_*/trials.jsonl"))
-    return [{**json.loads(line), "folder": trials.parent} for line in
-            trials.read_text().splitlines()]
 
 
 def homed_start(folder: Path, trial: int) -> tuple[np.ndarray, np.ndarray]:
@@ -219,24 +193,6 @@ def homed_start(folder: Path, trial: int) -> tuple[np.ndarray, np.ndarray]:
     i = int(np.searchsorted(stamps, stream.t0_ns))
     assert stamps[i] == stream.t0_ns
     return q[i], qd[i]
-
-
-@pytest.mark.timeout(600)   # a learner over homing resets
-def test_learner_learns_over_bare_arm_and_adapter(bare_lockstep_watching: GraphClient,
-                                                  processes: Processes, tmp_path: Path) -> None:
-    from weightlift_ros.engine.trial import run_trial
-    from weightlift_ros.policy.motor_program import MotorProgram
-
-    processes.start_module("controller", "weightlift_ros.nodes.controller")
-    records = run_learner(processes, tmp_path, "learner")
-    assert len(records) == 6
-    for rec in records:
-        q0, qd0 = homed_start(rec["folder"], int(rec["trial"]))
-        assert np.max(np.abs(q0 - START)) <= TOL and np.max(np.abs(qd0)) <= 0.01
-        program = MotorProgram.from_json(rec["program"])
-        ref = run_trial(WORLD, program, float(rec["payload"]), start=(q0, qd0)).result
-        # What the full driver would give but for the start: the same trial, bit for bit.
-        assert (rec["outcome"], rec["cost"]) == (ref.outcome, ref.cost), rec
 
 
 def test_a_realtime_bare_arm_homes_after_a_trial(bare_realtime: GraphClient,
@@ -288,10 +244,11 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
     twin = AdaptedMujocoPlant if driver == "mujoco" else Plant
 
     schedule = tmp_path / "schedule.yaml"
-    # one payload (2 timing + 2 PD trials): every trial is checked alone, so a longer run adds
-    # homing moves, not assertions
-    schedule.write_text(LEARNER_SCHEDULE.replace("    max_trials: 6\n", "")
-                        .replace("max_payload: 0.25", "max_payload: 0.0"))
+    # 2 timing + 2 PD trials a payload: every trial is checked alone, so a longer run adds homing
+    # moves, not assertions. The core arm's run crosses a payload (the adapter passes the new one
+    # to the arm); MuJoCo's keeps to one.
+    payloads = [0.0, 0.25] if driver == "core" else [0.0]
+    schedule.write_text(LEARNER_SCHEDULE.replace("max_payload: 0.25", f"max_payload: {payloads[-1]}"))
     out = tmp_path / "bags"
     env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--bare",
@@ -300,9 +257,10 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
                        env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
-    assert info["finished"] is True and info["trials"] == 4
+    assert info["finished"] is True and info["trials"] == 4 * len(payloads)
     assert all(c["agrees"] for c in info["checks"])
     folder = RunFolder(out, 0)
+    assert sorted({rec.payload for rec in folder.records()}) == payloads
     for rec in folder.records():
         assert evaluate(folder.bag_path(rec.trial), WORLD.task)["agrees"] is True, rec.trial
         assert rec.lost_messages == 0
