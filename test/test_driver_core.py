@@ -412,9 +412,37 @@ def test_the_bare_arm_republishes_its_newest_sample_has_no_flow_and_no_events() 
     core.lockstep_wake()
     assert len(rig.inbox[1]) == 1
     # its payload changes when mounted (the node sets it at once): the next step carries it
-    core.plant.payload = 1.0
+    core.mount(1.0)
     rig.step([0.0, 0.0, 0.0])
     assert rig.status()[contract.PAYLOAD_MASS] == 1.0
+
+
+@pytest.mark.parametrize("physics", ["core", "mujoco"])
+def test_a_payload_mounted_on_the_bare_arm_moves_it_as_an_arm_built_with_it(physics: str) -> None:
+    # MuJoCo's payload is in its compiled model: mounted without a new one, the arm kept moving
+    # as if empty, the adapter's homing law (for the payload mounted) held it off its line, and
+    # the bare MuJoCo graph's reset after the first payload change never reached the start.
+    from weightlift_ros.mjsim.plant import MujocoPlant
+
+    factory: PlantFactory = MujocoPlant if physics == "mujoco" else Plant
+    rig = started(bare=True, plant_factory=factory)
+    commands = np.random.default_rng(7).uniform(-30, 30, size=(200, 3))
+    for u in commands[:100]:
+        rig.step(list(u))
+    _, q, qd, _ = rig.newest()
+    rig.core.mount(1.5)
+    n = len(rig.samples)
+    for u in commands[100:]:
+        rig.step(list(u))
+    plant = factory(WORLD, 1.5, events=False)
+    plant.set_state(q, qd)
+    expect = [(q, qd, commands[99])]
+    for u in commands[100:]:
+        plant.apply(u)
+        expect.append((*plant.measured(), plant.applied.copy()))
+    assert_samples_equal(rig, expect, rig.samples[n - 1:])
+    with pytest.raises(ValueError, match="payload_mass"):
+        rig.core.mount(-1.0)
 
 
 # --- realtime ----------------------------------------------------------------------------------

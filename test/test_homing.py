@@ -301,3 +301,25 @@ def test_an_arm_against_the_obstacle_it_swung_into_falls_away_folded_clear_of_ev
     assert move.plan is not None and move.plan.kind == STRAIGHT
     assert move.min_clearance < 0.0                 # it began on the obstacle ...
     assert move.min_clearance_clear >= 0.5 * SPEC_RETRACE.clearance    # ... and got clear
+
+
+def test_a_bare_mujoco_arm_homes_from_the_goal_after_a_payload_is_mounted() -> None:
+    # The bare MuJoCo graph's one stuck reset: the learner's first payload change (0 -> 0.25 kg)
+    # is mounted on the arm at the goal, and the homing law is the one for the payload mounted.
+    # Mounted without a new MuJoCo model, the arm stayed empty, the law's gravity term overshot,
+    # the arm came to rest off its first line by more than the reference waits for, and the
+    # reset failed after 30 s of arm time still 3.1 rad from the start.
+    path, q, qd, outcome = _trial_end(0.0, MujocoPlant)
+    assert outcome == "goal"
+    plant = MujocoPlant(WORLD, 0.0, events=False)
+    plant.set_state(q, qd)
+    plant.mount(0.25)
+    move = HomingMove(WORLD.arm, WORLD.task.start, 0.25, SPEC_RETRACE, WORLD.arena, path)
+    worst = np.inf
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        plant.apply(tau)
+        if move.phase != "brake":
+            worst = min(worst, clearance_at(MODEL, ARENA, plant.q))
+    assert move.homed_at is not None, move.why
+    assert np.max(np.abs(plant.q - START)) <= SPEC.position_tolerance
+    assert worst >= 0.5 * SPEC_RETRACE.clearance

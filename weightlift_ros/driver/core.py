@@ -157,6 +157,11 @@ class DriverCore:
         self._report(status.reset_event(self.epoch_ns, self.resets))
         return self.epoch_ns
 
+    def mount(self, payload: float) -> None:
+        """A bare arm's payload, mounted now: held from the next step on, the arm where it is (it
+        has no reset; docs/interfaces.md, "A bare arm")."""
+        self.plant.mount(payload)
+
     # --- one step ------------------------------------------------------------------------
     def _write_sample(self) -> None:
         q, qd = self.plant.measured()

@@ -167,6 +167,13 @@ class MujocoPlant(Plant):
         d.qvel[self._vadr] = 0.0
         mujoco.mj_step1(self._mj, d)         # positions and collisions of the start posture
 
+    def mount(self, payload: float) -> None:
+        # The payload is in the compiled model (the tip body's mass and inertia): a new one is
+        # the model compiled for it, the state carried over.
+        super().mount(payload)
+        self._build()
+        self.set_state(self.q.copy(), self.qd.copy())
+
     def set_state(self, q: FloatArray, qd: FloatArray) -> None:
         super().set_state(q, qd)
         d = self._data

@@ -177,7 +177,7 @@ class ArmSimulator(ManagedHotNode):
 
     def _set_payload(self, payload: float) -> None:
         def apply() -> None:
-            self.core.plant.payload = payload
+            self.core.mount(payload)
         if self.active:
             self.requests.call(apply)
         else:

@@ -24,16 +24,20 @@ def saturate(tau: FloatArray, limit: float, out: FloatArray) -> None:
     out[2] = min(limit, max(-limit, tau[2]))
 
 
+def checked_payload(payload: float) -> float:
+    lo, hi = PAYLOAD_RANGE
+    if not (np.isfinite(payload) and lo <= payload <= hi):
+        raise ValueError(outside("payload_mass", payload, lo, hi, "kg"))
+    return float(payload)
+
+
 class Plant:
     physics = "core"        # which arithmetic steps it (the driver's diagnostics say it)
 
     def __init__(self, world: World, payload: float, noise: SensorNoise | None = None,
                  events: bool = True) -> None:
-        lo, hi = PAYLOAD_RANGE
-        if not (np.isfinite(payload) and lo <= payload <= hi):
-            raise ValueError(outside("payload_mass", payload, lo, hi, "kg"))
         self.world = world
-        self.payload = float(payload)
+        self._payload = checked_payload(payload)
         self.noise = noise if noise is not None and noise.enabled else None
         # False: a bare arm (docs/interfaces.md, "A bare arm"), which has no contact test and no
         # protective stop - whoever watches its joint states judges the events.
@@ -47,6 +51,16 @@ class Plant:
         self._scratch = np.zeros(3)
         self._q_prev = np.zeros(3)
         self.reset()
+
+    @property
+    def payload(self) -> float:
+        """kg held at the tip; changed only by :meth:`mount`."""
+        return self._payload
+
+    def mount(self, payload: float) -> None:
+        """Hold ``payload`` from the next step on, the arm's state kept (a bare arm's payload
+        changes when it is mounted, not at a reset: docs/interfaces.md, "A bare arm")."""
+        self._payload = checked_payload(payload)
 
     def reset(self) -> None:
         self.q = np.array(self.world.task.start, dtype=np.float64)
@@ -76,7 +90,7 @@ class Plant:
             self.applied[:] = 0.0
         self._q_prev[:] = self.q
         step_inplace(self._model, self._integrator, self._dt, self.q, self.qd, self.applied,
-                     self.payload)
+                     self._payload)
         self.k += 1
         if self.stop_event is not None or not self.events:
             return None
