@@ -20,7 +20,8 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         # the parameter files and the Foxglove/Lichtblick layout (`weightlift view` prints its path)
-        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.json"))),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.json")
+                                                   + glob("config/*.xml"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
         # the generator's output, committed (test/test_urdf.py: equal to `weightlift urdf`)
         (f"share/{PACKAGE}/urdf", sorted(glob("urdf/*.urdf"))),
