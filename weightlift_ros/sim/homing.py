@@ -63,6 +63,11 @@ RATE_CHANGE = 4.0
 VIA_TOLERANCE = 0.05
 # rad/s: braking is done when every joint is slower (the reference starts from rest)
 REST_SPEED = 0.05
+# braking's damping, times the move's: a = -2 (BRAKE_DAMPING zeta) omega qd. The move's own took
+# 0.35-1.1 s to stop an arm at the goal; this one stops it in a third of that and nearer where
+# the trial ended (its torque clipped as every other phase's), still damped well within the
+# lag of a realtime arm (2 zeta omega x 30 ms < 1)
+BRAKE_DAMPING = 3.0
 
 
 def homing_torque(model: FloatArray, target: FloatArray, target_qd: FloatArray,
@@ -205,7 +210,10 @@ class HomingMove:
             assert self.path is not None
             self.path.add(q, qd)
             if speed > REST_SPEED:
-                self._law(q, q, self._zero, self._zero, qd)
+                # (a replay reverses the braking too: braked as the move damps, its reversed
+                # start asks no more than that of the arm)
+                self._law(q, q, self._zero, self._zero, qd,
+                          s.damping if s.replay else BRAKE_DAMPING * s.damping)
                 return self.tau
             self._qd_now = qd
             self._begin_retrace(stamp, q)
@@ -252,10 +260,11 @@ class HomingMove:
         return self.tau
 
     def _law(self, q: FloatArray, target: FloatArray, target_qd: FloatArray,
-             target_qdd: FloatArray, qd: FloatArray) -> None:
+             target_qdd: FloatArray, qd: FloatArray, zeta: float | None = None) -> None:
         s = self.spec
-        homing_torque(self._model, target, target_qd, target_qdd, q, qd, s.frequency, s.damping,
-                      s.speed, self.payload, self._limit, self.tau)
+        homing_torque(self._model, target, target_qd, target_qdd, q, qd, s.frequency,
+                      s.damping if zeta is None else zeta, s.speed, self.payload, self._limit,
+                      self.tau)
         self.answered += 1
 
     def _predict(self, replay: Replay, q: FloatArray, qd: FloatArray) -> float:
