@@ -27,10 +27,10 @@ driver_adapter:
     noise_q_std: 0.0               # accepted and ignored
     noise_qd_std: 0.0
     noise_seed: 0
-    homing_frequency: 4.0          # rad/s, omega of the homing move's error dynamics
+    homing_frequency: 8.0          # rad/s, omega of the homing move's error dynamics
     homing_damping: 1.0            # zeta (1: critically damped)
-    homing_speed: 2.0              # rad/s, the largest joint speed the homing move asks for
-    homing_acceleration: 4.0       # rad/s^2, the largest joint acceleration of its retrace
+    homing_speed: 4.0              # rad/s, the largest joint speed the homing move asks for
+    homing_acceleration: 16.0      # rad/s^2, the largest joint acceleration of its retrace
     homing_clearance: 0.02         # m, every retrace line keeps it to obstacles and link 1-3 (read at start-up)
     homing_position_tolerance: 0.001   # rad
     homing_velocity_tolerance: 0.01    # rad/s

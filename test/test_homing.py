@@ -37,7 +37,8 @@ from weightlift_ros.sim.retrace import (
 
 WORLD = World.load()
 START = np.array(WORLD.task.start)
-SPEC = HomingSpec(frequency=4.0, damping=1.0, speed=2.0, position_tolerance=1e-3,
+# the adapter's gains and bounds (config/nodes.yaml, driver_adapter)
+SPEC = HomingSpec(frequency=8.0, damping=1.0, speed=4.0, position_tolerance=1e-3,
                   velocity_tolerance=1e-2, hold_ns=50_000_000, timeout_ns=30_000_000_000)
 
 
@@ -100,7 +101,7 @@ def test_a_move_that_cannot_home_fails_and_says_why() -> None:
 
 MODEL, ARENA = WORLD.arm.packed(), WORLD.arena.packed()
 PROGRAM = imitation_program(WORLD)
-SPEC_RETRACE = HomingSpec(**{**SPEC.__dict__, "acceleration": 4.0, "clearance": 0.02})
+SPEC_RETRACE = HomingSpec(**{**SPEC.__dict__, "acceleration": 16.0, "clearance": 0.02})
 
 
 def test_clearance_is_positive_exactly_where_there_is_no_contact() -> None:

@@ -40,6 +40,7 @@ from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import P_G, Arena, ArmModel
 from weightlift_ros.sim.dynamics import bias_torques, mass_matrix, step_inplace
 from weightlift_ros.sim.geometry import clearance_at, link_sincos, travel_bound
+from weightlift_ros.sim.pathtime import Profile
 from weightlift_ros.sim.retrace import (
     CHECK_STEP,
     FOLDS,
@@ -47,7 +48,6 @@ from weightlift_ros.sim.retrace import (
     STRAIGHT,
     TRACK_SHARE,
     JointPath,
-    Profile,
     Replay,
     Retrace,
     plan_retrace,
@@ -63,11 +63,11 @@ RATE_CHANGE = 4.0
 VIA_TOLERANCE = 0.05
 # rad/s: braking is done when every joint is slower (the reference starts from rest)
 REST_SPEED = 0.05
-# braking's damping, times the move's: a = -2 (BRAKE_DAMPING zeta) omega qd. The move's own took
-# 0.35-1.1 s to stop an arm at the goal; this one stops it in a third of that and nearer where
-# the trial ended (its torque clipped as every other phase's), still damped well within the
-# lag of a realtime arm (2 zeta omega x 30 ms < 1)
-BRAKE_DAMPING = 3.0
+# 1/s: braking's damping, a = -BRAKE_RATE qd. The move's own (2 zeta omega = 8/s, the first
+# gains) took 0.35-1.1 s to stop an arm at the goal; this stops it in about 0.08 s, nearer where
+# the trial ended (its torque clipped as every other phase's), and stays well damped under a
+# realtime arm's lag (BRAKE_RATE x 30 ms < 1)
+BRAKE_RATE = 24.0
 
 
 def homing_torque(model: FloatArray, target: FloatArray, target_qd: FloatArray,
@@ -213,7 +213,7 @@ class HomingMove:
                 # (a replay reverses the braking too: braked as the move damps, its reversed
                 # start asks no more than that of the arm)
                 self._law(q, q, self._zero, self._zero, qd,
-                          s.damping if s.replay else BRAKE_DAMPING * s.damping)
+                          s.damping if s.replay else BRAKE_RATE / (2.0 * s.frequency))
                 return self.tau
             self._qd_now = qd
             self._begin_retrace(stamp, q)

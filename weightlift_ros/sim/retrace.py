@@ -1,7 +1,7 @@
 """The way a homing move takes back to the start (docs/interfaces.md, "A bare arm and its
 adapter"; :mod:`weightlift_ros.sim.homing` runs it): the joint path a trial took, kept as the arm
 moves (:class:`JointPath`), the straight joint-space lines back along it that keep the clearance
-margin (:func:`plan_retrace`), and their time-scaling within the torque limit (:class:`Profile`).
+margin (:func:`plan_retrace`; how fast along them: :mod:`weightlift_ros.sim.pathtime`).
 Plain numpy and the core's compiled formulas, no ROS.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 from weightlift_ros.jit import leaf
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import P_G
-from weightlift_ros.sim.dynamics import bias_torques, mass_matrix
+from weightlift_ros.sim.dynamics import bias_torques
 from weightlift_ros.sim.geometry import (
     clearance_at,
     limit_clearance,
@@ -44,9 +44,6 @@ LIMIT_MARGIN = 0.02
 HOLD_SHARE = 0.8
 # the share of the torque limit the retrace's planned torque may take (the rest corrects)
 TRACK_SHARE = 0.9
-# points of a line at which its profile's torque is checked; the slowest scale a line gets
-PROFILE_POINTS = 40
-MIN_SCALE = 0.05
 
 
 @leaf
@@ -249,105 +246,6 @@ def plan_retrace(model: FloatArray, arena: FloatArray, path: FloatArray, q: Floa
         return Retrace(np.array(ways), worst, best,
                        note=unholdable_note(model, head[-1], payload, hold))
     return Retrace(np.array(ways), worst, best)
-
-
-def _trapezoid(t: float, dist: float, v: float, acc: float) -> tuple[float, float, float]:
-    """(s, ds/dt, d2s/dt2) at time t of a rest-to-rest move over ``dist`` at most v and acc."""
-    ta = v / acc
-    tc = dist / v - ta                 # cruise time (0 for a triangle)
-    if t < ta:
-        return 0.5 * acc * t * t, acc * t, acc
-    if t < ta + tc:
-        return 0.5 * acc * ta * ta + v * (t - ta), v, 0.0
-    r = max(0.0, 2.0 * ta + tc - t)
-    return dist - 0.5 * acc * r * r, acc * r, -acc
-
-
-class Profile:
-    """Rest-to-rest moves along the lines through ``waypoints``, each a trapezoid in the largest
-    joint's angle: at most ``speed`` rad/s and ``acceleration`` rad/s^2 on every joint, and each
-    line slowed (time-scaled by f: speed f v, acceleration f^2 a) until the torque the move takes
-    through the arm's dynamics, for ``payload``, stays within ``budget`` Nm at every one of
-    PROFILE_POINTS points of it: tau = f^2 (M qdd + c) + g along a line, so f follows from each
-    joint's bound."""
-
-    def __init__(self, model: FloatArray, waypoints: FloatArray, speed: float,
-                 acceleration: float, payload: float, budget: float) -> None:
-        w = np.asarray(waypoints, dtype=np.float64)
-        self.waypoints = w
-        self._legs: list[tuple[float, FloatArray, FloatArray, float, float, float]] = []
-        self.why = ""       # a line no slowing makes fit: holding the arm on it takes more
-        t = 0.0
-        for a, b in itertools.pairwise(w):
-            dist = float(np.max(np.abs(b - a)))
-            if dist == 0.0:
-                continue
-            f2, hold, where = self._scale(model, a, b, dist, speed, acceleration, payload,
-                                          budget)
-            if f2 <= 0.0 and not self.why:
-                self.why = (f"holding the arm still at q = {np.round(where, 2).tolist()} on the "
-                            f"way back takes {hold:.0f} Nm with {payload:g} kg, more than "
-                            f"{budget:.0f} Nm: the trial passed there only by swinging")
-            f = math.sqrt(max(f2, MIN_SCALE * MIN_SCALE))
-            acc = f * f * acceleration
-            v = min(f * speed, math.sqrt(dist * acc))    # a triangle when short
-            self._legs.append((t, a, (b - a) / dist, dist, v, acc))
-            t += dist / v + v / acc
-        self.duration = t
-
-    @staticmethod
-    def _scale(model: FloatArray, a: FloatArray, b: FloatArray, dist: float, speed: float,
-               acceleration: float, payload: float,
-               budget: float) -> tuple[float, float, FloatArray]:
-        """(f^2, the largest holding torque, where) for the line from a to b."""
-        u = (b - a) / dist
-        v = min(speed, math.sqrt(dist * acceleration))
-        ta = v / acceleration
-        dur = dist / v + ta
-        f2, hold, where = 1.0, 0.0, a
-        for t in np.linspace(0.0, dur, PROFILE_POINTS):
-            s, sd, sdd = _trapezoid(t, dist, v, acceleration)
-            q, qd, qdd = a + s * u, sd * u, sdd * u
-            s1, c1, s2, c2, s3, c3 = link_sincos(q)
-            w1 = float(qd[0])
-            w2 = w1 + float(qd[1])
-            w3 = w2 + float(qd[2])
-            full = np.array(bias_torques(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, model[P_G],
-                                         payload))
-            g = np.array(bias_torques(model, s1, c1, s2, c2, s3, c3, 0.0, 0.0, 0.0, model[P_G],
-                                      payload))
-            m11, m21, m31, m22, m32, m33 = mass_matrix(model, s1, c1, s2, c2, s3, c3, payload)
-            m = np.array([[m11, m21, m31], [m21, m22, m32], [m31, m32, m33]])
-            dyn = m @ qdd + full - g            # the part that scales with f^2
-            if float(np.max(np.abs(g))) > hold:
-                hold, where = float(np.max(np.abs(g))), q
-            for j in range(3):
-                if dyn[j] > 0.0:
-                    f2 = min(f2, (budget - g[j]) / dyn[j])
-                elif dyn[j] < 0.0:
-                    f2 = min(f2, (budget + g[j]) / -dyn[j])
-        return f2, hold, where
-
-    def _leg(self, t: float) -> int:
-        return max(i for i, lg in enumerate(self._legs) if lg[0] <= t)
-
-    def line_at(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """The ends of the line the reference is on at time t."""
-        if not self._legs:
-            return self.waypoints[-1], self.waypoints[-1]
-        _, a, u, dist, _, _ = self._legs[self._leg(min(t, self.duration))]
-        return a, a + dist * u
-
-    def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(q, qd, qdd) of the reference at time t (s from its start)."""
-        if not self._legs or t >= self.duration:
-            z = np.zeros(3)
-            return self.waypoints[-1].copy(), z, z.copy()
-        leg = self._leg(t)
-        t0, a, u, dist, v, acc = self._legs[leg]
-        s, sd, sdd = _trapezoid(t - t0, dist, v, acc)
-        return a + s * u, sd * u, sdd * u
-
 
 
 class Replay:
