@@ -24,12 +24,14 @@ from weightlift_ros.sim.dynamics import inverse_dynamics
 from weightlift_ros.sim.events import EVENT_NONE
 from weightlift_ros.sim.geometry import clearance_at, contact_at, segment_clearance
 from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
+from weightlift_ros.sim.pathtime import Profile
 from weightlift_ros.sim.plant import Plant
 from weightlift_ros.sim.retrace import (
     CHECK_STEP,
     HOLD_SHARE,
     PLANNED,
     STRAIGHT,
+    TRACK_SHARE,
     JointPath,
     line_hold_torque,
     plan_retrace,
@@ -324,3 +326,31 @@ def test_a_bare_mujoco_arm_homes_from_the_goal_after_a_payload_is_mounted() -> N
     assert move.homed_at is not None, move.why
     assert np.max(np.abs(plant.q - START)) <= SPEC.position_tolerance
     assert worst >= 0.5 * SPEC_RETRACE.clearance
+
+
+def test_the_reference_keeps_the_torque_budget_and_rests_at_every_waypoint() -> None:
+    # sim/pathtime.py: along each line as fast as the budget lets the arm go, rest to rest
+    path, q, _, _ = _trial_end(0.0)
+    plan = plan_retrace(MODEL, ARENA, path.points(), q, START, 0.02, 0.0, HOLD_SHARE * 50.0)
+    budget = TRACK_SHARE * WORLD.arm.torque_limit
+    prof = Profile(MODEL, plan.waypoints, SPEC_RETRACE.speed, SPEC_RETRACE.acceleration, 0.0,
+                   budget)
+    assert not prof.why
+    worst, fastest, prev = 0.0, 0.0, plan.waypoints[0]
+    for t in np.linspace(0.0, prof.duration, 3001):
+        ref, ref_qd, ref_qdd = prof.at(t)
+        worst = max(worst, float(np.max(np.abs(inverse_dynamics(ref, ref_qd, ref_qdd, 0.0,
+                                                                 WORLD.arm)))))
+        fastest = max(fastest, float(np.max(np.abs(ref_qd))))
+        assert float(np.max(np.abs(ref - prev))) < 0.01        # continuous
+        prev = ref
+    # the budget holds at the points checked (0.01 rad apart); between them within 2 %
+    assert worst <= 1.02 * budget and worst > 0.8 * budget      # and it is what limits the pace
+    assert fastest <= SPEC_RETRACE.speed + 1e-9
+    lines = [(a, b) for a, b in itertools.pairwise(plan.waypoints) if not np.array_equal(a, b)]
+    assert len(prof.starts) == len(lines)
+    for t, (a, _) in zip(prof.starts, lines, strict=True):
+        ref, ref_qd, _ = prof.at(t)
+        np.testing.assert_allclose(ref, a, atol=1e-9)
+        assert np.max(np.abs(ref_qd)) < 1e-9                    # at rest on each waypoint
+    np.testing.assert_array_equal(prof.at(prof.duration)[0], START)

@@ -73,6 +73,7 @@ from weightlift_ros.sim.dynamics import step_inplace
 from weightlift_ros.sim.events import EVENT_NONE, event_name
 from weightlift_ros.sim.geometry import step_event
 from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
+from weightlift_ros.sim.pathtime import Profile
 from weightlift_ros.sim.retrace import JointPath, line_hold_torque, plan_retrace
 
 ADAPTER = "driver_adapter"          # its section in config/nodes.yaml; the node is the driver
@@ -165,6 +166,8 @@ class DriverAdapter(runner.HotNode):
         plan_retrace(self._model, self._arena, self._path.points(), self._start, self._start,
                      self._path.margin, 0.0, arm.torque_limit)
         line_hold_torque(self._model, self._start, self._start, 1.0, 0.0, self._scratch)
+        Profile(self._model, np.array([self._start, self._start + 0.02]), 1.0, 1.0, 0.0,
+                arm.torque_limit)
         step_inplace(self._model, arm.integrator_code, arm.step, self._scratch.copy(),
                      self._scratch.copy(), self._scratch, 0.0)
         self._path_started = False

@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from weightlift_ros.jit import leaf
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import P_G
 from weightlift_ros.sim.dynamics import bias_torques, mass_matrix
@@ -32,6 +33,8 @@ from weightlift_ros.sim.geometry import link_sincos
 CHECK_STEP = 0.01
 # bisection steps for the largest feasible s'^2 at a point
 SPEED_BISECTIONS = 30
+# at most this many rounds of the passes, each slower where a step left its bounds
+PASSES = 40
 
 
 def _terms(model: FloatArray, q: FloatArray, u: FloatArray,
@@ -49,22 +52,82 @@ def _terms(model: FloatArray, q: FloatArray, u: FloatArray,
     return mu, full - g, g
 
 
-def _bounds(mu: FloatArray, c: FloatArray, g: FloatArray, x: float, budget: float,
+@leaf
+def _bounds(mu: FloatArray, c: FloatArray, g: FloatArray, k: int, x: float, budget: float,
             acc: float) -> tuple[float, float]:
-    """(lowest, highest) s'' at s'^2 = x within +-budget on every joint and +-acc (lo > hi:
-    none)."""
+    """(lowest, highest) s'' at point k and s'^2 = x within +-budget on every joint and +-acc
+    (lo > hi: none)."""
     lo, hi = -acc, acc
     for j in range(3):
-        rest = c[j] * x + g[j]
-        if abs(mu[j]) < 1e-12:
+        rest = c[k, j] * x + g[k, j]
+        m = mu[k, j]
+        if abs(m) < 1e-12:
             if abs(rest) > budget:
                 return 1.0, -1.0
             continue
-        a, b = (-budget - rest) / mu[j], (budget - rest) / mu[j]
-        if mu[j] < 0.0:
+        a, b = (-budget - rest) / m, (budget - rest) / m
+        if m < 0.0:
             a, b = b, a
         lo, hi = max(lo, a), min(hi, b)
     return lo, hi
+
+
+@leaf
+def _speed_cap(mu: FloatArray, c: FloatArray, g: FloatArray, top: float, budget: float,
+               acc: float, cap: FloatArray) -> None:
+    """Into ``cap``: the largest s'^2 <= top at each point at which some s'' keeps the bounds
+    (0 where the arm cannot even be held still)."""
+    for k in range(len(cap)):
+        lo, hi = _bounds(mu, c, g, k, 0.0, budget, acc)
+        if lo > hi:
+            cap[k] = 0.0
+            continue
+        lo, hi = _bounds(mu, c, g, k, top, budget, acc)
+        if lo <= hi:
+            cap[k] = top
+            continue
+        ok, bad = 0.0, top
+        for _ in range(SPEED_BISECTIONS):
+            mid = 0.5 * (ok + bad)
+            lo, hi = _bounds(mu, c, g, k, mid, budget, acc)
+            if lo <= hi:
+                ok = mid
+            else:
+                bad = mid
+        cap[k] = ok
+
+
+@leaf
+def _fastest(mu: FloatArray, c: FloatArray, g: FloatArray, cap: FloatArray, ds: float,
+             budget: float, acc: float, fwd: FloatArray, x: FloatArray) -> None:
+    """Into ``x``: the fastest s'^2 at each point under ``cap`` (module docstring): forward at the
+    largest acceleration from rest, backward at the largest deceleration to rest, the lower of
+    the two, each step's acceleration within the bounds at both its ends; where a step still
+    leaves them (where the passes meet, or along the cap), slower there and the passes again."""
+    n = len(cap) - 1
+    for _ in range(PASSES):
+        fwd[0] = 0.0
+        for i in range(n):
+            hi = min(_bounds(mu, c, g, i, fwd[i], budget, acc)[1],
+                     _bounds(mu, c, g, i + 1, fwd[i], budget, acc)[1])
+            fwd[i + 1] = min(cap[i + 1], max(0.0, fwd[i] + 2.0 * ds * max(hi, 0.0)))
+        x[n] = 0.0
+        for i in range(n, 0, -1):
+            lo = max(_bounds(mu, c, g, i, x[i], budget, acc)[0],
+                     _bounds(mu, c, g, i - 1, x[i], budget, acc)[0])
+            x[i - 1] = min(fwd[i - 1], max(0.0, x[i] - 2.0 * ds * min(lo, 0.0)))
+        x[0] = 0.0
+        violated = False
+        for i in range(n):
+            sdd = (x[i + 1] - x[i]) / (2.0 * ds)
+            for k in (i, i + 1):
+                lo, hi = _bounds(mu, c, g, k, x[k], budget, acc)
+                if sdd < lo - 1e-9 or sdd > hi + 1e-9:
+                    cap[i] = 0.9 * x[i]
+                    cap[i + 1] = 0.9 * x[i + 1]
+                    violated = True
+        if not violated:
+            return
 
 
 class Profile:
@@ -80,7 +143,7 @@ class Profile:
         # per line: (start time, a, u, s at each point, s'^2 at each point, time at each point)
         self._legs: list[tuple[float, FloatArray, FloatArray, FloatArray, FloatArray,
                                FloatArray]] = []
-        self._starts: list[float] = []
+        self.starts: list[float] = []     # s: when the reference leaves each line's start
         self.why = ""
         t = 0.0
         for a, b in itertools.pairwise(w):
@@ -95,7 +158,7 @@ class Profile:
                 # rest at both ends of one step (a line a step long): at the acceleration bound
                 times[i + 1] = times[i] + (2.0 * (s[i + 1] - s[i]) / v if v > 0.0 else
                                            2.0 * math.sqrt((s[i + 1] - s[i]) / acceleration))
-            self._starts.append(t)
+            self.starts.append(t)
             self._legs.append((t, a, u, s, x, times))
             t += float(times[-1])
         self.duration = t
@@ -106,40 +169,20 @@ class Profile:
         """The line's points (s) and the fastest s'^2 at each."""
         n = max(1, math.ceil(dist / CHECK_STEP))
         s = np.linspace(0.0, dist, n + 1)
-        terms = [_terms(model, a + si * u, u, payload) for si in s]
-        cap = np.zeros(n + 1)          # the largest feasible s'^2 at each point
+        mu, c, g = (np.zeros((n + 1, 3)) for _ in range(3))
         hold, where = 0.0, a
-        for i, (mu, c, g) in enumerate(terms):
-            if float(np.max(np.abs(g))) > hold:
-                hold, where = float(np.max(np.abs(g))), a + s[i] * u
-            lo, hi = _bounds(mu, c, g, 0.0, budget, acceleration)
-            if lo > hi:
-                continue        # not even held still here: the line fails (below)
-            top = speed * speed
-            lo, hi = _bounds(mu, c, g, top, budget, acceleration)
-            if lo <= hi:
-                cap[i] = top
-                continue
-            ok, bad = 0.0, top
-            for _ in range(SPEED_BISECTIONS):
-                mid = 0.5 * (ok + bad)
-                lo, hi = _bounds(mu, c, g, mid, budget, acceleration)
-                ok, bad = (mid, bad) if lo <= hi else (ok, mid)
-            cap[i] = ok
+        for i, si in enumerate(s):
+            mu[i], c[i], g[i] = _terms(model, a + si * u, u, payload)
+            if float(np.max(np.abs(g[i]))) > hold:
+                hold, where = float(np.max(np.abs(g[i]))), a + si * u
         if hold > budget and not self.why:
             self.why = (f"holding the arm still at q = {np.round(where, 2).tolist()} on the way "
                         f"back takes {hold:.0f} Nm with {payload:g} kg, more than {budget:.0f} "
                         f"Nm: the trial passed there only by swinging")
-        ds = dist / n
-        fwd = np.zeros(n + 1)
-        for i in range(n):
-            _, hi = _bounds(*terms[i], fwd[i], budget, acceleration)
-            fwd[i + 1] = min(cap[i + 1], max(0.0, fwd[i] + 2.0 * ds * max(hi, 0.0)))
+        cap = np.zeros(n + 1)
+        _speed_cap(mu, c, g, speed * speed, budget, acceleration, cap)
         x = np.zeros(n + 1)
-        for i in range(n, 0, -1):
-            lo, _ = _bounds(*terms[i], x[i], budget, acceleration)
-            x[i - 1] = min(fwd[i - 1], max(0.0, x[i] - 2.0 * ds * min(lo, 0.0)))
-        x[0] = x[n] = 0.0
+        _fastest(mu, c, g, cap, dist / n, budget, acceleration, np.zeros(n + 1), x)
         if self.why:
             # a line that cannot be held is not taken: a slow reference keeps the interface
             x = np.minimum(x, (0.05 * speed) ** 2)
@@ -147,7 +190,7 @@ class Profile:
         return s, x
 
     def _leg(self, t: float) -> int:
-        return max(0, bisect.bisect_right(self._starts, t) - 1)
+        return max(0, bisect.bisect_right(self.starts, t) - 1)
 
     def line_at(self, t: float) -> tuple[FloatArray, FloatArray]:
         """The ends of the line the reference is on at time t."""
