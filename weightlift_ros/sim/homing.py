@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from weightlift_ros.jit import njit
 from weightlift_ros.model.units import FloatArray
 from weightlift_ros.model.world import P_G, Arena, ArmModel
 from weightlift_ros.sim.dynamics import bias_torques, mass_matrix, step_inplace
@@ -70,6 +71,7 @@ REST_SPEED = 0.05
 BRAKE_RATE = 24.0
 
 
+@njit
 def homing_torque(model: FloatArray, target: FloatArray, target_qd: FloatArray,
                   target_qdd: FloatArray, q: FloatArray, qd: FloatArray, omega: float,
                   zeta: float, v_max: float, payload: float, limit: float,
@@ -87,29 +89,53 @@ def homing_torque(model: FloatArray, target: FloatArray, target_qd: FloatArray,
     arm at the top fold and wind its elbow (8 of 100 trial ends did not home at >= 1 kg with the
     straight move; this way 1)."""
     k, d = omega * omega, 2.0 * zeta * omega
-    a = target_qdd + d * (target_qd + np.clip((k / d) * (target - q), -v_max, v_max) - qd)
+    a = np.empty(3)
+    for j in range(3):
+        e = min(v_max, max(-v_max, (k / d) * (target[j] - q[j])))
+        a[j] = target_qdd[j] + d * (target_qd[j] + e - qd[j])
     s1, c1, s2, c2, s3, c3 = link_sincos(q)
-    w1 = float(qd[0])
-    w2 = w1 + float(qd[1])
-    w3 = w2 + float(qd[2])
-    h = np.array(bias_torques(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, model[P_G], payload))
+    w1 = qd[0]
+    w2 = w1 + qd[1]
+    w3 = w2 + qd[2]
+    h1, h2, h3 = bias_torques(model, s1, c1, s2, c2, s3, c3, w1, w2, w3, model[P_G], payload)
+    h = np.array([h1, h2, h3])
     m11, m21, m31, m22, m32, m33 = mass_matrix(model, s1, c1, s2, c2, s3, c3, payload)
     m = np.array([[m11, m21, m31], [m21, m22, m32], [m31, m32, m33]])
     tau = m @ a + h
-    held = np.zeros(3, dtype=bool)
+    held = np.zeros(3, dtype=np.bool_)
     for _ in range(3):
-        over = np.where(held, 0.0, np.abs(tau) - limit)
-        j = int(np.argmax(over))
-        if over[j] <= 0.0:
+        j, worst = -1, 0.0
+        for i in range(3):
+            if not held[i] and abs(tau[i]) - limit > worst:
+                j, worst = i, abs(tau[i]) - limit
+        if j < 0:
             break
         held[j] = True
-        free = ~held
-        t_held = np.clip(tau[held], -limit, limit)
-        a[held] = np.linalg.solve(m[np.ix_(held, held)],
-                                  t_held - h[held] - m[np.ix_(held, free)] @ a[free])
+        # the held joints' accelerations from their rows of M a + h = tau, the others' kept
+        idx = np.nonzero(held)[0]
+        n = len(idx)
+        sys_m = np.empty((n, n))
+        rhs = np.empty(n)
+        for r in range(n):
+            i = idx[r]
+            rhs[r] = min(limit, max(-limit, tau[i])) - h[i]
+            for col in range(3):
+                if not held[col]:
+                    rhs[r] -= m[i, col] * a[col]
+            for cc in range(n):
+                sys_m[r, cc] = m[i, idx[cc]]
+        t_held = np.empty(n)
+        for r in range(n):
+            t_held[r] = min(limit, max(-limit, tau[idx[r]]))
+        sol = np.linalg.solve(sys_m, rhs)
+        for r in range(n):
+            a[idx[r]] = sol[r]
         tau = m @ a + h
-        tau[held] = t_held
-    np.clip(tau, -limit, limit, out=out)
+        for r in range(n):
+            tau[idx[r]] = t_held[r]
+    for j in range(3):
+        out[j] = min(limit, max(-limit, tau[j]))
+
 
 @dataclass(frozen=True)
 class HomingSpec:
