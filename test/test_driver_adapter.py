@@ -289,9 +289,11 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
 
     schedule = tmp_path / "schedule.yaml"
     # one payload (2 timing + 2 PD trials): every trial is checked alone, so a longer run adds
-    # homing moves, not assertions
+    # homing moves, not assertions. MuJoCo's two: its payload is in its compiled model, and the
+    # bare arm once kept the first one after the learner's change (the reset then never homed).
+    payloads = 2 if driver == "mujoco" else 1
     schedule.write_text(LEARNER_SCHEDULE.replace("    max_trials: 6\n", "")
-                        .replace("max_payload: 0.25", "max_payload: 0.0"))
+                        .replace("max_payload: 0.25", f"max_payload: {0.25 * (payloads - 1)}"))
     out = tmp_path / "bags"
     env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--bare",
@@ -300,7 +302,7 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
                        env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
-    assert info["finished"] is True and info["trials"] == 4
+    assert info["finished"] is True and info["trials"] == 4 * payloads
     assert all(c["agrees"] for c in info["checks"])
     folder = RunFolder(out, 0)
     for rec in folder.records():
