@@ -11,8 +11,8 @@ largest s'' from rest and a backward pass at the largest deceleration to rest (t
 method of time-optimal path parametrization). Why not the trapezoid in time scaled uniformly
 until its torque fit (the first way here): a line from the goal down swings the stretched arm
 through horizontal, where holding it alone takes most of the budget, and one scale for the whole
-line made all of it as slow as that point (an arm at the goal took 3.4 s of reference where this
-takes 2.3 s, measured on the imitation trial's end).
+line made all of it as slow as that point (the imitation trial's goal end: 3.4 s of reference at
+2 rad/s and 4 rad/s^2 whatever the bounds, where this takes 2.4 s at 4 rad/s and 16 rad/s^2).
 """
 
 from __future__ import annotations
