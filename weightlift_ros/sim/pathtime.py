@@ -11,8 +11,8 @@ largest s'' from rest and a backward pass at the largest deceleration to rest (t
 method of time-optimal path parametrization). Why not the trapezoid in time scaled uniformly
 until its torque fit (the first way here): a line from the goal down swings the stretched arm
 through horizontal, where holding it alone takes most of the budget, and one scale for the whole
-line made all of it as slow as that point (the imitation trial's goal end: 3.4 s of reference at
-2 rad/s and 4 rad/s^2 whatever the bounds, where this takes 2.4 s at 4 rad/s and 16 rad/s^2).
+line made all of it as slow as that point (the imitation trial's goal end at 4 rad/s and 16
+rad/s^2: 3.0 s of reference that way, 2.4 s this way).
 """
 
 from __future__ import annotations
