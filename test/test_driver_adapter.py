@@ -245,10 +245,11 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
 
     schedule = tmp_path / "schedule.yaml"
     # 2 timing + 2 PD trials a payload: every trial is checked alone, so a longer run adds homing
-    # moves, not assertions. The core arm's run crosses a payload (the adapter passes the new one
-    # to the arm); MuJoCo's keeps to one.
-    payloads = [0.0, 0.25] if driver == "core" else [0.0]
-    schedule.write_text(LEARNER_SCHEDULE.replace("max_payload: 0.25", f"max_payload: {payloads[-1]}"))
+    # moves, not assertions. Both arms cross a payload: the adapter passes the new one to the
+    # bare arm, and MuJoCo's arm has it in its compiled model (it once kept the first one after
+    # the learner's change, and the reset then never homed).
+    payloads = [0.0, 0.25]
+    schedule.write_text(LEARNER_SCHEDULE)
     out = tmp_path / "bags"
     env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--bare",

@@ -24,12 +24,14 @@ from weightlift_ros.sim.dynamics import inverse_dynamics
 from weightlift_ros.sim.events import EVENT_NONE
 from weightlift_ros.sim.geometry import clearance_at, contact_at, segment_clearance
 from weightlift_ros.sim.homing import HomingMove, HomingSpec, homing_torque
+from weightlift_ros.sim.pathtime import Profile
 from weightlift_ros.sim.plant import Plant
 from weightlift_ros.sim.retrace import (
     CHECK_STEP,
     HOLD_SHARE,
     PLANNED,
     STRAIGHT,
+    TRACK_SHARE,
     JointPath,
     line_hold_torque,
     plan_retrace,
@@ -37,7 +39,8 @@ from weightlift_ros.sim.retrace import (
 
 WORLD = World.load()
 START = np.array(WORLD.task.start)
-SPEC = HomingSpec(frequency=4.0, damping=1.0, speed=2.0, position_tolerance=1e-3,
+# the adapter's gains and bounds (config/nodes.yaml, driver_adapter)
+SPEC = HomingSpec(frequency=8.0, damping=1.0, speed=4.0, position_tolerance=1e-3,
                   velocity_tolerance=1e-2, hold_ns=50_000_000, timeout_ns=30_000_000_000)
 
 
@@ -100,7 +103,7 @@ def test_a_move_that_cannot_home_fails_and_says_why() -> None:
 
 MODEL, ARENA = WORLD.arm.packed(), WORLD.arena.packed()
 PROGRAM = imitation_program(WORLD)
-SPEC_RETRACE = HomingSpec(**{**SPEC.__dict__, "acceleration": 4.0, "clearance": 0.02})
+SPEC_RETRACE = HomingSpec(**{**SPEC.__dict__, "acceleration": 16.0, "clearance": 0.02})
 
 
 def test_clearance_is_positive_exactly_where_there_is_no_contact() -> None:
@@ -301,3 +304,53 @@ def test_an_arm_against_the_obstacle_it_swung_into_falls_away_folded_clear_of_ev
     assert move.plan is not None and move.plan.kind == STRAIGHT
     assert move.min_clearance < 0.0                 # it began on the obstacle ...
     assert move.min_clearance_clear >= 0.5 * SPEC_RETRACE.clearance    # ... and got clear
+
+
+def test_a_bare_mujoco_arm_homes_from_the_goal_after_a_payload_is_mounted() -> None:
+    # The bare MuJoCo graph's one stuck reset: the learner's first payload change (0 -> 0.25 kg)
+    # is mounted on the arm at the goal, and the homing law is the one for the payload mounted.
+    # Mounted without a new MuJoCo model, the arm stayed empty, the law's gravity term overshot,
+    # the arm came to rest off its first line by more than the reference waits for, and the
+    # reset failed after 30 s of arm time still 3.1 rad from the start.
+    path, q, qd, outcome = _trial_end(0.0, MujocoPlant)
+    assert outcome == "goal"
+    plant = MujocoPlant(WORLD, 0.0, events=False)
+    plant.set_state(q, qd)
+    plant.mount(0.25)
+    move = HomingMove(WORLD.arm, WORLD.task.start, 0.25, SPEC_RETRACE, WORLD.arena, path)
+    worst = np.inf
+    while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
+        plant.apply(tau)
+        if move.phase != "brake":
+            worst = min(worst, clearance_at(MODEL, ARENA, plant.q))
+    assert move.homed_at is not None, move.why
+    assert np.max(np.abs(plant.q - START)) <= SPEC.position_tolerance
+    assert worst >= 0.5 * SPEC_RETRACE.clearance
+
+
+def test_the_reference_keeps_the_torque_budget_and_rests_at_every_waypoint() -> None:
+    # sim/pathtime.py: along each line as fast as the budget lets the arm go, rest to rest
+    path, q, _, _ = _trial_end(0.0)
+    plan = plan_retrace(MODEL, ARENA, path.points(), q, START, 0.02, 0.0, HOLD_SHARE * 50.0)
+    budget = TRACK_SHARE * WORLD.arm.torque_limit
+    prof = Profile(MODEL, plan.waypoints, SPEC_RETRACE.speed, SPEC_RETRACE.acceleration, 0.0,
+                   budget)
+    assert not prof.why
+    worst, fastest, prev = 0.0, 0.0, plan.waypoints[0]
+    for t in np.linspace(0.0, prof.duration, 3001):
+        ref, ref_qd, ref_qdd = prof.at(t)
+        worst = max(worst, float(np.max(np.abs(inverse_dynamics(ref, ref_qd, ref_qdd, 0.0,
+                                                                 WORLD.arm)))))
+        fastest = max(fastest, float(np.max(np.abs(ref_qd))))
+        assert float(np.max(np.abs(ref - prev))) < 0.01        # continuous
+        prev = ref
+    # the budget holds at the points checked (0.01 rad apart); between them within 2 %
+    assert worst <= 1.02 * budget and worst > 0.8 * budget      # and it is what limits the pace
+    assert fastest <= SPEC_RETRACE.speed + 1e-9
+    lines = [(a, b) for a, b in itertools.pairwise(plan.waypoints) if not np.array_equal(a, b)]
+    assert len(prof.starts) == len(lines)
+    for t, (a, _) in zip(prof.starts, lines, strict=True):
+        ref, ref_qd, _ = prof.at(t)
+        np.testing.assert_allclose(ref, a, atol=1e-9)
+        assert np.max(np.abs(ref_qd)) < 1e-9                    # at rest on each waypoint
+    np.testing.assert_array_equal(prof.at(prof.duration)[0], START)
