@@ -120,6 +120,13 @@ def test_a_second_controller_or_simulator_is_refused(processes: Processes, tmp_p
     processes.start("controller2", node_cmd("weightlift_ros.nodes.controller", "--params-file", cfg))
     wait_for(lambda: "hot subscriptions" in processes.log("controller2"), 60, "the controllers",
              processes)
+    # Both controllers as another process sees them (the presence probe of `weightlift graph`):
+    # what the learner is to refuse is then in the graph when it joins, not still joining.
+    from weightlift_ros.app.graph_domain import seen_nodes
+
+    d = int(ros_env["ROS_DOMAIN_ID"])
+    wait_for(lambda: seen_nodes(ros_env, [d])[d].count(("/", "motor_program")) == 2, 120,
+             "a probe to see both controllers", processes)
     learner = processes.start("learner", node_cmd(
         "weightlift_ros.nodes.learner", "--params-file", cfg, "--params-file", str(schedule),
         "--params-file", str(mine)))

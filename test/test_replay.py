@@ -77,7 +77,12 @@ def test_replay_publishes_with_timing_and_clock(lockstep_bag: tuple[Path, Any],
         t0 = time.monotonic()
         r = _run(ros_env, str(path), "--rate", str(rate), "--json", "--wait-for-subscribers", "30")
         t_end = time.monotonic()
-        time.sleep(0.3)
+        # the replay exits once every sample is acknowledged, i.e. in this reader's queue; the
+        # executor may still be working through it (a loaded machine: 50 samples after 0.3 s)
+        deadline = time.monotonic() + 30.0
+        while len(got) < len(tr.t) + 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.3)                 # and anything past them (none is expected)
         ex.shutdown(timeout_sec=1.0)
         spin.join(2.0)
         node.destroy_node()

@@ -156,7 +156,6 @@ class Learner(Node):
             if time.monotonic() > deadline:
                 raise LearnerError(f"no publisher on {', '.join(missing)} within {within:g} s")
             time.sleep(0.05)
-        presence.settle(self, deadline)
         if (other := presence.lasting_clash(self)) is not None:
             raise GraphClash(f"not starting: {other}")
 

@@ -87,28 +87,6 @@ def lasting_clash(node: Node, hold: float = CLASH_HOLD) -> str | None:
     return other
 
 
-# s the node list must stay the same before a starting learner trusts it: nodes that started
-# together are not all discovered at once on a loaded machine, and a second controller found
-# only after the first trial began would have driven it
-DISCOVERY_QUIET = 1.0
-
-
-def settle(node: Node, deadline: float, quiet: float = DISCOVERY_QUIET) -> None:
-    """Wait until this node's view of the graph (node names, and the publishers of the
-    single-writer topics) has not changed for ``quiet`` s, or until ``deadline`` (monotonic)."""
-    ns = node.get_namespace()
-
-    def view() -> tuple[object, ...]:
-        return (sorted(node.get_node_names_and_namespaces()),
-                *(node.count_publishers(contract.resolve(t, ns)) for t in SINGLE_WRITER))
-
-    seen, since = view(), time.monotonic()
-    while time.monotonic() - since < quiet and time.monotonic() < deadline:
-        time.sleep(0.1)
-        if (now := view()) != seen:
-            seen, since = now, time.monotonic()
-
-
 class AliveWriters:
     """How many writers of a leased topic are alive, as a reader with that lease sees them (a
     node's reader counts the node's own writer too): unlike the node list, a killed process
