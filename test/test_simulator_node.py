@@ -14,6 +14,7 @@ import time
 import xml.etree.ElementTree as ET
 from collections import deque
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -212,8 +213,16 @@ def test_realtime_node_publishes_what_the_core_computes(realtime: GraphClient) -
                                if s["_message"].startswith("watchdog")], 5, "the watchdog event")
     assert int(trip[0]["watchdog_trips"]) >= 1 and trip[0]["_level"] == "1"
     n0 = len(c.diagnostics())
-    periodic = c.wait_for(lambda: (a := [m for m in c.diagnostics()[n0:] if len(m.status) == 4])
-                          and a, 10, "a status array after the trip", 0.05)
+
+    def tripped(m: Any) -> bool:
+        return any(v.key == "watchdog_active" and v.value == "true"
+                   for p in m.status if p.name == contract.WATCHDOG_STATUS for v in p.values)
+
+    # A command of the bursts above delivered late (a loaded machine) re-arms the watchdog until
+    # it trips again: the array looked at is one sent while it holds the torque at zero.
+    periodic = c.wait_for(lambda: (a := [m for m in c.diagnostics()[n0:]
+                                         if len(m.status) == 4 and tripped(m)]) and a, 10,
+                          "a status array while the watchdog holds", 0.05)
     # The rate over 3 s of receptions: a stall of a few 100 ms and the burst that catches up
     # after it (a loaded machine) move it by a tenth, where over 1 s they moved it by a third.
     msgs = c.wait_for(lambda: (m := c.raw(contract.JOINT_STATES)) and m[-1][0] - m[0][0] >= 3e9
