@@ -22,8 +22,8 @@ equals, test/test_learner_graph.py):
 
     nice -n 10 .venv/bin/python bench/bench_ros.py --load-graphs 2 --hog 2
 
-Targets (SPEC §7): realtime mean rate within 0.5 % of 1 kHz and p99 period < 2 ms; lockstep >= 8x
-real time; under load 0 lost messages and records equal to the in-process run.
+Targets (SPEC §7, with issue 18's tighter p99): realtime mean rate within 0.5 % of 1 kHz and p99
+period <= 1.5 ms; lockstep >= 8x real time; under load 0 lost messages and records equal to the in-process run.
 """
 
 from __future__ import annotations
@@ -223,16 +223,16 @@ PATHS = {"dds": {hot.PUBLIC_ENV: "0", hot.DDS_THREAD_ENV: "1"},
          "private": {hot.PUBLIC_ENV: "0", hot.DDS_THREAD_ENV: "0"},
          "public": {hot.PUBLIC_ENV: "1", hot.DDS_THREAD_ENV: "0"}}
 
-# SPEC §7's targets
+# SPEC §7's targets; the p99 is issue 18's (SPEC §7: under 2 ms)
 REALTIME_RATE_TOLERANCE_HZ = 5.0    # mean rate within 0.5 % of 1 kHz
-REALTIME_P99_MS = 2.0
+REALTIME_P99_MS = 1.5
 LOCKSTEP_FACTOR = 8.0               # lockstep at least 8x real time
 
 def report(mode: str, path: str, r: dict[str, Any], seconds: float, learner: bool) -> None:
     where = f"{seconds:g} s, learner {'on' if learner else 'off'}, hot path {path} ({r['nodes']})"
     if mode == "realtime":
         ok = (abs(r["rate_hz"] - 1000.0) <= REALTIME_RATE_TOLERANCE_HZ
-              and r["period_p99_ms"] < REALTIME_P99_MS)
+              and r["period_p99_ms"] <= REALTIME_P99_MS)
         print(f"realtime (independent subscriber, {where}): rate {r['rate_hz']:.2f} Hz, period mean "
               f"{r['period_mean_ms']:.4f} ms, p50 {r['period_p50_ms']:.4f} ms, p99 "
               f"{r['period_p99_ms']:.3f} ms, max {r['period_max_ms']:.3f} ms, "

@@ -226,7 +226,7 @@ def test_the_dds_thread_serves_messages_from_another_process(
     from weightlift_ros.nodes import hot
 
     monkeypatch.delenv(hot.PUBLIC_ENV, raising=False)
-    monkeypatch.setenv(hot.DDS_THREAD_ENV, "1")
+    monkeypatch.delenv(hot.DDS_THREAD_ENV, raising=False)     # the default
     hs = rig.subscribe(dds_thread=True)
     assert hs.path == hot.DDS_THREAD
     got: list[int] = []
@@ -259,7 +259,7 @@ def test_the_dds_thread_serves_messages_from_another_process(
     assert len(got) == n and sorted(set(later)) == list(range(300))
 
 
-@pytest.mark.parametrize("why", ["WEIGHTLIFT_DDS_THREAD unset", "no librcl"])
+@pytest.mark.parametrize("why", ["WEIGHTLIFT_DDS_THREAD=0", "no librcl"])
 def test_the_dds_thread_falls_back_to_the_wait_set(rig: Rig, why: str,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     from weightlift_ros.nodes import hot, receive
@@ -271,7 +271,7 @@ def test_the_dds_thread_falls_back_to_the_wait_set(rig: Rig, why: str,
         monkeypatch.setattr(receive, "loaded", missing)
         monkeypatch.setenv(hot.DDS_THREAD_ENV, "1")
     else:
-        monkeypatch.delenv(hot.DDS_THREAD_ENV, raising=False)
+        monkeypatch.setenv(hot.DDS_THREAD_ENV, "0")
     hs = rig.subscribe(dds_thread=True)
     assert hs.path == hot.WAIT_SET
     assert not hs.deliver(lambda: None)

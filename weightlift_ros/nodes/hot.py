@@ -169,10 +169,11 @@ def forced_public() -> bool:
 
 
 def dds_thread_allowed() -> bool:
-    """Whether ``WEIGHTLIFT_DDS_THREAD`` turns the DDS-thread delivery on (``1``; unset or ``0``:
-    the wait set). Off by default: it halves a bare round trip's hand-offs, but did not make a
-    lockstep graph measurably faster (docs/ros_performance.md, "Built into the nodes")."""
-    return _flag(DDS_THREAD_ENV, False)
+    """Whether the DDS-thread delivery may serve a node that offers it (``WEIGHTLIFT_DDS_THREAD``
+    unset or ``1``; ``0``: the wait set). On by default: on a quiet machine a lockstep step took
+    199 us on it against 237 on the wait set, faster in each of three interleaved rounds
+    (docs/ros_performance.md, "The DDS thread by default")."""
+    return _flag(DDS_THREAD_ENV, True)
 
 
 class HotSubscriptions:
@@ -185,7 +186,7 @@ class HotSubscriptions:
     - ``wake()``: end a ``wait`` now (from any thread).
 
     ``path`` says which implementation serves them: with ``dds_thread`` and
-    :data:`DDS_THREAD_ENV` 1, the DDS receive thread (:data:`DDS_THREAD`, nodes/receive.py: a
+    :data:`DDS_THREAD_ENV` unset or 1, the DDS receive thread (:data:`DDS_THREAD`, nodes/receive.py: a
     function given to :meth:`deliver` takes the messages there, and ``wait`` ends only on
     ``wake()`` or its timeout); else, or if that probe fails, the rcl wait set (:data:`WAIT_SET`); if the
     probe of the private API fails or :data:`PUBLIC_ENV` is 1, the node's executor
