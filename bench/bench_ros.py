@@ -23,7 +23,8 @@ equals, test/test_learner_graph.py):
     nice -n 10 .venv/bin/python bench/bench_ros.py --load-graphs 2 --hog 2
 
 Targets (SPEC §7, with issue 18's tighter p99): realtime mean rate within 0.5 % of 1 kHz and p99
-period <= 1.5 ms; lockstep >= 8x real time; under load 0 lost messages and records equal to the in-process run.
+period <= 1.5 ms; lockstep >= 8x real time; under load 0 lost messages and records equal to the
+in-process run.
 """
 
 from __future__ import annotations

@@ -99,3 +99,32 @@ def test_failures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     run_plots.announce(tmp_path)        # a plotting error after a run is a warning, not a failure
     cap = capsys.readouterr()
     assert cap.err.startswith(f"warning: no figures for {tmp_path}") and cap.out == ""
+
+
+def _records(run: Path, best: list[float]) -> None:
+    run.mkdir(parents=True)
+    (run / "trials.jsonl").write_text("\n".join(json.dumps(
+        {"trial": i, "payload": 0.25 * (i // 2), "best_cost": c}) for i, c in enumerate(best)),
+        encoding="utf-8")
+
+
+def test_plot_compares_the_runs_of_several_folders(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    lockstep, realtime = tmp_path / "lockstep", tmp_path / "realtime"
+    _records(lockstep / "run_000", [300.0, 250.0, 260.0])
+    _records(realtime / "run_000", [310.0, 290.0])
+    _records(realtime / "run_001", [305.0])
+    out = tmp_path / "compare"
+    with pytest.raises(SystemExit) as e:
+        main(["plot", str(lockstep), str(realtime)])
+    assert e.value.code == 2 and "--out: needed with more than one RUN_DIR" in capsys.readouterr().err
+    assert main(["plot", str(lockstep), str(realtime), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.split()
+    assert printed[-1] == str(out / "learning_curves.png") and _png(out / "learning_curves.png")
+    # each folder's own figures as a single RUN_DIR draws them
+    assert str(lockstep / "run_000" / "plots" / "learning_curve.png") in printed
+    assert _png(realtime / "plots" / "learning_curves.png")       # its two runs, overlaid
+    curves = {str(run): run_plots.run_curve(run) for run in
+              (lockstep / "run_000", realtime / "run_000", realtime / "run_001")}
+    assert [list(c[2]) for c in curves.values() if c is not None] == [
+        [300.0, 250.0, 260.0], [310.0, 290.0], [305.0]]

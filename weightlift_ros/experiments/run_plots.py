@@ -10,6 +10,9 @@ For each run folder (``RUN_DIR/run_NNN``, or RUN_DIR itself when it holds ``tria
   bag (the best lift's when it was recorded, else the last trial's), t1*, t2*, ... marked.
 
 With more than one run, ``RUN_DIR/plots/learning_curves.png`` overlays every run's curves.
+``weightlift plot A B ... --out DIR`` compares runs of several folders (e.g. one graph in lockstep
+and one in realtime): each folder's own figures as above, and ``DIR/learning_curves.png``
+overlaying every run of them, each labelled by its folder.
 Records are read by key; extra keys are ignored, a torn last line is skipped.
 """
 
@@ -127,6 +130,39 @@ def bag_figure(bag_path: Path, records: list[dict[str, Any]], path: Path) -> Pat
                            f"{bag.path.name}{payload}: recorded q and applied tau", switch)
 
 
+Curve = tuple[FloatArray, FloatArray, FloatArray]
+
+
+def curve_records(run: Path) -> list[dict[str, Any]]:
+    """The records of one run folder that a learning curve can show."""
+    return [r for r in read_records(run) if all(k in r for k in ("trial", "payload", "best_cost"))]
+
+
+def run_curve(run: Path) -> Curve | None:
+    """(trial, payload, best cost) of one run folder's records, or None without any."""
+    records = curve_records(run)
+    return _curve(records) if records else None
+
+
+def compare_runs(run_dirs: list[Path], out: Path) -> list[Path]:
+    """Each of ``run_dirs``'s figures (:func:`plot_run`), then ``out/learning_curves.png`` with
+    every run of them, labelled ``FOLDER/run_NNN``; returns the paths."""
+    paths: list[Path] = []
+    curves: dict[str, Curve] = {}
+    for run_dir in run_dirs:
+        paths += plot_run(run_dir)
+        for run in run_folders(run_dir):
+            curve = run_curve(run)
+            if curve is not None:
+                curves[str(run)] = curve
+    from weightlift_ros.experiments import plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths.append(plots.learning_curves(curves, out / "learning_curves.png",
+                                       f"{len(curves)} runs of {len(run_dirs)} folders: learning"))
+    return paths
+
+
 def plot_run(run_dir: Path, out: Path | None = None) -> list[Path]:
     """Draw the figures of every run under ``run_dir`` (see the module doc); returns their paths.
     ``out`` (default: each run's ``plots/``) collects them in one folder instead."""
@@ -137,18 +173,17 @@ def plot_run(run_dir: Path, out: Path | None = None) -> list[Path]:
     if not runs:
         raise ValueError(f"RUN_DIR: no trials.jsonl in {run_dir} or its run_NNN folders")
     paths: list[Path] = []
-    curves = {}
+    curves: dict[str, Curve] = {}
     for run in runs:
-        records = [r for r in read_records(run)
-                   if all(k in r for k in ("trial", "payload", "best_cost"))]
+        records = curve_records(run)
         if not records:
             continue
+        curve = _curve(records)
         dest = (out / run.name) if out is not None and len(runs) > 1 else (out or run / "plots")
         dest.mkdir(parents=True, exist_ok=True)
-        trial, payload, best = _curve(records)
-        curves[run.name] = (trial, payload, best)
-        paths.append(plots.learning_curves({run.name: (trial, payload, best)},
-                                           dest / "learning_curve.png", f"{run.name}: learning"))
+        curves[run.name] = curve
+        paths.append(plots.learning_curves({run.name: curve}, dest / "learning_curve.png",
+                                           f"{run.name}: learning"))
         world = world_of(run)
         top = best_lift(records)
         if top is not None:
@@ -175,11 +210,15 @@ def plot_run(run_dir: Path, out: Path | None = None) -> list[Path]:
 def cmd_plot(args: argparse.Namespace) -> int:
     from weightlift_ros.app.args import fail
 
-    run_dir = Path(args.run_dir)
-    if not run_dir.is_dir():
-        fail(f"RUN_DIR: {run_dir} is not a folder")
+    run_dirs = [Path(d) for d in args.run_dir]
+    for run_dir in run_dirs:
+        if not run_dir.is_dir():
+            fail(f"RUN_DIR: {run_dir} is not a folder")
+    if len(run_dirs) > 1 and not args.out:
+        fail("--out: needed with more than one RUN_DIR (the folder of the comparison)")
     try:
-        paths = plot_run(run_dir, Path(args.out) if args.out else None)
+        paths = (compare_runs(run_dirs, Path(args.out)) if len(run_dirs) > 1
+                 else plot_run(run_dirs[0], Path(args.out) if args.out else None))
     except ValueError as e:
         fail(str(e))
     print("\n".join(str(p) for p in paths) if paths else "no figures (no records)")
@@ -198,8 +237,11 @@ def announce(run_dir: Path, stream: Any = sys.stdout) -> None:
 
 
 def register(sub: Any) -> None:
-    p = sub.add_parser("plot", help="a learning run's figures: learning curve, filmstrip, a bag")
-    p.add_argument("run_dir", metavar="RUN_DIR", help="a --out folder of weightlift learn / graph, "
-                   "or one run_NNN folder in it")
-    p.add_argument("--out", default=None, help="write the figures here (default: RUN_NNN/plots)")
+    p = sub.add_parser("plot", help="a learning run's figures: learning curve, filmstrip, a bag; "
+                       "with several RUN_DIRs also their learning curves overlaid")
+    p.add_argument("run_dir", metavar="RUN_DIR", nargs="+",
+                   help="a --out folder of weightlift learn / graph, or one run_NNN folder in it")
+    p.add_argument("--out", default=None,
+                   help="write the figures here (default: RUN_NNN/plots); with several RUN_DIRs "
+                        "(needed) the folder of their overlaid learning curves")
     p.set_defaults(func=cmd_plot)
