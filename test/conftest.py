@@ -11,9 +11,12 @@ from pathlib import Path
 import pytest
 
 from test.support.procs import Processes, allocate_domain, ros_environment
+from weightlift_ros.nodes.dds_profile import use_profile
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
+# The tests' own participants stand in for processes of the graph: the graph's Fast DDS profile
+use_profile()
 
 # The marker a test needs when it uses a fixture (directly or through another fixture): `ros` for
 # one that joins a ROS domain or starts ROS processes, `slow` for a colcon build or a Ray cluster,

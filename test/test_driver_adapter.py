@@ -176,7 +176,7 @@ learner:
       payload_step: 0.25
       max_payload: 0.25
       timing_trials: 2
-      pd_trials: 2
+      pd_trials: 1
 """
 
 
@@ -244,21 +244,22 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
     twin = AdaptedMujocoPlant if driver == "mujoco" else Plant
 
     schedule = tmp_path / "schedule.yaml"
-    # 2 timing + 2 PD trials a payload: every trial is checked alone, so a longer run adds homing
-    # moves, not assertions. Both arms cross a payload: the adapter passes the new one to the
-    # bare arm, and MuJoCo's arm has it in its compiled model (it once kept the first one after
-    # the learner's change, and the reset then never homed).
+    # 2 timing trials (the program and one perturbation) + 1 PD trial a payload: every trial is
+    # checked alone, so a longer run adds homing moves, not assertions. Both arms cross a
+    # payload: the adapter passes the new one to the bare arm, and MuJoCo's arm has it in its
+    # compiled model (it once kept the first one after the learner's change, and the reset then
+    # never homed).
     payloads = [0.0, 0.25]
     schedule.write_text(LEARNER_SCHEDULE)
     out = tmp_path / "bags"
     env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--bare",
                         "--driver", driver, "--schedule", str(schedule), "--out", str(out),
-                        "--check", "2", "--json"],
+                        "--check", "2", "--no-plots", "--json"],
                        env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
-    assert info["finished"] is True and info["trials"] == 4 * len(payloads)
+    assert info["finished"] is True and info["trials"] == 3 * len(payloads)
     assert all(c["agrees"] for c in info["checks"])
     folder = RunFolder(out, 0)
     assert sorted({rec.payload for rec in folder.records()}) == payloads

@@ -142,7 +142,7 @@ def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Pat
             "--out", str(out), "--progress", "1", "--check", "3", "--json"]
     log1 = tmp_path / "graph1.log"
     with open(log1, "wb") as f:
-        p = subprocess.Popen(argv, env=ros_env, stdout=f, stderr=subprocess.STDOUT,
+        p = subprocess.Popen([*argv, "--no-plots"], env=ros_env, stdout=f, stderr=subprocess.STDOUT,
                              start_new_session=True, cwd=tmp_path)
     try:
         wait_for(lambda: n_records(folder) >= 3, 180, "3 trials through `weightlift graph`")
@@ -169,6 +169,8 @@ def test_graph_command_ctrl_c_then_resume(ros_env: dict[str, str], tmp_path: Pat
     assert info["max_payload"] == 0.0 and info["bags"] == str(folder.path / "bags")
     assert len(info["checks"]) == 3 and all(c["agrees"] for c in info["checks"])
     assert "graph: done after" in r.stdout and "max payload 0 kg" in r.stdout
+    assert "figures: 3 PNG in " in r.stderr, r.stderr[-2000:]     # stderr beside --json
+    assert "figures:" not in text                                 # the first run's --no-plots
     assert [rec.trial for rec in folder.records()] == list(range(ONE_PAYLOAD_TRIALS))
 
 

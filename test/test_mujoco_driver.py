@@ -38,7 +38,8 @@ def test_graph_over_the_mujoco_driver_learns_and_equals_in_process(
     out = tmp_path / "bags"
     env = {**ros_env, "PYTHONPATH": os.pathsep.join([str(REPO), ros_env.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--driver", "mujoco",
-                        "--schedule", str(schedule), "--out", str(out), "--check", "3", "--json"],
+                        "--schedule", str(schedule), "--out", str(out), "--check", "3", "--no-plots",
+                        "--json"],
                        env=env, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     assert "driver mujoco_driver" in r.stdout and "(mujoco physics)" in r.stdout

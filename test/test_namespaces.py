@@ -34,7 +34,7 @@ TIMING = {"t0_ns", "samples", "wall_time"}
 
 def graph_argv(schedule: Path, out: Path, ns: str) -> list[str]:
     return [WEIGHTLIFT, "graph", "--schedule", str(schedule), "--out", str(out), "--namespace", ns,
-            "--quiet", "--check", "1", "--json"]
+            "--quiet", "--check", "1", "--no-plots", "--json"]
 
 
 def comparable(folder: RunFolder) -> list[dict[str, object]]:

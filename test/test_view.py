@@ -448,7 +448,7 @@ def test_weightlift_graph_with_view_serves_the_learners_records(ros_env: dict[st
     out = tmp_path / "bags"
     log = tmp_path / "graph.log"
     argv = [sys.executable, "-m", "weightlift_ros.app.cli", "graph", "--schedule", str(schedule),
-            "--out", str(out), "--view", "--view-port", "0", "--check", "1"]
+            "--out", str(out), "--view", "--view-port", "0", "--check", "1", "--no-plots"]
     with open(log, "wb") as f:
         # this checkout's package, whatever the folder the graph runs in
         p = subprocess.Popen(argv, env=dict(ros_env, PYTHONPATH=str(REPO)), stdout=f,

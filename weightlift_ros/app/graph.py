@@ -262,9 +262,10 @@ def report(graph: Graph, args: argparse.Namespace, folder: RunFolder, session: S
         graph.say(check_line(c))
     info["checks"] = [{k: c.get(k) for k in ("bag", "outcome", "cost", "agrees")} for c in checks]
     info["exit_code"] = int(code)
-    from weightlift_ros.experiments.run_plots import announce  # a plotting error only warns
+    if not args.no_plots:
+        from weightlift_ros.experiments.run_plots import announce  # a plotting error only warns
 
-    announce(folder.path, sys.stderr if args.json else sys.stdout)
+        announce(folder.path, sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(info))
     return code
@@ -311,6 +312,8 @@ def register(sub: Any) -> None:
     p.add_argument("--arm", default="arm.yaml", help="arm/task file for the bag checks")
     p.add_argument("--check", type=int_arg("--check", 0, 1000), default=3,
                    help="bags to check with `weightlift evaluate` afterwards (default 3)")
+    p.add_argument("--no-plots", action="store_true",
+                   help="draw no figures at the end (weightlift plot draws them later)")
     p.add_argument("--progress", type=float_arg("--progress", 0.1, 3600.0), default=10.0,
                    help="s between progress lines")
     p.add_argument("--timeout", type=float_arg("--timeout", 0.0, 1e6), default=0.0,

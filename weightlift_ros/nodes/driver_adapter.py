@@ -37,7 +37,6 @@ executor.
 
 from __future__ import annotations
 
-import os
 import sys
 import threading
 import time
@@ -57,7 +56,6 @@ from std_srvs.srv import Trigger
 
 from weightlift_ros.driver import status
 from weightlift_ros.driver.status import Status
-from weightlift_ros.model import config
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import (
     DERIVED_SEED_RANGE,
@@ -65,7 +63,7 @@ from weightlift_ros.model.units import (
     PAYLOAD_RANGE,
     range_error,
 )
-from weightlift_ros.nodes import descriptors, diagnostics, hot, qos, runner
+from weightlift_ros.nodes import dds_profile, descriptors, diagnostics, hot, qos, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.rosio import cdr, contract, errors
@@ -388,26 +386,13 @@ class DriverAdapter(runner.HotNode):
         self.diag_pub.publish(diagnostics.array(stamp, [event]))
 
 
-# Fast DDS's profile file, read when the process's first participant is made
-PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
-PROFILES_FILE = "fastdds_adapter.xml"
-
-
-def quick_acknowledgements(env: dict[str, str] | os._Environ[str] = os.environ) -> None:
-    """This process's writers ask for acknowledgements every 10 ms (config/fastdds_adapter.xml):
-    the reset's wait for its homing commands' acknowledgements lasted until Fast DDS's periodic
-    heartbeat, 0-3 s. Not over a profile file already given, nor on another middleware."""
-    if env.get(PROFILES_ENV) or env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") not in (
-            "", "rmw_fastrtps_cpp"):
-        return
-    env[PROFILES_ENV] = str(config.resolve(PROFILES_FILE))
-
-
 def main(args: list[str] | None = None) -> int:
     # The hot thread must get the GIL within 0.2 ms of a sample, not CPython's 5 ms; the reset
     # waits for the samples and for the payload node's answer on other executor threads.
     sys.setswitchinterval(0.0002)
-    quick_acknowledgements()
+    # its writers' 10 ms heartbeat: a reset waits for its homing commands' acknowledgements,
+    # which Fast DDS's periodic 3 s heartbeat otherwise brought (config/fastdds_adapter.xml)
+    dds_profile.use_profile(dds_profile.ADAPTER_PROFILE)
     return runner.run_node(DriverAdapter, args, lambda _n: MultiThreadedExecutor(num_threads=3))
 
 

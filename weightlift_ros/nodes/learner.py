@@ -45,7 +45,7 @@ from rclpy.serialization import serialize_message
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.model.config import nest
 from weightlift_ros.model.errors import ConfigError
-from weightlift_ros.nodes import learner_params, presence, qos
+from weightlift_ros.nodes import dds_profile, learner_params, presence, qos
 from weightlift_ros.nodes.clients import Caller, ControllerClient, DriverClient
 from weightlift_ros.nodes.defaults import graph_world
 from weightlift_ros.nodes.errors import (
@@ -85,6 +85,7 @@ def trial_status(record: TrialRecord) -> DiagnosticStatus:
 # --- the node ---------------------------------------------------------------------------------
 class Learner(Node):
     def __init__(self, stop: threading.Event | None = None) -> None:
+        self.joined = time.monotonic()      # when this process joined the domain
         super().__init__(contract.LEARNER_NODE)
         self.stop_event = stop or threading.Event()
         learner_params.declare(self)
@@ -156,6 +157,8 @@ class Learner(Node):
             if time.monotonic() > deadline:
                 raise LearnerError(f"no publisher on {', '.join(missing)} within {within:g} s")
             time.sleep(0.05)
+        # another graph already running here is in the node list only after a while
+        presence.after_joining(self.joined)
         if (other := presence.lasting_clash(self)) is not None:
             raise GraphClash(f"not starting: {other}")
 
@@ -183,7 +186,7 @@ class Learner(Node):
                 raise NodeVanished(f"{e}; not back within {limit:g} s (vanished_wait)")
             time.sleep(0.1)
         # The killed process's node stays in the node list until its DDS participant lease ends
-        # (20 s): until then it looks like a second graph.
+        # (5 s, config/fastdds.xml): until then it looks like a second graph.
         said = False
         while (other := presence.clash(self)) is not None:
             if self.stop_event.is_set():
@@ -331,6 +334,7 @@ class Learner(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    dds_profile.use_profile()
     rclpy.init(args=sys.argv if args is None else args,
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = threading.Event()

@@ -7,7 +7,7 @@ seconds (docs/interfaces.md, "One graph per domain and namespace"; docs/running.
   ``/motor_program/trial_start`` publishers offer a liveliness lease
   (:data:`~weightlift_ros.rosio.contract.LIVELINESS_LEASE`); a reader of each learns within the
   lease that its writer's process is gone, where the node list keeps a SIGKILLed node for the
-  DDS participant lease (20 s) and a service call only times out.
+  DDS participant lease (5 s: config/fastdds.xml) and a service call only times out.
 - :class:`SoleDriver`: a driver refuses to start, and to reset, beside another live driver.
 - :func:`probe` (``python -m weightlift_ros.nodes.presence``): the nodes seen in some domains, for
   ``weightlift graph`` to pick a free domain or check the one it is given.
@@ -29,7 +29,7 @@ from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallb
 from rclpy.node import Node
 from std_msgs.msg import Header, String
 
-from weightlift_ros.nodes import qos
+from weightlift_ros.nodes import dds_profile, qos
 from weightlift_ros.rosio import contract
 
 GRAPH_NODES = (contract.DRIVER_NODE, contract.CONTROLLER_NODE, contract.LEARNER_NODE)
@@ -68,6 +68,18 @@ def clash(node: Node, names: Sequence[str] = GRAPH_NODES,
             return (f"{len(pubs)} {what}s on {contract.resolve(topic, ns)} ({who}) in {where}: "
                     f"one graph per domain and namespace; {how_to_move()}")
     return None
+
+
+# s after a process joins a domain before its node list shows a graph already running there:
+# with config/fastdds.xml every node of a running graph was seen within 0.71 s of joining (34
+# joins, idle and beside a two-process CPU hog; with Fast DDS's defaults 1.6-3.4 s in 18 of 40)
+JOIN_DISCOVERY = 1.0
+
+
+def after_joining(joined: float, window: float = JOIN_DISCOVERY) -> None:
+    """Wait until ``window`` s have passed since ``joined`` (time.monotonic() when the process
+    made its node): before that, no other node in the list is no sign of no other graph."""
+    time.sleep(max(0.0, joined + window - time.monotonic()))
 
 
 # s a clash must last before a node acts on it: discovery can show a publisher before its node's
@@ -114,7 +126,7 @@ class SoleDriver:
     names another on demand (at each reset: two drivers mixed, a trial would be neither one's),
     and a timer on ``clock`` looks every STARTUP_LOOK s for STARTUP_LOOKS looks after the start,
     calling ``refuse(why)`` if it finds one (the running one refuses resets while both are up).
-    A node whose process was killed stays in the node list for the DDS participant lease (20 s)
+    A node whose process was killed stays in the node list for the DDS participant lease (5 s)
     - a driver, or a learner, restarted after it must go on - so only a driver whose
     /robot_description writer is alive counts (this one's own counts as one); the learner checks
     the rest."""
@@ -197,6 +209,7 @@ def probe(domains: Sequence[int], wait: float) -> dict[int, list[tuple[str, str]
     (localhost only, as every process of the project), each domain from a context of its own."""
     nodes: dict[int, Node] = {}
     contexts: list[Context] = []
+    dds_profile.use_profile()
     try:
         for d in domains:
             ctx = Context()
@@ -208,12 +221,13 @@ def probe(domains: Sequence[int], wait: float) -> dict[int, list[tuple[str, str]
             return {d: sorted((s, n) for n, s in node.get_node_names_and_namespaces()
                               if n != "weightlift_probe") for d, node in nodes.items()}
 
-        # discovery: the existing participants answer a new one's announcements; on a loaded
-        # machine late - so look on while the list still grows (at most 3 * wait in all)
+        # discovery: the existing participants announce themselves every 250 ms
+        # (config/fastdds.xml); a foreign one without that profile every 3 s - so look on while
+        # the list still grows (at most 3 * wait in all)
         time.sleep(wait)
         last, end = seen(), time.monotonic() + 2 * wait
         while time.monotonic() < end:
-            time.sleep(1.0)
+            time.sleep(wait / 2)
             now = seen()
             if now == last:
                 break

@@ -48,7 +48,7 @@ from weightlift_ros.model.config import load_parameters
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.units import VIEW_PORT_RANGE, range_error
 from weightlift_ros.model.world import World
-from weightlift_ros.nodes import qos
+from weightlift_ros.nodes import dds_profile, qos
 from weightlift_ros.nodes.clients import Caller, DriverClient
 from weightlift_ros.nodes.errors import CallError, ReplayError
 from weightlift_ros.nodes.markers import ArmMarkers
@@ -362,6 +362,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     sim = spawn_simulator(env) if args.verify and not args.no_spawn else None
+    dds_profile.use_profile()
     rclpy.init(args=["replay", *ros_args], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())

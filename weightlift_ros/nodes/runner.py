@@ -16,6 +16,7 @@ from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from weightlift_ros.nodes import dds_profile
 from weightlift_ros.nodes.errors import StartupError
 from weightlift_ros.nodes.hot import EXECUTOR, HotThread
 from weightlift_ros.run.exit_codes import ExitCode
@@ -33,6 +34,7 @@ def run_node(node_cls: Callable[..., N], args: list[str] | None = None,
     (its ``close()``, if it has one), destroy it and shut down. Returns the exit code: 0 after a
     signal, 2 (``BAD_INPUT``) for a :class:`StartupError` (its message printed on one line)."""
     argv = sys.argv if args is None else args
+    dds_profile.use_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
 

@@ -119,7 +119,8 @@ class TopicSpec:
     why: str
     # The liveliness lease (s) the publisher offers (AUTOMATIC), so that a subscriber learns within
     # about this long that its writer's process is gone (a SIGKILL sends no goodbye; DDS itself
-    # notices a vanished participant only after its 20 s lease); None: no lease.
+    # notices a vanished participant only after its 5 s lease, config/fastdds.xml); None: no
+    # lease.
     lease: float | None = None
 
 
