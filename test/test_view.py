@@ -198,7 +198,7 @@ def test_a_bag_played_to_a_foxglove_client(bag: tuple[Path, Any, Any], subprotoc
     path, result, tr = bag
     env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(REPO))
     p = subprocess.Popen([sys.executable, "-m", "weightlift_ros.app.cli", "view", str(path),
-                          "--port", "0", "--speed", "4"], env=env, cwd=REPO,
+                          "--port", "0", "--speed", "20"], env=env, cwd=REPO,
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)
     try:
