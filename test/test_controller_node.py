@@ -14,7 +14,7 @@ import pytest
 
 from test.ros_graph_client import GraphClient
 from test.support.procs import Processes
-from weightlift_ros.engine.imitation import imitation_program
+from test.support.programs import imitation
 from weightlift_ros.model.units import seconds
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes.controller import POLICY_PARAMS
@@ -25,7 +25,7 @@ from weightlift_ros.rosio import cdr, contract
 pytestmark = [pytest.mark.ros]
 
 WORLD = World.load()
-PROGRAM = imitation_program(WORLD)
+PROGRAM = imitation()
 NODE = "motor_program"
 RNG = np.random.default_rng(0)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros.engine.imitation import imitation_program
+from test.support.programs import imitation
 from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.mjsim.plant import MujocoPlant
 from weightlift_ros.model.world import World
@@ -102,7 +102,7 @@ def test_a_move_that_cannot_home_fails_and_says_why() -> None:
 
 
 MODEL, ARENA = WORLD.arm.packed(), WORLD.arena.packed()
-PROGRAM = imitation_program(WORLD)
+PROGRAM = imitation()
 SPEC_RETRACE = HomingSpec(**{**SPEC.__dict__, "acceleration": 16.0, "clearance": 0.02})
 
 

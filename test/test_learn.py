@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros.engine.imitation import imitation_program
+from test.support.programs import imitation
 from weightlift_ros.engine.kernel import Kernel
 from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.model.world import World
@@ -20,7 +20,7 @@ from weightlift_ros.search.schedule import ShapingSchedule
 from weightlift_ros.sim.noise import NoiseStream, SensorNoise
 
 WORLD = World.load()
-PROGRAM = imitation_program(WORLD)
+PROGRAM = imitation()
 SHORT = ShapingSchedule.load("learning_short.yaml")
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from test.ros_graph_client import GraphClient, run_graph_trial
 from test.support.procs import Processes
-from weightlift_ros.engine.imitation import imitation_program
+from test.support.programs import imitation
 from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.model.world import World
 from weightlift_ros.nodes import hot
@@ -24,7 +24,7 @@ from weightlift_ros.sim.noise import SensorNoise
 pytestmark = [pytest.mark.ros]
 
 WORLD = World.load()
-PROGRAM = imitation_program(WORLD)
+PROGRAM = imitation()
 
 
 @pytest.fixture(params=[hot.DDS_THREAD, hot.WAIT_SET, hot.EXECUTOR],

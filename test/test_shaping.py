@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from weightlift_ros.engine.imitation import imitation_program
+from test.support.programs import imitation
 from weightlift_ros.model.config import load_parameters
 from weightlift_ros.model.errors import ConfigError
 from weightlift_ros.model.world import World
@@ -25,7 +25,7 @@ from weightlift_ros.search.trial_record import TrialRecord
 from weightlift_ros.sim.judge import TrialResult
 
 WORLD = World.load()
-PROGRAM = imitation_program(WORLD)
+PROGRAM = imitation()
 PAPER = ShapingSchedule.load()
 SMALL = replace(PAPER, timing=replace(PAPER.timing, trials=3), pd=replace(PAPER.pd, trials=5))
 

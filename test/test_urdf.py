@@ -14,7 +14,6 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-import yourdfpy
 
 from weightlift_ros.app import cli
 from weightlift_ros.dynamics import forward_dynamics
@@ -176,6 +175,8 @@ def test_the_mapping_keeps_the_sense_of_rotation() -> None:
 
 
 def test_an_independent_parser_reads_the_models_values(tmp_path: Path) -> None:
+    import yourdfpy  # here, not at collection: it takes 0.5 s to import (trimesh, ...)
+
     path = tmp_path / "arm.urdf"
     path.write_text(robot_description(WORLD, 3.25))
     robot = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
