@@ -41,6 +41,10 @@ $(STAMP): $(RUN_STAMP) requirements-dev.txt
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --compile-bytecode -r requirements-dev.txt
 	@# and the rest of them (the homing move, the envs): 10 s, which each test worker would pay
 	$(BIN)/python -m weightlift_ros.warm --all
+	@# pytest's assertion-rewritten test modules, cached as bytecode is: under
+	@# PYTHONDONTWRITEBYTECODE each worker of every run rewrote all of them again (a fresh clone's
+	@# `make test-fast` 33-35 s against 27 s with them cached; this costs 6 s once)
+	env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest -q --collect-only -p no:cacheprovider test > /dev/null
 	touch $(STAMP)
 
 run: $(RUN_STAMP)
