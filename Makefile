@@ -23,7 +23,7 @@ $(RUN_STAMP): requirements.txt setup.py setup.cfg package.xml pyproject.toml
 	@$(PY) -c 'import sys; v = sys.version_info[:2]; sys.exit(0 if v == (3, 11) else f"make: PY=$(PY) is Python {v[0]}.{v[1]}; the ROS 2 Jazzy wheels in requirements.txt need Python 3.11 (e.g. make PY=python3.11 ...)")'
 	$(PY) -m venv $(VENV)
 	@# uv resolves and downloads in parallel: the same pinned set as pip in a third of the time
-	@# (112 s against 37 s here from cold caches). Bytecode is compiled at install, as pip does:
+	@# (112 s against 20 s here from cold caches). Bytecode is compiled at install, as pip does:
 	@# with PYTHONDONTWRITEBYTECODE set, nothing would cache it later.
 	$(BIN)/pip install --quiet $(UV)
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --compile-bytecode -r requirements.txt

@@ -95,14 +95,7 @@ def homed_starts(run: Path, world: World,
 def homing_spec() -> HomingSpec:
     """The adapter's homing move as config/nodes.yaml sets it."""
     d = Defaults("driver_adapter")
-    return HomingSpec(frequency=float(d["homing_frequency"]), damping=float(d["homing_damping"]),
-                      speed=float(d["homing_speed"]),
-                      position_tolerance=float(d["homing_position_tolerance"]),
-                      velocity_tolerance=float(d["homing_velocity_tolerance"]),
-                      hold_ns=round(float(d["homing_hold"]) * 1e9),
-                      timeout_ns=round(float(d["homing_timeout"]) * 1e9),
-                      acceleration=float(d["homing_acceleration"]),
-                      clearance=float(d["homing_clearance"]))
+    return HomingSpec.from_parameters(lambda name: float(d[name]))
 
 
 def steps_to_home(world: World, q: tuple[float, ...], qd: tuple[float, ...], payload: float,

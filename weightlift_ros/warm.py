@@ -15,6 +15,7 @@ from weightlift_ros.dynamics import forward_dynamics, inverse_dynamics
 from weightlift_ros.engine.imitation import imitation_program
 from weightlift_ros.engine.kernel import Kernel
 from weightlift_ros.engine.trial import run_trial
+from weightlift_ros.model.config import load_parameters
 from weightlift_ros.model.world import World
 from weightlift_ros.sim.geometry import clearance_at, joint_points
 from weightlift_ros.sim.homing import HomingMove, HomingSpec
@@ -33,9 +34,8 @@ def warm(everything: bool = False) -> None:
         return
     clearance_at(model, arena, z)
     # a reset of the bare arm: the trial's path retraced to the start (driver_adapter)
-    spec = HomingSpec(frequency=8.0, damping=1.0, speed=4.0, position_tolerance=1e-3,
-                      velocity_tolerance=1e-2, hold_ns=50_000_000, timeout_ns=30_000_000_000,
-                      acceleration=16.0, clearance=0.02)
+    params = load_parameters("nodes.yaml", "driver_adapter")
+    spec = HomingSpec.from_parameters(lambda name: float(params[name]))
     t = run_trial(world, program, 0.0, record=True)
     assert t.trajectory is not None
     path = JointPath(model, arena, spec.clearance)

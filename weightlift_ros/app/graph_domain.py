@@ -16,9 +16,7 @@ from weightlift_ros.rosio import contract
 
 PROBE_MODULE = "weightlift_ros.nodes.presence"
 PROBE_DOMAINS = 5   # domains looked at together when picking one
-# s of discovery per look, longer while the node list still grows: a graph's nodes announce
-# themselves every 250 ms (config/fastdds.xml) and were all seen within 0.71 s of joining
-PROBE_WAIT = 1.0
+PROBE_WAIT = contract.DISCOVERY_WINDOW    # s of discovery a look, longer while the list grows
 # FastDDS maps domain d to UDP ports 7400 + 250 d + ...: 232 is the highest that fits
 DOMAIN_RANGE = (0, 232)
 # the ROS names of the graph's nodes: one of them in a domain and namespace means another graph

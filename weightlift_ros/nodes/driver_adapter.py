@@ -40,6 +40,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -347,15 +348,8 @@ class DriverAdapter(runner.HotNode):
         return ""
 
     def _spec(self) -> HomingSpec:
-        p = self.p
-        return HomingSpec(frequency=p("homing_frequency"), damping=p("homing_damping"),
-                          speed=p("homing_speed"),
-                          position_tolerance=p("homing_position_tolerance"),
-                          velocity_tolerance=p("homing_velocity_tolerance"),
-                          hold_ns=round(p("homing_hold") * 1e9),
-                          timeout_ns=round(p("homing_timeout") * 1e9),
-                          acceleration=p("homing_acceleration"),
-                          clearance=self._path.margin)
+        # the clearance the path was built with (homing_clearance is read at start-up only)
+        return replace(HomingSpec.from_parameters(self.p), clearance=self._path.margin)
 
     def _home_now(self) -> tuple[HomingMove, str]:
         # The law's model carries the payload on the arm (the one just mounted).

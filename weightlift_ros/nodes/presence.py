@@ -70,13 +70,7 @@ def clash(node: Node, names: Sequence[str] = GRAPH_NODES,
     return None
 
 
-# s after a process joins a domain before its node list shows a graph already running there:
-# with config/fastdds.xml every node of a running graph was seen within 0.71 s of joining (34
-# joins, idle and beside a two-process CPU hog; with Fast DDS's defaults 1.6-3.4 s in 18 of 40)
-JOIN_DISCOVERY = 1.0
-
-
-def after_joining(joined: float, window: float = JOIN_DISCOVERY) -> None:
+def after_joining(joined: float, window: float = contract.DISCOVERY_WINDOW) -> None:
     """Wait until ``window`` s have passed since ``joined`` (time.monotonic() when the process
     made its node): before that, no other node in the list is no sign of no other graph."""
     time.sleep(max(0.0, joined + window - time.monotonic()))

@@ -124,6 +124,13 @@ class TopicSpec:
     lease: float | None = None
 
 
+# s after a process joins a domain before its node list shows a graph already running there:
+# every process of the graph announces itself every 250 ms (config/fastdds.xml), and all nodes of
+# a running graph were seen within 0.71 s of joining (34 joins, idle and beside a two-process CPU
+# hog; with Fast DDS's defaults 1.6-3.4 s in 18 of 40). The learner's first look for another
+# graph and `weightlift graph`'s domain probe wait this long.
+DISCOVERY_WINDOW = 1.0
+
 # 2 s: Fast DDS asserts an AUTOMATIC writer's liveliness every 2/3 of its lease, so a process
 # stalled for less than ~0.7 s (a loaded 2-core machine stalls for 100s of ms) is not taken for
 # gone, and a vanished driver or controller is named within about 2 s.

@@ -32,6 +32,7 @@ this law homes at every lag measured (0-30 steps, ``bench/bare_arm_homing.py --d
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,6 +154,19 @@ class HomingSpec:
     # replay the motion backwards where no slow way fits: off by default, since tracked on a
     # model it can still touch on an arm whose dynamics differ (1 of 2 tried on MuJoCo's)
     replay: bool = False
+
+    @classmethod
+    def from_parameters(cls, p: Callable[[str], float]) -> HomingSpec:
+        """The spec from driver_adapter's ``homing_*`` parameters (``p(name)`` their values;
+        seconds become nanoseconds)."""
+        return cls(frequency=float(p("homing_frequency")), damping=float(p("homing_damping")),
+                   speed=float(p("homing_speed")),
+                   position_tolerance=float(p("homing_position_tolerance")),
+                   velocity_tolerance=float(p("homing_velocity_tolerance")),
+                   hold_ns=round(float(p("homing_hold")) * 1e9),
+                   timeout_ns=round(float(p("homing_timeout")) * 1e9),
+                   acceleration=float(p("homing_acceleration")),
+                   clearance=float(p("homing_clearance")))
 
 
 class HomingMove:
