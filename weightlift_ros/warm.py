@@ -1,13 +1,19 @@
 """Compile the core's formulas into numba's on-disk cache once, at set-up, as pip compiles
-bytecode: ``python -m weightlift_ros.warm`` the graph's (the plant's step and the trial kernel, 6 s:
-``make run``), with ``--all`` also the homing move with its retrace and the batched env step (10 s
-more: ``make setup``, for the tests and the bare arm). Every process that first needs one would
-otherwise compile it - each node of the first graph, each test worker.
+bytecode. ``python -m weightlift_ros.warm [PART ...]`` compiles the parts named (default:
+``graph``): ``graph`` the graph's (the plant's step and the trial kernel, 6 s: ``make run``),
+``homing`` the bare arm's reset (the homing move with its retrace, 8 s), ``envs`` the Gymnasium
+envs' batched step (2 s; needs the ``rl`` extra). Every process that first needs one would
+otherwise compile it - each node of the first graph, each test worker. The parts share no
+formula a caller compiles, so ``make setup`` compiles them in separate processes at once (numba's
+cache files are written whole, by rename).
 
 Each runs through the callers that use it (a trial, a homing move from that trial's end), so
 numba compiles the signatures they call with; nothing here is kept."""
 
 from __future__ import annotations
+
+import sys
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,15 +29,18 @@ from weightlift_ros.sim.plant import Plant
 from weightlift_ros.sim.retrace import JointPath
 
 
-def warm(everything: bool = False) -> None:
+def warm_graph() -> None:
     world, z = World.load(), np.zeros(3)
     program = imitation_program(world)                 # a trial on the plant, step by step
     Kernel(world).evaluate(program, 0.5)               # the compiled trial
     forward_dynamics(z, z, z, 0.0), inverse_dynamics(z, z, z, 0.0)
+    joint_points(world.arm.packed(), z)
+
+
+def warm_homing() -> None:
+    world, z = World.load(), np.zeros(3)
+    program = imitation_program(world)
     model, arena = world.arm.packed(), world.arena.packed()
-    joint_points(model, z)
-    if not everything:
-        return
     clearance_at(model, arena, z)
     # a reset of the bare arm: the trial's path retraced to the start (driver_adapter)
     params = load_parameters("nodes.yaml", "driver_adapter")
@@ -47,16 +56,30 @@ def warm(everything: bool = False) -> None:
     move = HomingMove(world.arm, world.task.start, 0.0, spec, world.arena, path)
     while (tau := move.answer(plant.k * plant.step_ns, plant.q, plant.qd)) is not None:
         plant.apply(tau)
-    try:            # the Gymnasium envs' batched step (the `rl` extra: the tests' set)
-        from weightlift_ros.envs.vector import TorqueVectorEnv
-    except ImportError:
-        return
+
+
+def warm_envs() -> None:
+    # the `rl` extra: the tests' set
+    from weightlift_ros.envs.vector import TorqueVectorEnv
+
     env = TorqueVectorEnv(2)
     env.reset(seed=0)
     env.step(np.zeros((2, 3)))
 
 
-if __name__ == "__main__":
-    import sys
+PARTS: dict[str, Callable[[], None]] = {"graph": warm_graph, "homing": warm_homing, "envs": warm_envs}
 
-    warm(everything="--all" in sys.argv[1:])
+
+def main(argv: list[str] | None = None) -> int:
+    names = sys.argv[1:] if argv is None else argv
+    unknown = [n for n in names if n not in PARTS]
+    if unknown:
+        print(f"warm: unknown part {unknown[0]!r}; the parts are {', '.join(PARTS)}", file=sys.stderr)
+        return 2
+    for name in names or ["graph"]:
+        PARTS[name]()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
