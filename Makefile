@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 RUN_STAMP := $(VENV)/.installed-run
 BASE_STAMP := $(VENV)/.installed-base
 UV := uv==0.13.15
-WORKERS ?= 3
+WORKERS ?= 2
 # ROS traffic stays on this machine; a domain of its own per invocation (tests pick their own).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 90) + 10 )))
@@ -65,12 +65,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check weightlift_ros test bench
 	$(BIN)/mypy
 
-# Three xdist workers on 2 cores (WORKERS=...), tests handed out as workers come free (the slow
-# ones first: test/conftest.py); `loadgroup` keeps a module that shares one costly fixture on one
-# worker (test_ray.py: one Ray). Each test that joins ROS holds a domain of its own
+# Two xdist workers (WORKERS=...), tests handed out as workers come free (the slow ones first:
+# test/conftest.py); `loadgroup` keeps a module that shares one costly fixture on one worker
+# (test_ray.py: one Ray). Each test that joins ROS holds a domain of its own
 # (test/support/procs.py), so the workers' graphs never meet. The suite is CPU-bound (the cores
-# busy 85 % of the time with two workers: docs/architecture.md); a third fills the gaps in which
-# a real-process test waits on its processes' round trips.
+# busy 85 % of the time: docs/architecture.md): a third worker gave 2-3 % (315 s of pytest
+# against 321-333) and, beside the CPU hog, the load at which two tests' races showed.
 # Lint is a test of the suite (test/test_suite_rules.py): mypy's cold minute runs on a worker
 # beside the real-process tests rather than before them.
 test: $(STAMP)

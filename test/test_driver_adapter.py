@@ -131,8 +131,10 @@ def test_a_real_arm_asks_an_operator_for_the_payload(processes: Processes,
         res = c.trigger(contract.RESET, HOMING_WAIT)
         assert not res.success
         assert "an operator must mount it" in res.message and "mounted_payload:=1.5" in res.message
-        warn = [s for s in c.statuses(contract.DRIVER_STATUS) if s["_message"].startswith("operator")]
-        assert warn and warn[-1]["payload_mass"] == "1.5"
+        # the status goes out on /diagnostics beside the service's answer: it may come after it
+        warn = c.wait_for(lambda: [s for s in c.statuses(contract.DRIVER_STATUS)
+                                   if s["_message"].startswith("operator")], 10, "the operator's status")
+        assert warn[-1]["payload_mass"] == "1.5"
         # The operator mounts it (here: the bare arm's parameter) and says so.
         assert c.set_params(contract.BARE_ARM_NODE, {"payload_mass": 1.5}) == [(True, "")]
         assert c.set_params(contract.DRIVER_NODE, {"mounted_payload": 1.5}) == [(True, "")]

@@ -18,7 +18,17 @@ from pathlib import Path
 
 import pytest
 
-from test.support.graph import GRAPH_CONFIG, ONE_PAYLOAD, ONE_PAYLOAD_TRIALS, SHORT, WORLD, node_cmd, wait_for
+from test.support.graph import (
+    GRAPH_CONFIG,
+    ONE_PAYLOAD,
+    ONE_PAYLOAD_TRIALS,
+    SHORT,
+    TINY,
+    TRIALS,
+    WORLD,
+    node_cmd,
+    wait_for,
+)
 from test.support.procs import Processes
 from weightlift_ros.rosio import bag_reader, contract
 from weightlift_ros.run.learn import learn_run
@@ -46,11 +56,13 @@ def comparable(folder: RunFolder) -> list[dict[str, object]]:
 def test_two_namespaced_graphs_share_a_domain_and_equal_their_solo_runs(
         ros_env: dict[str, str], tmp_path: Path) -> None:
     schedules = {}
-    for ns, seed in (("arm1", 3), ("arm2", 4)):      # other seeds: crossed streams would show
-        schedules[ns] = tmp_path / f"{ns}.yaml"
-        # ONE_PAYLOAD, not SHORT: /arm1 must still be running when the third graph looks (a
-        # quiet machine runs a short schedule in seconds)
-        schedules[ns].write_text(ONE_PAYLOAD.replace("seed: 3", f"seed: {seed}"))
+    # /arm1 must still be running when the third graph has started and looks: TINY's 18 trials
+    # (a quiet machine runs ONE_PAYLOAD's 9 in seconds, and beside a CPU hog the third graph's
+    # three processes once took longer to start than /arm1 took to finish them)
+    trials = {"arm1": TRIALS, "arm2": ONE_PAYLOAD_TRIALS}
+    for ns, seed, text in (("arm1", 3, TINY), ("arm2", 4, ONE_PAYLOAD)):   # other seeds: crossed
+        schedules[ns] = tmp_path / f"{ns}.yaml"                             # streams would show
+        schedules[ns].write_text(text.replace("seed: 3", f"seed: {seed}"))
     procs = {ns: subprocess.Popen(graph_argv(schedules[ns], tmp_path / ns, ns), env=ros_env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                   start_new_session=True, cwd=tmp_path)
@@ -63,7 +75,8 @@ def test_two_namespaced_graphs_share_a_domain_and_equal_their_solo_runs(
         assert procs["arm1"].poll() is None, procs["arm1"].communicate()[0][-4000:]
         third = subprocess.run(graph_argv(schedules["arm1"], tmp_path / "third", "arm1"),
                                env=ros_env, capture_output=True, text=True, timeout=120)
-        assert third.returncode == 2, third.stdout[-2000:] + third.stderr[-2000:]
+        assert third.returncode == 2, (f"/arm1 still running after it: {procs['arm1'].poll() is None}\n"
+                                       + third.stdout[-2000:] + third.stderr[-2000:])
         err = third.stderr.strip().splitlines()
         assert len(err) == 1, third.stderr
         assert f"ROS_DOMAIN_ID={ros_env['ROS_DOMAIN_ID']}, namespace /arm1 already has" in err[0]
@@ -85,13 +98,13 @@ def test_two_namespaced_graphs_share_a_domain_and_equal_their_solo_runs(
     for ns, seed in (("arm1", 3), ("arm2", 4)):
         assert procs[ns].returncode == 0, outs[ns][-4000:]
         info = json.loads(outs[ns].strip().splitlines()[-1])
-        assert info["namespace"] == f"/{ns}" and info["trials"] == ONE_PAYLOAD_TRIALS
+        assert info["namespace"] == f"/{ns}" and info["trials"] == trials[ns]
         assert info["ros_domain_id"] == int(ros_env["ROS_DOMAIN_ID"])
         folder = RunFolder(tmp_path / ns, 0)
         # the solo run: the same schedule and seed, in process
         ref = learn_run(WORLD, ShapingSchedule.load(str(schedules[ns])), seed=seed, run=0,
                         out=tmp_path / f"{ns}_solo")
-        assert ref["trials"] == ONE_PAYLOAD_TRIALS
+        assert ref["trials"] == trials[ns]
         solo = RunFolder(tmp_path / f"{ns}_solo", 0)
         mine, theirs = folder.records(), solo.records()
         for a, b in zip(mine, theirs, strict=True):
