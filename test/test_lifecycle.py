@@ -25,9 +25,19 @@ pytestmark = [pytest.mark.ros]
 NODE = contract.DRIVER_NODE
 
 
-def state(c: GraphClient) -> str:
-    res = c._call(GetState, contract.node_name(NODE, "get_state"), GetState.Request())
+def state(c: GraphClient, timeout: float = 30.0) -> str:
+    res = c._call(GetState, contract.node_name(NODE, "get_state"), GetState.Request(), timeout)
     return str(res.current_state.label)
+
+
+def first_state(c: GraphClient) -> str | None:
+    """The state, asked again while no answer comes: a node that has just come up can answer
+    before discovery has matched this client's response reader, and that answer is lost (asking
+    is idempotent, a transition is not: only this first look retries)."""
+    try:
+        return state(c, timeout=3.0)
+    except TimeoutError:
+        return None
 
 
 def change(c: GraphClient, transition: int) -> bool:
@@ -64,7 +74,7 @@ def managed(processes: Processes, ros_domain: int) -> Iterator[GraphClient]:
 def test_transitions_and_commands_ignored_while_inactive(managed: GraphClient,
                                                          processes: Processes) -> None:
     c = managed
-    assert c.wait_for(lambda: state(c), 30, "get_state") == "unconfigured"
+    assert c.wait_for(lambda: first_state(c), 60, "get_state") == "unconfigured"
     assert c.raw(contract.JOINT_STATES) == []      # no publisher before configure
     assert change(c, Transition.TRANSITION_CONFIGURE)
     assert state(c) == "inactive"
