@@ -13,10 +13,10 @@ WORKERS ?= 2
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 90) + 10 )))
 # Every process make starts caches the bytecode of what it imports, once, in .venv (and the
-# repository's __pycache__, ignored by git), whatever the caller's PYTHONDONTWRITEBYTECODE: with
-# it set (as CI sets it) each of the suite's 200 processes compiled its imports again, and
-# compiling all 11 700 installed modules at install instead (uv --compile-bytecode) took 14 s of
-# the 17 s the tests' set takes to install - for the 2-3 000 that anything here imports.
+# repository's __pycache__, ignored by git), whatever the caller's PYTHONDONTWRITEBYTECODE (CI
+# sets it): the runtime set is compiled at install (every node and test imports from it), the
+# tests' tools on first import - compiling all of theirs at install (Ray, the URDF check's
+# networkx and OpenGL: 7 000 modules, a few hundred of them imported) took 5-8 s.
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: setup run test test-fast lint bench clean
@@ -34,7 +34,7 @@ $(BASE_STAMP): requirements.txt setup.py setup.cfg package.xml pyproject.toml
 	@# uv resolves and downloads in parallel: the same pinned set as pip in a third of the time
 	@# (112 s against 20 s here from cold caches, both compiling bytecode at install).
 	$(BIN)/pip install --quiet $(UV)
-	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
+	$(BIN)/uv pip install --quiet --python $(BIN)/python --compile-bytecode -r requirements.txt
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps -e .
 	@# The package's own modules compiled before any process imports them: the first graph's
 	@# nodes (or the suite's first processes) would all compile them at once, 0.15 s each.

@@ -24,6 +24,7 @@ from weightlift_ros.engine.trial import run_trial
 from weightlift_ros.model.config import load_parameters
 from weightlift_ros.model.world import World
 from weightlift_ros.sim.geometry import clearance_at, joint_points
+from weightlift_ros.sim.holdable import holdable_nodes
 from weightlift_ros.sim.homing import HomingMove, HomingSpec
 from weightlift_ros.sim.plant import Plant
 from weightlift_ros.sim.retrace import JointPath
@@ -42,6 +43,10 @@ def warm_homing() -> None:
     program = imitation_program(world)
     model, arena = world.arm.packed(), world.arena.packed()
     clearance_at(model, arena, z)
+    # a heavy end's planned way (sim/holdable.py): its grid of the postures the arm can be held in
+    axis = np.array([0.0, 0.1])
+    holdable_nodes(model, arena, axis, axis, axis, 1.0, 0.05, 40.0,
+                   np.zeros((2, 2, 2), dtype=np.bool_), np.zeros(3))
     # a reset of the bare arm: the trial's path retraced to the start (driver_adapter)
     params = load_parameters("nodes.yaml", "driver_adapter")
     spec = HomingSpec.from_parameters(lambda name: float(params[name]))
