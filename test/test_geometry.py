@@ -96,15 +96,22 @@ def test_seg_seg_distance_matches_sampling(ax: float, ay: float, bx: float, by: 
 
 
 def test_distance_special_cases() -> None:
-    # crossing segments, touching at an end, parallel, inside a rectangle, degenerate segments
-    assert seg_seg_d2(-1, 0, 1, 0, 0, -1, 0, 1) == 0.0
-    assert seg_seg_d2(0, 0, 1, 0, 1, 0, 2, 5) == 0.0
-    assert seg_seg_d2(0, 0, 1, 0, 0, 2, 1, 2) == pytest.approx(4.0)
-    assert seg_seg_d2(0, 0, 0, 0, 3, 4, 3, 4) == pytest.approx(25.0)
-    assert seg_rect_d2(0.1, 0.1, 0.2, 0.2, 0, 1, 0, 1) == 0.0           # wholly inside
-    assert seg_rect_d2(-1, 0.5, 2, 0.5, 0, 1, 0, 1) == 0.0              # through, no end inside
-    assert seg_rect_d2(-1, 2, 2, 2, 0, 1, 0, 1) == pytest.approx(1.0)   # above, parallel
-    assert seg_rect_d2(2, 3, 2, 3, 0, 1, 0, 1) == pytest.approx(5.0)    # a point off a corner
+    # crossing segments, touching at an end, parallel, inside a rectangle, degenerate segments;
+    # as floats, the one signature the arm's geometry has (integers would compile another)
+    def seg_seg(*v: float) -> float:
+        return float(seg_seg_d2(*map(float, v)))
+
+    def seg_rect(*v: float) -> float:
+        return float(seg_rect_d2(*map(float, v)))
+
+    assert seg_seg(-1, 0, 1, 0, 0, -1, 0, 1) == 0.0
+    assert seg_seg(0, 0, 1, 0, 1, 0, 2, 5) == 0.0
+    assert seg_seg(0, 0, 1, 0, 0, 2, 1, 2) == pytest.approx(4.0)
+    assert seg_seg(0, 0, 0, 0, 3, 4, 3, 4) == pytest.approx(25.0)
+    assert seg_rect(0.1, 0.1, 0.2, 0.2, 0, 1, 0, 1) == 0.0           # wholly inside
+    assert seg_rect(-1, 0.5, 2, 0.5, 0, 1, 0, 1) == 0.0              # through, no end inside
+    assert seg_rect(-1, 2, 2, 2, 0, 1, 0, 1) == pytest.approx(1.0)   # above, parallel
+    assert seg_rect(2, 3, 2, 3, 0, 1, 0, 1) == pytest.approx(5.0)    # a point off a corner
 
 
 # --- the arena -----------------------------------------------------------------------------------
