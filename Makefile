@@ -50,16 +50,18 @@ $(RUN_STAMP): $(BASE_STAMP)
 
 # The tests' tools, and every formula compiled (the graph's; the homing move's, 14 s, which each
 # test worker would pay; the envs'), three processes beside the install on 2 cores: 17 s where
-# one after the other took 27 (weightlift_ros/warm.py). Last, pytest's assertion-rewritten test
-# modules, cached once before the workers start rather than by each of them at once. Collecting
-# imports the graph's formulas: after their compile, not beside.
+# one after the other took 27 (weightlift_ros/warm.py). The bytecode of the tools that tests
+# import in other processes or late (Ray's workers, the URDF check's), by importing them once.
+# Last, pytest's assertion-rewritten test modules, cached once before the workers start rather
+# than by each of them at once. Collecting imports the graph's formulas: after their compile.
 $(STAMP): $(BASE_STAMP) requirements-dev.txt
 	$(BIN)/python -m weightlift_ros.warm homing & homing=$$!; \
 	$(BIN)/python -m weightlift_ros.warm graph & graph=$$!; \
 	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements-dev.txt \
+	  && { $(BIN)/python -c "import ray, yourdfpy, pinocchio" & tools=$$!; } \
 	  && wait $$graph && $(BIN)/python -m weightlift_ros.warm envs \
 	  && $(BIN)/python -m pytest -q --collect-only -p no:cacheprovider test > /dev/null; \
-	done=$$?; wait $$homing && [ $$done = 0 ]
+	done=$$?; wait $$homing && wait $$tools && [ $$done = 0 ]
 	touch $(RUN_STAMP) $(STAMP)
 
 run: $(RUN_STAMP)
