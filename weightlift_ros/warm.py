@@ -1,11 +1,12 @@
 """Compile the core's formulas into numba's on-disk cache once, at set-up, as pip compiles
 bytecode. ``python -m weightlift_ros.warm [PART ...]`` compiles the parts named (default:
 ``graph``): ``graph`` the graph's (the plant's step and the trial kernel, 6 s: ``make run``),
-``homing`` the bare arm's reset (the homing move with its retrace, 8 s), ``envs`` the Gymnasium
-envs' batched step (2 s; needs the ``rl`` extra). Every process that first needs one would
-otherwise compile it - each node of the first graph, each test worker. The parts share no
-formula a caller compiles, so ``make setup`` compiles them in separate processes at once (numba's
-cache files are written whole, by rename).
+``homing`` the bare arm's reset (the homing move with its retrace, and the trial it retraces:
+14 s alone, 10 s after ``graph``), ``envs`` the Gymnasium envs' batched step (2 s; needs the
+``rl`` extra). Every process that first needs one would otherwise compile it - each node of the
+first graph, each test worker. ``make setup`` runs the parts in separate processes at once: a
+formula two of them need (the plant's step) is then compiled by both, and numba writes each
+cache file whole, by rename.
 
 Each runs through the callers that use it (a trial, a homing move from that trial's end), so
 numba compiles the signatures they call with; nothing here is kept."""
