@@ -8,6 +8,7 @@ from __future__ import annotations
 import signal
 import time
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -16,10 +17,13 @@ from test.support.procs import Processes
 from weightlift_ros.model import config
 from weightlift_ros.nodes.dds_profile import (
     ADAPTER_PROFILE,
+    FAST_DDS_LEASE,
     GRAPH_PROFILE,
     PROFILES_ENV,
+    participant_lease,
     use_profile,
 )
+from weightlift_ros.nodes.presence import STARTUP_LOOK, STARTUP_LOOKS, another_driver
 
 NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
 
@@ -32,11 +36,54 @@ def participant(name: str) -> bytes:
 
 
 def lease_s(name: str) -> float:
-    root = ET.parse(config.resolve(name)).getroot()
-    lease = root.find(f"{NS}participant/{NS}rtps/{NS}builtin/{NS}discovery_config/"
-                      f"{NS}leaseDuration")
-    assert lease is not None
-    return float(lease.findtext(f"{NS}sec", "0")) + 1e-9 * float(lease.findtext(f"{NS}nanosec", "0"))
+    return participant_lease({PROFILES_ENV: str(config.resolve(name))})
+
+
+def test_the_participant_lease_is_the_profiles_or_fast_ddss(tmp_path: Path) -> None:
+    assert lease_s(GRAPH_PROFILE) == lease_s(ADAPTER_PROFILE) == 5.0
+    assert participant_lease({}) == FAST_DDS_LEASE == 20.0
+    assert participant_lease({PROFILES_ENV: str(config.resolve(GRAPH_PROFILE)),
+                              "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}) == FAST_DDS_LEASE
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<profiles")
+    assert participant_lease({PROFILES_ENV: str(bad)}) == FAST_DDS_LEASE
+    assert participant_lease({PROFILES_ENV: str(tmp_path / "missing.xml")}) == FAST_DDS_LEASE
+    # a lease in a participant profile that is not the default one is not what a node gets
+    other = tmp_path / "other.xml"
+    other.write_text(config.resolve(GRAPH_PROFILE).read_text().replace(
+        'is_default_profile="true"', 'is_default_profile="false"'))
+    assert participant_lease({PROFILES_ENV: str(other)}) == FAST_DDS_LEASE
+
+
+def test_a_startup_look_refuses_a_lasting_or_live_driver_not_a_killed_one() -> None:
+    """The driver's startup looks (nodes/presence.py ``another_driver``), every STARTUP_LOOK s:
+    a driver counted alive is refused at once; one in the node list but not in the count (this
+    driver's own writer out of the count) once it outlasts the lease; a killed one, which leaves
+    the node list within the lease, never."""
+    lease = lease_s(GRAPH_PROFILE)
+    lasting = lease + 2 * STARTUP_LOOK
+
+    def looks(seen: list[tuple[bool, int]]) -> int | None:
+        """The look (0-based) that refuses, or None."""
+        since: float | None = None
+        for i, (clashing, alive) in enumerate(seen):
+            since, another = another_driver(clashing, alive, since, i * STARTUP_LOOK, lasting)
+            if another:
+                return i
+        return None
+
+    n = STARTUP_LOOKS
+    assert looks([(True, 2)] + [(True, 1)] * (n - 1)) == 0
+    # alive but out of the count: refused on the first look past the lease and two looks
+    first = next(i for i in range(n) if i * STARTUP_LOOK > lasting)
+    assert looks([(True, 1)] * n) == first == 5
+    # killed just before this one started: in the list for the lease, counted by nobody
+    gone = int(lease // STARTUP_LOOK) + 1
+    assert looks([(True, 1)] * gone + [(False, 1)] * (n - gone)) is None
+    assert looks([(True, 0)] * gone + [(False, 0)] * (n - gone)) is None
+    # a clash the node list lost for one look starts its time again
+    assert looks([(True, 1)] * 4 + [(False, 1)] + [(True, 1)] * (n - 5)) == 5 + first
+    assert looks([(False, 1)] * n) is None and looks([(False, 2)] * n) is None
 
 
 def test_every_process_gets_the_graph_profile_and_the_adapter_its_own() -> None:

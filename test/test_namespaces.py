@@ -140,10 +140,10 @@ def test_a_second_controller_or_simulator_is_refused(processes: Processes, tmp_p
     d = int(ros_env["ROS_DOMAIN_ID"])
     wait_for(lambda: seen_nodes(ros_env, [d])[d].count(("/", "motor_program")) == 2, 120,
              "a probe to see both controllers", processes)
-    learner = processes.start("learner", node_cmd(
+    processes.start("learner", node_cmd(
         "weightlift_ros.nodes.learner", "--params-file", cfg, "--params-file", str(schedule),
         "--params-file", str(mine)))
-    assert learner.wait(300) == 5, processes.log("learner")
+    assert processes.exit_code("learner", 300) == 5, processes.log("learner")
     lines = [ln for ln in processes.log("learner").splitlines() if "ERROR" in ln]
     assert len(lines) == 1, processes.log("learner")
     # either sign of the second controller, whichever discovery showed first: its node name or
@@ -155,8 +155,8 @@ def test_a_second_controller_or_simulator_is_refused(processes: Processes, tmp_p
     assert "--namespace" in lines[0] and "ROS_DOMAIN_ID" in lines[0]
     assert not RunFolder(tmp_path / "out", 0).records()
     # A second simulator sees the first one and does not start.
-    sim2 = processes.start("simulator2", node_cmd("weightlift_ros.nodes.simulator",
+    processes.start("simulator2", node_cmd("weightlift_ros.nodes.simulator",
                                                   "--params-file", cfg))
-    assert sim2.wait(60) == 5, processes.log("simulator2")
+    assert processes.exit_code("simulator2", 60) == 5, processes.log("simulator2")
     assert "not starting: 2 nodes named /arm_simulator" in processes.log("simulator2")
     assert sim.poll() is None           # the first one goes on

@@ -82,9 +82,8 @@ def test_a_killed_controller_stops_the_learner_at_once_with_its_name(
     ctrl = processes.procs[1][1]
     ctrl.kill()
     ctrl.wait(10)
-    learner = processes.procs[2][1]
     # exit 3 and the name, not 1 and a time-out (the bound only keeps a broken test from hanging)
-    assert learner.wait(300) == 3, processes.log("learner")[-4000:]
+    assert processes.exit_code("learner", 300) == 3, processes.log("learner")[-4000:]
     log = processes.log("learner")
     errors = [ln for ln in log.splitlines() if "ERROR" in ln]
     assert len(errors) == 1, log[-4000:]

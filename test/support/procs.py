@@ -69,5 +69,15 @@ class Processes:
                 return path.read_text(errors="replace")
         raise KeyError(name)
 
+    def exit_code(self, name: str, timeout: float) -> int:
+        """The exit code of process ``name`` once it ends; a test failure that shows its log if
+        it is still running after ``timeout`` s (a bare TimeoutExpired would hide why)."""
+        popen = next(p for n, p, _ in self.procs if n == name)
+        try:
+            return popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{name} still running after {timeout:.0f} s; its log:\n"
+                                 f"{self.log(name)[-6000:]}") from None
+
     def stop_all(self, timeout: float = GRACE) -> None:
         self.supervisor.stop(grace=timeout)

@@ -12,7 +12,8 @@ it (it holds the same participant profile)."""
 from __future__ import annotations
 
 import os
-from collections.abc import MutableMapping
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, MutableMapping
 
 from weightlift_ros.model import config
 
@@ -20,6 +21,8 @@ PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 GRAPH_PROFILE = "fastdds.xml"
 ADAPTER_PROFILE = "fastdds_adapter.xml"
 FAST_DDS = ("", "rmw_fastrtps_cpp")    # RMW_IMPLEMENTATION values that mean Fast DDS (unset: default)
+FAST_DDS_LEASE = 20.0                   # s: Fast DDS's participant lease when a profile sets none
+_NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
 
 
 def use_profile(name: str = GRAPH_PROFILE,
@@ -33,3 +36,26 @@ def use_profile(name: str = GRAPH_PROFILE,
     if env.get(PROFILES_ENV, "") in ("", str(config.resolve(GRAPH_PROFILE))):
         env[PROFILES_ENV] = str(config.resolve(name))
     return env[PROFILES_ENV]
+
+
+def participant_lease(env: Mapping[str, str] | None = None) -> float:
+    """The participant lease (s) of the profile in use in ``env`` (default: this process's
+    environment): how long a killed process's nodes stay in another's node list. Fast DDS's own
+    when no file, or no lease in its default participant profile, is given; the longest of
+    them when the middleware is another (its lease is not known here)."""
+    env = os.environ if env is None else env
+    path = env.get(PROFILES_ENV, "")
+    if env.get("RMW_IMPLEMENTATION", "") not in FAST_DDS or not path:
+        return FAST_DDS_LEASE
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError):
+        return FAST_DDS_LEASE       # Fast DDS itself refuses such a file at its first participant
+    for p in root.iter(f"{_NS}participant"):
+        if p.get("is_default_profile") != "true":
+            continue
+        lease = p.find(f"{_NS}rtps/{_NS}builtin/{_NS}discovery_config/{_NS}leaseDuration")
+        if lease is not None:
+            return (float(lease.findtext(f"{_NS}sec", "0"))
+                    + 1e-9 * float(lease.findtext(f"{_NS}nanosec", "0")))
+    return FAST_DDS_LEASE

@@ -94,9 +94,11 @@ def lasting_clash(node: Node, hold: float = CLASH_HOLD) -> str | None:
 
 
 class AliveWriters:
-    """How many writers of a leased topic are alive, as a reader with that lease sees them (a
-    node's reader counts the node's own writer too): unlike the node list, a killed process
-    leaves this count within the lease."""
+    """How many writers of a leased topic are alive, as a reader with that lease sees them:
+    unlike the node list, a killed process leaves this count within the lease. The node's own
+    writer is in the count only now and then: Fast DDS's liveliness of a writer in the reader's
+    own participant lapses and comes back (a lone simulator's count went 1, 0, 0, 1, 0, 0 in
+    looks 2 s apart), so only a count above 1 says for sure that another is alive."""
 
     def __init__(self, node: Node, topic: str, msg: type) -> None:
         self.count = 0
@@ -115,31 +117,65 @@ STARTUP_LOOK = 2.0
 STARTUP_LOOKS = 15
 
 
+def another_driver(clashing: bool, alive: int, since: float | None, now: float,
+                   lasting: float) -> tuple[float | None, bool]:
+    """A startup look's rule (:class:`SoleDriver`): from whether another node has the driver's
+    name or a second joint state publisher (``clashing``), the live writers counted (``alive``)
+    and when the clash was first seen (``since``, None: the last look saw none), at ``now`` ->
+    (``since`` for the next look, whether another live driver is here)."""
+    since = None if not clashing else (now if since is None else since)
+    return since, since is not None and (alive > 1 or now - since > lasting)
+
+
 class SoleDriver:
     """A driver's rule that it is the only live one in its domain and namespace: :meth:`other`
     names another on demand (at each reset: two drivers mixed, a trial would be neither one's),
     and a timer on ``clock`` looks every STARTUP_LOOK s for STARTUP_LOOKS looks after the start,
     calling ``refuse(why)`` if it finds one (the running one refuses resets while both are up).
-    A node whose process was killed stays in the node list for the DDS participant lease (5 s)
-    - a driver, or a learner, restarted after it must go on - so only a driver whose
-    /robot_description writer is alive counts (this one's own counts as one); the learner checks
-    the rest."""
+
+    A node whose process was killed stays in the node list for the DDS participant lease (5 s:
+    config/fastdds.xml) - a driver, or a learner, restarted after it must go on. So another
+    driver counts when it is in the node list and either its /robot_description writer is alive
+    (:class:`AliveWriters` above 1) or it has stayed in the list on every look for longer than
+    the participant lease and two looks: a killed one would have left it by then (after the
+    lease, or a little more on a loaded machine: test/test_dds_profile.py). The second sign
+    is the one that holds when this driver's own writer is out of its count (a second simulator
+    once ran on for 60 s beside a live one, its 15 looks all at a count of 1)."""
 
     def __init__(self, node: Node, refuse: Callable[[str], None], clock: Clock) -> None:
         self._node, self._refuse, self._looks = node, refuse, 0
         self._alive = AliveWriters(node, contract.ROBOT_DESCRIPTION, String)
+        self._lasting = dds_profile.participant_lease() + 2 * STARTUP_LOOK
+        self._since: float | None = None   # time.monotonic() of the first look of a clash
         self._timer = node.create_timer(STARTUP_LOOK, self._look, clock=clock)
 
+    def _clash(self) -> str | None:
+        return clash(self._node, (contract.DRIVER_NODE,), (contract.JOINT_STATES,))
+
     def other(self) -> str | None:
-        other = clash(self._node, (contract.DRIVER_NODE,), (contract.JOINT_STATES,))
+        other = self._clash()
         return other if other is not None and self._alive.count > 1 else None
 
     def _look(self) -> None:
         self._looks += 1
-        if self._looks >= STARTUP_LOOKS:
+        other = self._clash()
+        self._since, another = another_driver(other is not None, self._alive.count, self._since,
+                                              time.monotonic(), self._lasting)
+        if another:
             self._timer.cancel()
-        if (other := self.other()) is not None:
-            self._refuse(other)
+            self._refuse(str(other))
+        elif self._looks >= STARTUP_LOOKS:
+            self._timer.cancel()
+            # what the last look saw: in a log that should have ended in a refusal, which sign
+            # of another driver was missing
+            ns = self._node.get_namespace()
+            named = [n for n, s in self._node.get_node_names_and_namespaces()
+                     if s == ns].count(contract.DRIVER_NODE)
+            self._node.get_logger().info(
+                f"no other driver here in {self._looks} looks over "
+                f"{self._looks * STARTUP_LOOK:.0f} s (last look: {named} node(s) named "
+                f"{contract.full_node_name(contract.DRIVER_NODE, ns)}, {self._alive.count} live "
+                f"{contract.resolve(contract.ROBOT_DESCRIPTION, ns)} writer(s) counted)")
 
     def destroy(self) -> None:
         self._node.destroy_timer(self._timer)
