@@ -59,31 +59,37 @@ def test_a_startup_look_refuses_a_lasting_or_live_driver_not_a_killed_one() -> N
     """The driver's startup looks (nodes/presence.py ``another_driver``), every STARTUP_LOOK s:
     a driver counted alive is refused at once; one in the node list but not in the count (this
     driver's own writer out of the count) once it outlasts the lease; a killed one, which leaves
-    the node list within the lease, never."""
+    the node list within the lease, never; nor a joint state publisher that is no driver."""
     lease = lease_s(GRAPH_PROFILE)
     lasting = lease + 2 * STARTUP_LOOK
 
-    def looks(seen: list[tuple[bool, int]]) -> int | None:
-        """The look (0-based) that refuses, or None."""
+    def looks(seen: list[tuple[int, int]], publisher: bool = False) -> int | None:
+        """The look (0-based) that refuses, or None, from each look's (nodes with the driver's
+        name, live writers counted); ``publisher``: a second joint state publisher throughout."""
         since: float | None = None
-        for i, (clashing, alive) in enumerate(seen):
-            since, another = another_driver(clashing, alive, since, i * STARTUP_LOOK, lasting)
+        for i, (named, alive) in enumerate(seen):
+            since, another = another_driver(named > 1 or publisher, named, alive, since,
+                                            i * STARTUP_LOOK, lasting)
             if another:
                 return i
         return None
 
     n = STARTUP_LOOKS
-    assert looks([(True, 2)] + [(True, 1)] * (n - 1)) == 0
+    assert looks([(2, 2)] + [(2, 1)] * (n - 1)) == 0
     # alive but out of the count: refused on the first look past the lease and two looks
     first = next(i for i in range(n) if i * STARTUP_LOOK > lasting)
-    assert looks([(True, 1)] * n) == first == 5
+    assert looks([(2, 1)] * n) == first == 5
     # killed just before this one started: in the list for the lease, counted by nobody
     gone = int(lease // STARTUP_LOOK) + 1
-    assert looks([(True, 1)] * gone + [(False, 1)] * (n - gone)) is None
-    assert looks([(True, 0)] * gone + [(False, 0)] * (n - gone)) is None
+    assert looks([(2, 1)] * gone + [(1, 1)] * (n - gone)) is None
+    assert looks([(2, 0)] * gone + [(1, 0)] * (n - gone)) is None
     # a clash the node list lost for one look starts its time again
-    assert looks([(True, 1)] * 4 + [(False, 1)] + [(True, 1)] * (n - 5)) == 5 + first
-    assert looks([(False, 1)] * n) is None and looks([(False, 2)] * n) is None
+    assert looks([(2, 1)] * 4 + [(1, 1)] + [(2, 1)] * (n - 5)) == 5 + first
+    assert looks([(1, 1)] * n) is None and looks([(1, 2)] * n) is None
+    # a test's or a played bag's /joint_states beside this driver: refused only beside another
+    # live driver (a second live /robot_description writer), not for lasting
+    assert looks([(1, 1)] * n, publisher=True) is None
+    assert looks([(1, 1)] * 3 + [(1, 2)] * (n - 3), publisher=True) == 3
 
 
 def test_every_process_gets_the_graph_profile_and_the_adapter_its_own() -> None:

@@ -117,14 +117,16 @@ STARTUP_LOOK = 2.0
 STARTUP_LOOKS = 15
 
 
-def another_driver(clashing: bool, alive: int, since: float | None, now: float,
+def another_driver(clashing: bool, named: int, alive: int, since: float | None, now: float,
                    lasting: float) -> tuple[float | None, bool]:
-    """A startup look's rule (:class:`SoleDriver`): from whether another node has the driver's
-    name or a second joint state publisher (``clashing``), the live writers counted (``alive``)
-    and when the clash was first seen (``since``, None: the last look saw none), at ``now`` ->
-    (``since`` for the next look, whether another live driver is here)."""
-    since = None if not clashing else (now if since is None else since)
-    return since, since is not None and (alive > 1 or now - since > lasting)
+    """A startup look's rule (:class:`SoleDriver`): from whether :func:`clash` names a second
+    driver node or joint state publisher (``clashing``), how many nodes have the driver's name
+    (``named``), the live /robot_description writers counted (``alive``) and when the look
+    before first saw two of the name (``since``, None: it did not), at ``now`` -> (``since``
+    for the next look, whether another live driver is here). A second joint state publisher
+    that is no driver (a test's, a bag played back) is not refused for lasting."""
+    since = None if named < 2 else (now if since is None else since)
+    return since, clashing and (alive > 1 or (since is not None and now - since > lasting))
 
 
 class SoleDriver:
@@ -136,11 +138,12 @@ class SoleDriver:
     A node whose process was killed stays in the node list for the DDS participant lease (5 s:
     config/fastdds.xml) - a driver, or a learner, restarted after it must go on. So another
     driver counts when it is in the node list and either its /robot_description writer is alive
-    (:class:`AliveWriters` above 1) or it has stayed in the list on every look for longer than
-    the participant lease and two looks: a killed one would have left it by then (after the
-    lease, or a little more on a loaded machine: test/test_dds_profile.py). The second sign
-    is the one that holds when this driver's own writer is out of its count (a second simulator
-    once ran on for 60 s beside a live one, its 15 looks all at a count of 1)."""
+    (:class:`AliveWriters` above 1) or a node of the driver's name has stayed in the list on
+    every look for longer than the participant lease and two looks: a killed one would have
+    left it by then (after the lease, or a little more on a loaded machine:
+    test/test_dds_profile.py). The second sign is the one that holds when this driver's own
+    writer is out of its count (a second simulator once ran on for 60 s beside a live one, its
+    15 looks all at a count of 1)."""
 
     def __init__(self, node: Node, refuse: Callable[[str], None], clock: Clock) -> None:
         self._node, self._refuse, self._looks = node, refuse, 0
@@ -158,9 +161,12 @@ class SoleDriver:
 
     def _look(self) -> None:
         self._looks += 1
+        ns = self._node.get_namespace()
+        named = [n for n, s in self._node.get_node_names_and_namespaces()
+                 if s == ns].count(contract.DRIVER_NODE)
         other = self._clash()
-        self._since, another = another_driver(other is not None, self._alive.count, self._since,
-                                              time.monotonic(), self._lasting)
+        self._since, another = another_driver(other is not None, named, self._alive.count,
+                                              self._since, time.monotonic(), self._lasting)
         if another:
             self._timer.cancel()
             self._refuse(str(other))
@@ -168,9 +174,6 @@ class SoleDriver:
             self._timer.cancel()
             # what the last look saw: in a log that should have ended in a refusal, which sign
             # of another driver was missing
-            ns = self._node.get_namespace()
-            named = [n for n, s in self._node.get_node_names_and_namespaces()
-                     if s == ns].count(contract.DRIVER_NODE)
             self._node.get_logger().info(
                 f"no other driver here in {self._looks} looks over "
                 f"{self._looks * STARTUP_LOOK:.0f} s (last look: {named} node(s) named "
