@@ -40,9 +40,9 @@ def use_profile(name: str = GRAPH_PROFILE,
 
 def participant_lease(env: Mapping[str, str] | None = None) -> float:
     """The participant lease (s) of the profile in use in ``env`` (default: this process's
-    environment): how long a killed process's nodes stay in another's node list. Fast DDS's own
-    when no file, or no lease in its default participant profile, is given; the longest of
-    them when the middleware is another (its lease is not known here)."""
+    environment): how long a killed process's nodes stay in another's node list. Fast DDS's
+    default (20 s) when no file is given, when the file sets no lease in its default participant
+    profile, or when the middleware is another (whose lease is not known here)."""
     env = os.environ if env is None else env
     path = env.get(PROFILES_ENV, "")
     if env.get("RMW_IMPLEMENTATION", "") not in FAST_DDS or not path:

@@ -96,9 +96,10 @@ def lasting_clash(node: Node, hold: float = CLASH_HOLD) -> str | None:
 class AliveWriters:
     """How many writers of a leased topic are alive, as a reader with that lease sees them:
     unlike the node list, a killed process leaves this count within the lease. The node's own
-    writer is in the count only now and then: Fast DDS's liveliness of a writer in the reader's
-    own participant lapses and comes back (a lone simulator's count went 1, 0, 0, 1, 0, 0 in
-    looks 2 s apart), so only a count above 1 says for sure that another is alive."""
+    writer is in the count only now and then: Fast DDS's automatic assertions do not reach a
+    reader in the writer's own participant (a lone writer's own reader counted it alive for the
+    2 s lease after it wrote, then not; a lone simulator's count went 1, 0, 0, 1, 0, 0 in looks
+    2 s apart), so only a count above 1 says for sure that another is alive."""
 
     def __init__(self, node: Node, topic: str, msg: type) -> None:
         self.count = 0
@@ -149,7 +150,7 @@ class SoleDriver:
         self._node, self._refuse, self._looks = node, refuse, 0
         self._alive = AliveWriters(node, contract.ROBOT_DESCRIPTION, String)
         self._lasting = dds_profile.participant_lease() + 2 * STARTUP_LOOK
-        self._since: float | None = None   # time.monotonic() of the first look of a clash
+        self._since: float | None = None   # time.monotonic() of the look that first saw two of the name
         self._timer = node.create_timer(STARTUP_LOOK, self._look, clock=clock)
 
     def _clash(self) -> str | None:
