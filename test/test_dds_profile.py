@@ -23,7 +23,7 @@ from weightlift_ros.nodes.dds_profile import (
     participant_lease,
     use_profile,
 )
-from weightlift_ros.nodes.presence import STARTUP_LOOK, STARTUP_LOOKS, another_driver
+from weightlift_ros.nodes.presence import JOINED_BEFORE, STARTUP_LOOK, STARTUP_LOOKS, StartupLooks
 
 NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
 
@@ -56,21 +56,21 @@ def test_the_participant_lease_is_the_profiles_or_fast_ddss(tmp_path: Path) -> N
 
 
 def test_a_startup_look_refuses_a_lasting_or_live_driver_not_a_killed_one() -> None:
-    """The driver's startup looks (nodes/presence.py ``another_driver``), every STARTUP_LOOK s:
+    """The driver's startup looks (nodes/presence.py ``StartupLooks``), every STARTUP_LOOK s:
     a driver counted alive is refused at once; one in the node list but not in the count (this
     driver's own writer out of the count) once it outlasts the lease; a killed one, which leaves
-    the node list within the lease, never; nor a joint state publisher that is no driver."""
+    the node list within the lease, never; nor a joint state publisher that is no driver; nor a
+    driver that came after this one."""
     lease = lease_s(GRAPH_PROFILE)
     lasting = lease + 2 * STARTUP_LOOK
 
     def looks(seen: list[tuple[int, int]], publisher: bool = False) -> int | None:
-        """The look (0-based) that refuses, or None, from each look's (nodes with the driver's
-        name, live writers counted); ``publisher``: a second joint state publisher throughout."""
-        since: float | None = None
+        """The look (0-based; look i at (i + 1) STARTUP_LOOK s after the start) that refuses,
+        or None, from each look's (nodes with the driver's name, live writers counted);
+        ``publisher``: a second joint state publisher throughout."""
+        rule = StartupLooks(0.0, lasting)
         for i, (named, alive) in enumerate(seen):
-            since, another = another_driver(named > 1 or publisher, named, alive, since,
-                                            i * STARTUP_LOOK, lasting)
-            if another:
+            if rule.another((i + 1) * STARTUP_LOOK, named > 1 or publisher, named, alive):
                 return i
         return None
 
@@ -84,12 +84,19 @@ def test_a_startup_look_refuses_a_lasting_or_live_driver_not_a_killed_one() -> N
     assert looks([(2, 1)] * gone + [(1, 1)] * (n - gone)) is None
     assert looks([(2, 0)] * gone + [(1, 0)] * (n - gone)) is None
     # a clash the node list lost for one look starts its time again
-    assert looks([(2, 1)] * 4 + [(1, 1)] + [(2, 1)] * (n - 5)) == 5 + first
+    assert looks([(2, 1)] * 2 + [(1, 1)] + [(2, 1)] * (n - 3)) == 3 + first
     assert looks([(1, 1)] * n) is None and looks([(1, 2)] * n) is None
     # a test's or a played bag's /joint_states beside this driver: refused only beside another
     # live driver (a second live /robot_description writer), not for lasting
     assert looks([(1, 1)] * n, publisher=True) is None
-    assert looks([(1, 1)] * 3 + [(1, 2)] * (n - 3), publisher=True) == 3
+    assert looks([(1, 1)] * 2 + [(1, 2)] * (n - 2), publisher=True) == 2
+    # another driver first seen later than JOINED_BEFORE came after this one: this one goes on,
+    # live or lasting; one seen by then was there first (discovery took a look or two)
+    late = int(JOINED_BEFORE // STARTUP_LOOK)
+    assert looks([(1, 1)] * late + [(2, 2)] * (n - late)) is None
+    assert looks([(1, 1)] * late + [(2, 1)] * (n - late)) is None
+    assert looks([(1, 1)] * (late - 1) + [(2, 2)] * (n - late + 1)) == late - 1
+    assert looks([(1, 1)] * (late - 1) + [(2, 1)] * (n - late + 1)) == late - 1 + first
 
 
 def test_every_process_gets_the_graph_profile_and_the_adapter_its_own() -> None:

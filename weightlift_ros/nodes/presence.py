@@ -21,6 +21,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import rclpy
 from rclpy.clock import Clock
@@ -118,16 +119,42 @@ STARTUP_LOOK = 2.0
 STARTUP_LOOKS = 15
 
 
-def another_driver(clashing: bool, named: int, alive: int, since: float | None, now: float,
-                   lasting: float) -> tuple[float | None, bool]:
-    """A startup look's rule (:class:`SoleDriver`): from whether :func:`clash` names a second
-    driver node or joint state publisher (``clashing``), how many nodes have the driver's name
-    (``named``), the live /robot_description writers counted (``alive``) and when the look
-    before first saw two of the name (``since``, None: it did not), at ``now`` -> (``since``
-    for the next look, whether another live driver is here). A second joint state publisher
-    that is no driver (a test's, a bag played back) is not refused for lasting."""
-    since = None if named < 2 else (now if since is None else since)
-    return since, clashing and (alive > 1 or (since is not None and now - since > lasting))
+# s after its start within which a driver takes another that it sees for one that was there
+# first (discovery on localhost takes under a second with the graph's profile: config/fastdds.xml);
+# one first seen after it joined later, and that one's own looks are to refuse it
+JOINED_BEFORE = 3 * STARTUP_LOOK
+
+
+@dataclass
+class StartupLooks:
+    """The rule of a driver's startup looks (:class:`SoleDriver`), on the times of the looks
+    (``now``, s on one monotonic clock; ``started``: when the driver started looking).
+    :meth:`another` takes what a look saw - whether :func:`clash` names a second driver node or
+    joint state publisher (``clashing``), how many nodes have the driver's name (``named``), the
+    live /robot_description writers counted (``alive``) - and says whether another live driver
+    was here first:
+
+    - a second live writer beside a clash (``alive`` above 1), or a second node of the driver's
+      name on every look for longer than ``lasting`` (a killed one leaves the node list within
+      the participant lease: this driver's own writer is not always in ``alive``);
+    - and the clash first seen within JOINED_BEFORE of ``started``: a driver seen first later
+      came after this one, which goes on (the other refuses itself).
+
+    A second joint state publisher that is no driver (a test's, a played bag's) is not refused
+    for lasting."""
+
+    started: float
+    lasting: float
+    since: float | None = None          # the look that first saw two nodes of the driver's name
+    first_clash: float | None = None    # the look that first saw any clash
+
+    def another(self, now: float, clashing: bool, named: int, alive: int) -> bool:
+        if clashing and self.first_clash is None:
+            self.first_clash = now
+        if self.first_clash is not None and self.first_clash - self.started > JOINED_BEFORE:
+            return False
+        self.since = None if named < 2 else (now if self.since is None else self.since)
+        return clashing and (alive > 1 or (self.since is not None and now - self.since > self.lasting))
 
 
 class SoleDriver:
@@ -144,13 +171,14 @@ class SoleDriver:
     left it by then (after the lease, or a little more on a loaded machine:
     test/test_dds_profile.py). The second sign is the one that holds when this driver's own
     writer is out of its count (a second simulator once ran on for 60 s beside a live one, its
-    15 looks all at a count of 1)."""
+    15 looks all at a count of 1). Only a driver that saw the other early refuses itself: the
+    one that was there first goes on (:class:`StartupLooks`)."""
 
     def __init__(self, node: Node, refuse: Callable[[str], None], clock: Clock) -> None:
         self._node, self._refuse, self._looks = node, refuse, 0
         self._alive = AliveWriters(node, contract.ROBOT_DESCRIPTION, String)
-        self._lasting = dds_profile.participant_lease() + 2 * STARTUP_LOOK
-        self._since: float | None = None   # time.monotonic() of the look that first saw two of the name
+        self._rule = StartupLooks(time.monotonic(),
+                                  lasting=dds_profile.participant_lease() + 2 * STARTUP_LOOK)
         self._timer = node.create_timer(STARTUP_LOOK, self._look, clock=clock)
 
     def _clash(self) -> str | None:
@@ -166,9 +194,7 @@ class SoleDriver:
         named = [n for n, s in self._node.get_node_names_and_namespaces()
                  if s == ns].count(contract.DRIVER_NODE)
         other = self._clash()
-        self._since, another = another_driver(other is not None, named, self._alive.count,
-                                              self._since, time.monotonic(), self._lasting)
-        if another:
+        if self._rule.another(time.monotonic(), other is not None, named, self._alive.count):
             self._timer.cancel()
             self._refuse(str(other))
         elif self._looks >= STARTUP_LOOKS:
