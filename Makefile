@@ -50,8 +50,9 @@ $(RUN_STAMP): $(BASE_STAMP)
 
 # The tests' tools, and every formula compiled (the graph's; the homing move's, 14 s, which each
 # test worker would pay; the envs'), three processes beside the install on 2 cores: this recipe
-# 22-26 s where one step after the other took 34 (weightlift_ros/warm.py). The bytecode of the tools that tests
-# import in other processes or late (Ray's workers, the URDF check's), by importing them once.
+# 22-26 s where one step after the other took 34 (weightlift_ros/warm.py). The bytecode of the
+# tools that tests import in other processes or late (Ray's workers, the URDF check's), by
+# importing them once.
 # Last, pytest's assertion-rewritten test modules, cached once before the workers start rather
 # than by each of them at once. Collecting imports the graph's formulas: after their compile.
 $(STAMP): $(BASE_STAMP) requirements-dev.txt

@@ -20,17 +20,16 @@ from weightlift_ros.nodes.dds_profile import (
     FAST_DDS_LEASE,
     GRAPH_PROFILE,
     PROFILES_ENV,
+    PROFILES_NS,
     participant_lease,
     use_profile,
 )
 from weightlift_ros.nodes.presence import JOINED_BEFORE, STARTUP_LOOK, STARTUP_LOOKS, StartupLooks
 
-NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
-
 
 def participant(name: str) -> bytes:
     root = ET.parse(config.resolve(name)).getroot()
-    (p,) = root.findall(f"{NS}participant")
+    (p,) = root.findall(f"{PROFILES_NS}participant")
     p.tail = None                               # the layout after it is no part of it
     return ET.tostring(p)
 

@@ -22,7 +22,7 @@ GRAPH_PROFILE = "fastdds.xml"
 ADAPTER_PROFILE = "fastdds_adapter.xml"
 FAST_DDS = ("", "rmw_fastrtps_cpp")    # RMW_IMPLEMENTATION values that mean Fast DDS (unset: default)
 FAST_DDS_LEASE = 20.0                   # s: Fast DDS's participant lease when a profile sets none
-_NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
+PROFILES_NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"   # the XML tags' namespace
 
 
 def use_profile(name: str = GRAPH_PROFILE,
@@ -51,11 +51,12 @@ def participant_lease(env: Mapping[str, str] | None = None) -> float:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError):
         return FAST_DDS_LEASE       # Fast DDS itself refuses such a file at its first participant
-    for p in root.iter(f"{_NS}participant"):
+    for p in root.iter(f"{PROFILES_NS}participant"):
         if p.get("is_default_profile") != "true":
             continue
-        lease = p.find(f"{_NS}rtps/{_NS}builtin/{_NS}discovery_config/{_NS}leaseDuration")
+        ns = PROFILES_NS
+        lease = p.find(f"{ns}rtps/{ns}builtin/{ns}discovery_config/{ns}leaseDuration")
         if lease is not None:
-            return (float(lease.findtext(f"{_NS}sec", "0"))
-                    + 1e-9 * float(lease.findtext(f"{_NS}nanosec", "0")))
+            return (float(lease.findtext(f"{ns}sec", "0"))
+                    + 1e-9 * float(lease.findtext(f"{ns}nanosec", "0")))
     return FAST_DDS_LEASE
