@@ -66,7 +66,8 @@ def test_a_child_that_exits_by_itself_reports_its_code() -> None:
 def test_sigint_stops_a_sleeping_child() -> None:
     child = ready_child("sleeps", SLEEPS)
     assert child.alive() and child.status() == "running"
-    code = child.stop()
+    # the grace a bound only (a loaded 2-core machine once let the default 10 s pass: SIGKILL)
+    code = child.stop(grace=120.0)
     # Python's default SIGINT handling: KeyboardInterrupt, then it ends by SIGINT
     assert code == -signal.SIGINT and signal_name(code) == "SIGINT"
     assert child.status() == "killed by SIGINT"
