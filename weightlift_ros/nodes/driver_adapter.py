@@ -29,10 +29,12 @@ full driver contract, beside it on the same topics:
   ended on, left unanswered for the controller. In realtime each new sample is answered as it
   comes (the command then lags it by a step or more, which this law tolerates).
 
-The samples are served by a thread of its own (:class:`~weightlift_ros.nodes.hot.HotSubscriptions`,
+The samples are served off the executor (:class:`~weightlift_ros.nodes.hot.HotSubscriptions`,
 as the controller's): a homing move is thousands of lockstep round trips, and through an rclpy
-executor each cost about 5 ms here (a reset took minutes); services and parameters stay on the
-executor.
+executor each cost about 5 ms here (a reset took minutes). In lockstep they are served in the DDS
+receive thread as each arrives: a homing step took 0.68-0.75 ms there against 0.76-0.85 ms through
+the wait set's thread (this shared VM, 6 resets each, back to back); in realtime by a thread of
+its own (why: at the subscription). Services and parameters stay on the executor.
 """
 
 from __future__ import annotations
@@ -171,7 +173,6 @@ class DriverAdapter(runner.HotNode):
                      self._scratch.copy(), self._scratch, 0.0)
         self._path_started = False
 
-        self._lock = threading.Lock()       # the sample thread's state, against ~/reset's
         self._phase = IDLE
         self._move: HomingMove | None = None
         self._last_stamp = -1
@@ -194,7 +195,13 @@ class DriverAdapter(runner.HotNode):
         self.js_sub = self.create_subscription(JointState, rel(contract.JOINT_STATES),
                                                lambda _m: None, qos.JOINT_STATES_QOS,
                                                callback_group=self.hot_group, raw=True)
-        self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group)
+        # Lockstep: served in the DDS receive thread. Not in realtime: a homing plan takes that
+        # thread for a while, the arm's samples meanwhile wait in the socket, and after it they
+        # came one by one, each looking newest - the law answered a backlog of stale samples
+        # and wound the arm up (22.6 rad off, a realtime test under load); through the wait
+        # set the backlog is in the subscription's queue, and only its newest is answered.
+        self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group,
+                                        dds_thread=self.mode == "lockstep")
         self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.payload_node = str(self.get_parameter("payload_node").value)
@@ -202,7 +209,9 @@ class DriverAdapter(runner.HotNode):
             SetParameters, contract.parameter_service(self.payload_node, "set_parameters"),
             callback_group=MutuallyExclusiveCallbackGroup()) if self.payload_node else None
         self.loop = hot.HotThread("driver_adapter sample loop", self._loop, self.hot,
-                                  self.get_logger())
+                                  self.get_logger(), serve=self._serve)
+        # the samples' state, against ~/reset's: whichever thread serves the samples holds it
+        self._lock = self.loop.lock
         self.loop.start(0)
         self.get_logger().info(
             f"adapter up ({self.mode}): homing to {list(self._start)}, payload "
@@ -225,72 +234,79 @@ class DriverAdapter(runner.HotNode):
                     return descriptors.rejected(err)
         return descriptors.accepted()
 
-    # --- samples (the sample thread) ------------------------------------------------------
+    # --- samples (the DDS receive thread, or the loop's) ----------------------------------
     def _loop(self) -> None:
-        hot, stop = self.hot, self.loop.stop
+        hot, stop, lock = self.hot, self.loop.stop, self.loop.lock
         while not stop.is_set():
             hot.wait(200_000_000)
-            b = hot.take(0)
-            while b is not None:
-                nxt = hot.take(0)
-                if nxt is not None and self._phase == HOMING and self.mode != "lockstep":
-                    # a realtime arm's backlog (the plan took a while): homing answers the
-                    # newest sample only - an old one's command would land many steps late
-                    b = nxt
-                    continue
-                self._on_sample(b)
+            with lock:
+                self._serve()
+
+    def _serve(self) -> None:
+        """The samples waiting, each judged or answered (under the loop's lock, in the DDS
+        receive thread as a sample arrives or in the loop's)."""
+        hot = self.hot
+        b = hot.take(0)
+        while b is not None:
+            nxt = hot.take(0)
+            if nxt is not None and self._phase == HOMING and self.mode != "lockstep":
+                # a realtime arm's backlog (the plan took a while): homing answers the
+                # newest sample only - an old one's command would land many steps late
                 b = nxt
+                continue
+            self._on_sample(b)
+            b = nxt
 
     def _on_sample(self, b: bytes) -> None:
+        # (the caller holds the loop's lock)
         try:
             stamp = self._reader.read(b)
         except errors.CdrError as e:
             self.get_logger().warn(f"undecodable /joint_states sample ({e})",
                                    throttle_duration_sec=1.0)
             return
-        with self._lock:
-            now = time.monotonic()
-            q, qd = self._reader.q, self._reader.qd
-            if stamp > self._last_stamp:
-                self._new_wall = now
-            move = self._move
-            if self._phase == HOMING and move is not None:
-                # lockstep: the first answer only once the arm has waited on its newest sample
-                # for homing_quiet (it re-publishes it meanwhile): a command the controller sent
-                # before its stop is applied first, and the sample is not answered twice.
-                if stamp > self._answered and (
-                        move.first is not None or self.mode != "lockstep"
-                        or (stamp == self._last_stamp
-                            and now - self._new_wall >= self.p("homing_quiet"))):
-                    tau = move.answer(stamp, q, qd)
-                    if tau is None:
-                        self._phase = IDLE
-                        self._latched = None
-                        if move.homed_at is not None:
-                            self._path.restart(q, qd)   # the next trial's path from t0
-                        self._homed.set()
-                    else:
-                        self._command.data[:] = tau
-                        self.cmd_pub.publish(self._command.serialized())
-                        self._answered = stamp
-            elif stamp <= self._last_stamp:
-                return      # a re-published copy: judged once
-            else:
-                if not self._path_started:      # no reset yet: the path from here
-                    self._path.restart(q, qd)
-                    self._path_started = True
-                self._path.add(q, qd)
-                if self._have_prev and self._latched is None:
-                    code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
-                    if code != EVENT_NONE:
-                        self._latched = event_name(code, self.world.arena.names)
-                        self._stops += 1
-                        self._event(status.protective_stop_event(self._latched, stamp, self._stops),
-                                    stamp)
-            self._last_stamp = max(stamp, self._last_stamp)
-            self._last_q[:] = q
-            self._last_wall = now
-            self._have_prev = self._phase == IDLE
+        now = time.monotonic()
+        q, qd = self._reader.q, self._reader.qd
+        if stamp > self._last_stamp:
+            self._new_wall = now
+        move = self._move
+        if self._phase == HOMING and move is not None:
+            # lockstep: the first answer only once the arm has waited on its newest sample
+            # for homing_quiet (it re-publishes it meanwhile): a command the controller sent
+            # before its stop is applied first, and the sample is not answered twice.
+            if stamp > self._answered and (
+                    move.first is not None or self.mode != "lockstep"
+                    or (stamp == self._last_stamp
+                        and now - self._new_wall >= self.p("homing_quiet"))):
+                tau = move.answer(stamp, q, qd)
+                if tau is None:
+                    self._phase = IDLE
+                    self._latched = None
+                    if move.homed_at is not None:
+                        self._path.restart(q, qd)   # the next trial's path from t0
+                    self._homed.set()
+                else:
+                    self._command.data[:] = tau
+                    self.cmd_pub.publish(self._command.serialized())
+                    self._answered = stamp
+        elif stamp <= self._last_stamp:
+            return      # a re-published copy: judged once
+        else:
+            if not self._path_started:      # no reset yet: the path from here
+                self._path.restart(q, qd)
+                self._path_started = True
+            self._path.add(q, qd)
+            if self._have_prev and self._latched is None:
+                code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
+                if code != EVENT_NONE:
+                    self._latched = event_name(code, self.world.arena.names)
+                    self._stops += 1
+                    self._event(status.protective_stop_event(self._latched, stamp, self._stops),
+                                stamp)
+        self._last_stamp = max(stamp, self._last_stamp)
+        self._last_q[:] = q
+        self._last_wall = now
+        self._have_prev = self._phase == IDLE
 
     # --- ~/reset --------------------------------------------------------------------------
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
