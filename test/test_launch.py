@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from test.support.install import copy_sources
+from weightlift_ros.nodes.dds_profile import PROFILES_ENV
 
 ENV_VAR = "WEIGHTLIFT_ROS2_ENV"
 ROS2_ENV = os.environ.get(ENV_VAR, "")
@@ -50,9 +51,14 @@ TINY = """learner:
 
 def _clean_env(env: dict[str, str]) -> dict[str, str]:
     """The test's ROS environment (its own domain, localhost only) without this venv's paths:
-    ACTIVATE.sh sets up the upstream environment and the install."""
+    ACTIVATE.sh sets up the upstream environment and the install. Nor this checkout's Fast DDS
+    profile, which an in-process test of this worker may have set (nodes/dds_profile.py): each
+    node of the install picks its own, as under a user's launch - given another file, the
+    adapter kept it, lost its 10 ms heartbeat and waited out 5 s for every reset's
+    acknowledgements."""
     out = {k: v for k, v in env.items()
-           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "AMENT_PREFIX_PATH", "WEIGHTLIFT_CONFIG_DIR")}
+           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "AMENT_PREFIX_PATH", "WEIGHTLIFT_CONFIG_DIR",
+                        PROFILES_ENV)}
     out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return out
 
@@ -236,10 +242,14 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
         while not (trials.is_file() and trials.read_text().strip()) and p.poll() is None:
             assert time.monotonic() < deadline, "no trial within 300 s"
             time.sleep(0.2)
-        # a listing can be taken before discovery has met every node: list again while the
-        # launch runs, until the driver's and the learner's names are there
+        # a listing can be taken before discovery has met every node (one once lacked the
+        # controller's /arm1/motor_program/trial_start): list again while the launch runs,
+        # until every name asserted below is there
+        expected = {contract.resolve(name, "/arm1") for name in contract.TOPICS
+                    if name not in (contract.TF, contract.TF_STATIC)}
+        expected |= {"/arm1/clock", "/arm1/learner/trials"}
         listed: list[str] = []
-        while p.poll() is None and not {"/arm1/clock", "/arm1/learner/trials"} <= set(listed):
+        while p.poll() is None and not expected <= set(listed):
             listed = subprocess.run(_in_env(install, ["ros2", "topic", "list", "--no-daemon"]),
                                     env=_clean_env(ros_env), capture_output=True, text=True,
                                     timeout=120).stdout.split()
