@@ -21,6 +21,7 @@ from weightlift_ros.nodes.dds_profile import (
     GRAPH_PROFILE,
     PROFILES_ENV,
     PROFILES_NS,
+    in_use,
     participant_lease,
     use_profile,
 )
@@ -104,11 +105,15 @@ def test_every_process_gets_the_graph_profile_and_the_adapter_its_own() -> None:
     # inherited from a parent of the graph: the adapter's replaces it, a node keeps it
     assert use_profile(env=env) == str(config.resolve(GRAPH_PROFILE))
     assert use_profile(ADAPTER_PROFILE, env=env) == str(config.resolve(ADAPTER_PROFILE))
+    assert in_use(ADAPTER_PROFILE, env) and not in_use(GRAPH_PROFILE, env)
+    assert not in_use(ADAPTER_PROFILE, {**env, "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
 
 
 def test_a_users_profile_and_another_middleware_are_left_alone() -> None:
     env = {PROFILES_ENV: "/etc/mine.xml"}
     assert use_profile(ADAPTER_PROFILE, env=env) == "/etc/mine.xml" == env[PROFILES_ENV]
+    # the adapter then serves its samples through the wait set (nodes/driver_adapter.py)
+    assert not in_use(ADAPTER_PROFILE, env)
     env = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
     assert use_profile(env=env) is None and PROFILES_ENV not in env
     env = {"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}

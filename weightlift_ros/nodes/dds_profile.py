@@ -38,6 +38,14 @@ def use_profile(name: str = GRAPH_PROFILE,
     return env[PROFILES_ENV]
 
 
+def in_use(name: str, env: Mapping[str, str] | None = None) -> bool:
+    """Whether ``name`` (a file in config/) is the Fast DDS profile file in ``env`` (default:
+    this process's environment)."""
+    env = os.environ if env is None else env
+    return (env.get("RMW_IMPLEMENTATION", "") in FAST_DDS
+            and env.get(PROFILES_ENV, "") == str(config.resolve(name)))
+
+
 def participant_lease(env: Mapping[str, str] | None = None) -> float:
     """The participant lease (s) of the profile in use in ``env`` (default: this process's
     environment): how long a killed process's nodes stay in another's node list. Fast DDS's

@@ -200,8 +200,12 @@ class DriverAdapter(runner.HotNode):
         # came one by one, each looking newest - the law answered a backlog of stale samples
         # and wound the arm up (22.6 rad off, a realtime test under load); through the wait
         # set the backlog is in the subscription's queue, and only its newest is answered.
-        self.hot = hot.HotSubscriptions(self, [self.js_sub], self.hot_group,
-                                        dds_thread=self.mode == "lockstep")
+        # Nor under another profile than the adapter's: without its 10 ms heartbeat, commands
+        # published from the DDS thread were not acknowledged within sample_timeout (4 of 4
+        # resets waited out 5 s; 0 of 4 through the wait set, Fast DDS's 3 s heartbeat).
+        self.hot = hot.HotSubscriptions(
+            self, [self.js_sub], self.hot_group,
+            dds_thread=self.mode == "lockstep" and dds_profile.in_use(dds_profile.ADAPTER_PROFILE))
         self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.payload_node = str(self.get_parameter("payload_node").value)
