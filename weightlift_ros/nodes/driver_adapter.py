@@ -31,10 +31,11 @@ full driver contract, beside it on the same topics:
 
 The samples are served off the executor (:class:`~weightlift_ros.nodes.hot.HotSubscriptions`,
 as the controller's): a homing move is thousands of lockstep round trips, and through an rclpy
-executor each cost about 5 ms here (a reset took minutes). In lockstep they are served in the DDS
-receive thread as each arrives: a homing step took 0.68-0.75 ms there against 0.76-0.85 ms through
-the wait set's thread (this shared VM, 6 resets each, back to back); in realtime by a thread of
-its own (why: at the subscription). Services and parameters stay on the executor.
+executor each cost about 5 ms here (a reset took minutes). In lockstep, under the adapter's own
+Fast DDS profile, they are served in the DDS receive thread as each arrives: a homing step took
+0.68-0.75 ms there against 0.76-0.85 ms through the wait set's thread (this shared VM, 6 resets
+each, back to back); in realtime, or under another profile, by a thread of its own (why: at the
+subscription). Services and parameters stay on the executor.
 """
 
 from __future__ import annotations
