@@ -52,7 +52,7 @@ TINY = """learner:
 def _clean_env(env: dict[str, str]) -> dict[str, str]:
     """The test's ROS environment (its own domain, localhost only) without this venv's paths:
     ACTIVATE.sh sets up the upstream environment and the install. Nor this checkout's Fast DDS
-    profile, which an in-process test of this worker may have set (nodes/dds_profile.py): each
+    profile, which test/conftest.py sets for the suite's own processes: each
     node of the install picks its own, as under a user's launch - given another file, the
     adapter kept it, lost its 10 ms heartbeat and waited out 5 s for every reset's
     acknowledgements."""
@@ -227,6 +227,8 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
     none at the root, and the tiny schedule runs to its end there."""
     from weightlift_ros.rosio import contract
 
+    # every name of the contract but /tf and /tf_static, which only the bags carry (docs/bags.md)
+    names = [n for n in contract.TOPICS if n not in (contract.TF, contract.TF_STATIC)]
     schedule = tmp_path / "tiny.yaml"
     # long enough (40 trials) for a few `ros2 topic list` (3-5 s each) to see the graph still up
     schedule.write_text(TINY.replace("timing_trials: 2", "timing_trials: 20")
@@ -245,8 +247,7 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
         # a listing can be taken before discovery has met every node (one once lacked the
         # controller's /arm1/motor_program/trial_start): list again while the launch runs,
         # until every name asserted below is there
-        expected = {contract.resolve(name, "/arm1") for name in contract.TOPICS
-                    if name not in (contract.TF, contract.TF_STATIC)}
+        expected = {contract.resolve(name, "/arm1") for name in names}
         expected |= {"/arm1/clock", "/arm1/learner/trials"}
         listed: list[str] = []
         while p.poll() is None and not expected <= set(listed):
@@ -260,9 +261,7 @@ def test_a_namespaced_launch_moves_every_name(install: Path, ros_env: dict[str, 
             p.wait()
         log.close()
     _no_process_left(p.pid)
-    for name in contract.TOPICS:
-        if name in (contract.TF, contract.TF_STATIC):
-            continue        # only the bags carry them (docs/bags.md)
+    for name in names:
         assert contract.resolve(name, "/arm1") in listed, (name, listed)
         assert name not in listed, (name, listed)
     assert "/arm1/learner/trials" in listed and "/arm1/clock" in listed
