@@ -23,7 +23,7 @@ driver_adapter:
     mode: realtime                 # the bare arm's mode (read-only)
     payload_mass: 0.0              # kg the next ~/reset must have mounted
     mounted_payload: 0.0           # kg on the arm now
-    payload_node: ""               # a node whose payload_mass mounts it; "": an operator does
+    operator_node: ""              # a simulator standing in for the operator; "": a person (a real arm)
     noise_q_std: 0.0               # accepted and ignored
     noise_qd_std: 0.0
     noise_seed: 0

@@ -2,8 +2,10 @@
 ``/joint_states`` and ``/effort_controller/commands``) plus ``driver_adapter`` (node
 ``arm_simulator``), real processes. The adapter's ~/reset homes the arm, its events are the
 simulator's own (same steps, same event, same stamp), the payload goes through the bare arm's
-parameter, a reset that cannot home fails with why; the real controller and learner run over it,
-and every trial equals the in-process trial started from the homed state the bag recorded."""
+parameter, a reset that cannot home fails with why - or, beside a simulator standing in for the
+operator, has the arm put back at the start by it and homes from there; the real controller and
+learner run over it, and every trial equals the in-process trial started from the homed state the
+bag recorded."""
 
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ HOMING_WAIT = 300.0
 TOL = 0.001        # config/nodes.yaml driver_adapter.homing_position_tolerance
 
 
-def start_bare(processes: Processes, mode: str, payload_node: str = contract.BARE_ARM_NODE,
+def start_bare(processes: Processes, mode: str, operator_node: str = contract.BARE_ARM_NODE,
                *adapter: str) -> None:
     processes.start_module("bare_arm", "weightlift_ros.nodes.simulator", "--ros-args",
                            "-r", f"__node:={contract.BARE_ARM_NODE}", "-p", f"mode:={mode}",
@@ -39,7 +41,7 @@ def start_bare(processes: Processes, mode: str, payload_node: str = contract.BAR
     processes.start_module("adapter", "weightlift_ros.nodes.driver_adapter", "--ros-args",
                            "-p", f"mode:={mode}",
                            # config/nodes.yaml's "" (a real arm) unless a node stands in
-                           *(["-p", f"payload_node:={payload_node}"] if payload_node else []),
+                           *(["-p", f"operator_node:={operator_node}"] if operator_node else []),
                            *[a for p in adapter for a in ("-p", p)])
 
 
@@ -81,6 +83,8 @@ def test_reset_homes_events_are_the_simulators_and_payload_goes_through(
     services = {n for n, _ in c.node.get_service_names_and_types_by_node(contract.BARE_ARM_NODE,
                                                                          "/")}
     assert contract.node_name(contract.BARE_ARM_NODE, contract.RESET_SERVICE) not in services
+    # but for the operator's hands that a simulator lends its adapter
+    assert contract.node_name(contract.BARE_ARM_NODE, contract.PLACE_AT_START_SERVICE) in services
 
     t0 = c.reset(HOMING_WAIT)
     # Drive the elbow into its limit, as a controller would; the adapter judges the samples.
@@ -110,14 +114,28 @@ def test_reset_homes_events_are_the_simulators_and_payload_goes_through(
     assert newest(c)[0] == t1
     assert step(c, [0.0, 0.0, 0.0], t1)[0] == t1 + DT
 
-    # A homing move that cannot finish answers success = false, saying why.
+    # A homing move that cannot finish (0.2 s: from a posture at rest at the start it does):
+    # the simulator standing in for the operator puts the arm at the start, and it homes there.
+    stamp = t1
     for u in [[50.0, 50.0, 50.0]] * 200:
         stamp = step(c, u, stamp)[0]
-    assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 0.05}) == [(True, "")]
-    res = c.trigger(contract.RESET, HOMING_WAIT)
-    assert not res.success and "homing did not hold the start posture within 0.05 s" in res.message
+    assert np.max(np.abs(newest(c)[1] - START)) > 0.5
+    assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 0.2}) == [(True, "")]
+    t2 = c.reset(HOMING_WAIT)
+    s, q, qd, _ = newest(c)
+    assert s == t2 > stamp
+    assert np.max(np.abs(q - START)) <= TOL and np.max(np.abs(qd)) <= 0.01
+    c.wait_for(lambda: "operator: homing did not hold the start posture within 0.2 s"
+               in processes.log("adapter"), 10, "the adapter's warning")
+    # the jump to the start was no motion: no event latched, the next trial's are judged
     assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 30.0}) == [(True, "")]
-    c.reset(HOMING_WAIT)
+    stamp, before = t2, len(c.events())
+    for u in commands:
+        stamp = step(c, u, stamp)[0]
+        if len(c.events()) > before:
+            break
+    new = c.wait_for(lambda: c.events()[before:], 10, "the adapter's event")
+    assert [e for _, e in new] == ["joint_limit"] and new[0][0] > t2
     assert processes.procs[1][1].poll() is None, processes.log("adapter")
 
 
@@ -138,8 +156,16 @@ def test_a_real_arm_asks_an_operator_for_the_payload(processes: Processes,
         # The operator mounts it (here: the bare arm's parameter) and says so.
         assert c.set_params(contract.BARE_ARM_NODE, {"payload_mass": 1.5}) == [(True, "")]
         assert c.set_params(contract.DRIVER_NODE, {"mounted_payload": 1.5}) == [(True, "")]
-        assert c.reset(HOMING_WAIT) >= 0
+        stamp = c.reset(HOMING_WAIT)
         assert c.get_params(contract.BARE_ARM_NODE, ["payload_mass"]) == {"payload_mass": 1.5}
+        # A homing move that cannot finish answers success = false, saying why; nobody here
+        # stands in for the operator
+        for u in [[50.0, 50.0, 50.0]] * 200:
+            stamp = step(c, u, stamp)[0]
+        assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 0.2}) == [(True, "")]
+        res = c.trigger(contract.RESET, HOMING_WAIT)
+        assert not res.success
+        assert "homing did not hold the start posture within 0.2 s" in res.message
     finally:
         c.close()
 

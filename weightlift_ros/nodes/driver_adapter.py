@@ -12,15 +12,19 @@ full driver contract, beside it on the same topics:
   way back keeps ``homing_clearance`` within the torque limit (found once the arm is braked,
   before it moves off: its last command holds it there), when the arm does not get there
   within ``homing_timeout`` s of arm time, when no sample comes for ``sample_timeout`` s, or
-  when the payload asked for is not the one mounted.
+  when the payload asked for is not the one mounted. Where the move itself fails (no way back,
+  or not there in time) and ``operator_node`` names a simulator standing in for the operator
+  (:mod:`weightlift_ros.nodes.operator`), that node puts the arm at the start, as a person
+  would by hand, and the reset homes from there: the answer is then a success, and the adapter
+  says so in a warning and its reset event (``operator_placements``).
 - the events: every new sample after a reset is judged against the one before it with the
   simulator's own rule (``sim.geometry.step_event`` over the arena, ``sim.events`` names), the
   first event latched until the next reset. The adapter cannot take the torque off the arm: the
   learner stopping the controller does (and on hardware the arm's own safety stop).
 - the parameters: ``payload_mass`` is the payload the learner asks for. A real arm cannot change
-  it: unless ``payload_node`` names a node whose ``payload_mass`` parameter stands in for the
-  operator (the bare simulator, in tests), a reset after a change fails, telling the operator
-  to mount it and set ``mounted_payload``. The noise parameters are accepted and ignored.
+  it: unless ``operator_node`` names a stand-in for the operator (the bare simulator), a reset
+  after a change fails, telling the operator to mount it and set ``mounted_payload``. The noise
+  parameters are accepted and ignored.
 - lockstep (``mode``): a bare lockstep arm steps once per command and re-publishes its newest
   sample every 50 ms while nobody answers it. The homing move answers each sample newer than the
   last one it answered and seen after the reset began: the arm re-publishes only unanswered
@@ -49,7 +53,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
@@ -70,6 +73,7 @@ from weightlift_ros.model.units import (
 from weightlift_ros.nodes import dds_profile, descriptors, diagnostics, hot, qos, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
+from weightlift_ros.nodes.operator import StandIn
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.dynamics import step_inplace
 from weightlift_ros.sim.events import EVENT_NONE, event_name
@@ -84,7 +88,7 @@ ADAPTER = "driver_adapter"          # its section in config/nodes.yaml; the node
 FLOAT_PARAMS: dict[str, tuple[float, float, str]] = {
     contract.PAYLOAD_MASS: (*PAYLOAD_RANGE, "kg, the payload the next ~/reset must have mounted"),
     "mounted_payload": (*PAYLOAD_RANGE, "kg, the payload on the arm now (the operator sets it "
-                                        "after mounting one; set by the adapter with payload_node)"),
+                                        "after mounting one; set by the adapter with operator_node)"),
     contract.NOISE_Q_STD: (*NOISE_STD_RANGE, "rad, sensor noise on the measured angles"),
     contract.NOISE_QD_STD: (*NOISE_STD_RANGE, "rad/s, sensor noise on the measured velocities"),
     "homing_frequency": (0.1, 100.0, "rad/s, omega of the homing move's error dynamics"),
@@ -130,10 +134,11 @@ class DriverAdapter(runner.HotNode):
                                    descriptors.string_descriptor(
                                        "the bare arm's mode (lockstep: t0 is re-published)", True,
                                        contract.MODES))
-            self.declare_parameter("payload_node", str(d["payload_node"]),
+            self.declare_parameter("operator_node", str(d["operator_node"]),
                                    descriptors.string_descriptor(
-                "a node whose payload_mass parameter changes the arm's payload (a simulator); "
-                "empty: a real arm, an operator mounts it", True))
+                "a simulator standing in for the operator: its payload_mass parameter mounts the "
+                "payload, its ~/place_at_start puts the arm at the start where homing cannot; "
+                "empty: a real arm, a person does both", True))
             for name in ("arm_file", "arena_file"):
                 self.declare_parameter(name, str(d[name]), descriptors.string_descriptor(
                     "parameter file (path, or name in the package's config folder)", True))
@@ -185,6 +190,9 @@ class DriverAdapter(runner.HotNode):
         self._stops = 0                     # protective-stop events sent
         self._resets = 0
         self._answered = -1                 # stamp of the newest sample the homing answered
+        self._placing = False               # the stand-in places the arm: samples ignored
+        self._placed_at = -1                # and then the ones older than its first there
+        self._placements = 0
         self._homed = threading.Event()
 
         rel = contract.relative
@@ -209,18 +217,16 @@ class DriverAdapter(runner.HotNode):
             dds_thread=self.mode == "lockstep" and dds_profile.in_use(dds_profile.ADAPTER_PROFILE))
         self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset,
                             callback_group=MutuallyExclusiveCallbackGroup())
-        self.payload_node = str(self.get_parameter("payload_node").value)
-        self._payload_cli = self.create_client(
-            SetParameters, contract.parameter_service(self.payload_node, "set_parameters"),
-            callback_group=MutuallyExclusiveCallbackGroup()) if self.payload_node else None
+        name = str(self.get_parameter("operator_node").value)
+        self.operator = StandIn(self, name, lambda: self.p("sample_timeout")) if name else None
         self.loop = hot.HotThread("driver_adapter sample loop", self._loop, self.hot,
                                   self.get_logger(), serve=self._serve)
         # the samples' state, against ~/reset's: whichever thread serves the samples holds it
         self._lock = self.loop.lock
         self.loop.start(0)
         self.get_logger().info(
-            f"adapter up ({self.mode}): homing to {list(self._start)}, payload "
-            f"{'through ' + self.payload_node if self.payload_node else 'by an operator'}")
+            f"adapter up ({self.mode}): homing to {self._start.tolist()}, operator: "
+            f"{self.operator.node if self.operator else 'a person'}")
 
     def p(self, name: str) -> Any:
         return self._prm[name] if name in self._prm else self.get_parameter(name).value
@@ -270,6 +276,8 @@ class DriverAdapter(runner.HotNode):
             self.get_logger().warn(f"undecodable /joint_states sample ({e})",
                                    throttle_duration_sec=1.0)
             return
+        if self._placing or stamp < self._placed_at:
+            return      # the operator's stand-in puts the arm at the start: a jump, not a motion
         now = time.monotonic()
         q, qd = self._reader.q, self._reader.qd
         if stamp > self._last_stamp:
@@ -321,6 +329,11 @@ class DriverAdapter(runner.HotNode):
         mounted = time.monotonic()
         if not why:
             move, why = self._home_now()
+            if move.ended and why and self.operator is not None:
+                # what no homing law can do on this arm, the operator does by hand
+                why = self._place(why)
+                if not why:
+                    move, why = self._home_now()
         homed = time.monotonic()
         if why:
             res.success, res.message = False, f"reset failed: {why}"
@@ -335,7 +348,8 @@ class DriverAdapter(runner.HotNode):
         self._resets += 1
         homing = {"homing_steps": move.answered, "homing_arm_s": round((t0 - move.first) * 1e-9, 3),
                   "homing_wall_s": round(homed - mounted, 3),
-                  "reset_wall_s": round(time.monotonic() - wall, 3)}
+                  "reset_wall_s": round(time.monotonic() - wall, 3),
+                  "operator_placements": self._placements}
         self.get_logger().debug(f"homed: {homing}")
         self._event(status.reset_event(t0, self._resets, **homing), t0)
         res.success, res.message = True, contract.reset_answer(t0)
@@ -346,26 +360,39 @@ class DriverAdapter(runner.HotNode):
         want, mounted = float(self.p(contract.PAYLOAD_MASS)), float(self.p("mounted_payload"))
         if want == mounted:
             return ""
-        if self._payload_cli is None:
+        if self.operator is None:
             why = (f"payload {want:g} kg requested, the arm carries {mounted:g} kg: an operator "
                    f"must mount it, then set {contract.DRIVER_NODE} mounted_payload:={want:g}")
             self._event(Status(contract.DRIVER_STATUS, status.WARN, f"operator: {why}",
                                {"payload_mass": want, "mounted_payload": mounted}),
                         self._last_stamp)
             return why
-        if not self._payload_cli.wait_for_service(timeout_sec=self.p("sample_timeout")):
-            return f"{self.payload_node}: no set_parameters service"
-        req = SetParameters.Request(parameters=[
-            Parameter(contract.PAYLOAD_MASS, Parameter.Type.DOUBLE, want).to_parameter_msg()])
-        done = threading.Event()
-        fut = self._payload_cli.call_async(req)
-        fut.add_done_callback(lambda _f: done.set())
-        if not done.wait(self.p("sample_timeout")) or fut.result() is None:
-            return f"{self.payload_node}: set_parameters did not answer"
-        result = fut.result().results[0]
-        if not result.successful:
-            return f"{self.payload_node} rejected payload_mass {want:g}: {result.reason}"
+        if why := self.operator.mount(want):
+            return why
         self.set_parameters([Parameter("mounted_payload", Parameter.Type.DOUBLE, want)])
+        return ""
+
+    def _place(self, why: str) -> str:
+        """'' once the operator's stand-in has put the arm at the start (after homing failed,
+        ``why``) and a sample from there has begun the arm's path afresh, else why not."""
+        assert self.operator is not None
+        with self._lock:
+            self._placing = True
+        t0, failed = self.operator.place_at_start()
+        with self._lock:
+            # the samples from t0 on begin the path afresh (a lockstep arm re-publishes t0)
+            self._placing, self._placed_at = False, t0
+            self._path_started, self._have_prev = False, False
+        if failed:
+            return f"{why}; and the operator's stand-in did not place the arm: {failed}"
+        self._placements += 1
+        self.get_logger().warn(f"operator: {why}; {self.operator.node} put the arm at the start "
+                               f"({self._placements} so far)")
+        limit = time.monotonic() + self.p("sample_timeout")
+        while not self._path_started:
+            if time.monotonic() > limit:
+                return f"no /joint_states sample for {self.p('sample_timeout'):g} s after placing"
+            time.sleep(0.005)
         return ""
 
     def _spec(self) -> HomingSpec:

@@ -69,8 +69,7 @@ class ArmSimulator(ManagedHotNode):
     def _configure(self) -> None:
         self.mode = str(self.get_parameter(contract.MODE).value)
         if self.mode not in contract.MODES:
-            raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got "
-                                      f"{self.mode!r}")
+            raise StartupError(f"mode: expected one of {', '.join(contract.MODES)}, got {self.mode!r}")
         try:
             self.world = graph_world(str(self.get_parameter("arm_file").value),
                                     str(self.get_parameter("arena_file").value))
@@ -108,9 +107,11 @@ class ArmSimulator(ManagedHotNode):
             hot_subs.append(self.recorded_sub)
         self.hot = hot.HotSubscriptions(self, hot_subs, self.hot_group,
                                         dds_thread=self.mode == "lockstep")
+        # bare: its one service stands in for an operator's hands (nodes/operator.py)
+        own(self.create_service(Trigger, contract.private(
+            contract.RESET_SERVICE if full else contract.PLACE_AT_START_SERVICE), self._on_reset),
+            self.destroy_service)
         if full:
-            own(self.create_service(Trigger, contract.private(contract.RESET_SERVICE),
-                                    self._on_reset), self.destroy_service)
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             own(self.create_timer(1.0, self._publish_status, clock=steady), self.destroy_timer)
             self.marker_timer = own(self.create_timer(
@@ -194,7 +195,7 @@ class ArmSimulator(ManagedHotNode):
             res.success = False
             res.message = "reset failed: the driver is inactive (activate it through ~/change_state)"
             return res
-        other = self._sole.other()
+        other = None if self.bare else self._sole.other()
         if other is not None:       # two drivers mixed: a trial here would be neither one's
             res.success = False
             res.message = f"reset refused: {other}"
@@ -208,7 +209,6 @@ class ArmSimulator(ManagedHotNode):
         res.success = True
         res.message = contract.reset_answer(t0)
         return res
-
 
     def _reset(self) -> int:
         """The core's reset with the payload and noise parameters (docs/interfaces.md, ~/reset);

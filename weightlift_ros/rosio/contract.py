@@ -213,6 +213,8 @@ MODES = ("realtime", "lockstep")
 AUTOSTART = "autostart"
 BARE = "bare"
 BARE_ARM_NODE = "bare_arm"      # the bare simulator's node name beside its adapter
+# A bare simulator's one service: the stand-in for an operator's hands (nodes/operator.py)
+PLACE_AT_START_SERVICE = "place_at_start"
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------
