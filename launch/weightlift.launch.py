@@ -91,7 +91,7 @@ def _graph(context: LaunchContext) -> list[Action]:
         adapter.append(Node(package=PACKAGE, executable="driver_adapter",
                             name=contract.DRIVER_NODE, namespace=namespace, output="screen",
                             parameters=[*driver_params,
-                                        {"operator_node": contract.BARE_ARM_NODE}]))
+                                        {contract.OPERATOR_NODE: contract.BARE_ARM_NODE}]))
     else:
         simulator = Node(package=PACKAGE, executable=driver, name=contract.DRIVER_NODE,
                          namespace=namespace, output="screen", parameters=driver_params)

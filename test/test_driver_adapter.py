@@ -41,7 +41,8 @@ def start_bare(processes: Processes, mode: str, operator_node: str = contract.BA
     processes.start_module("adapter", "weightlift_ros.nodes.driver_adapter", "--ros-args",
                            "-p", f"mode:={mode}",
                            # config/nodes.yaml's "" (a real arm) unless a node stands in
-                           *(["-p", f"operator_node:={operator_node}"] if operator_node else []),
+                           *(["-p", f"{contract.OPERATOR_NODE}:={operator_node}"]
+                             if operator_node else []),
                            *[a for p in adapter for a in ("-p", p)])
 
 
@@ -116,8 +117,10 @@ def test_reset_homes_events_are_the_simulators_and_payload_goes_through(
 
     # A homing move that cannot finish (0.2 s: from a posture at rest at the start it does):
     # the simulator standing in for the operator puts the arm at the start, and it homes there.
-    stamp = t1
-    for u in [[50.0, 50.0, 50.0]] * 200:
+    # The drive folds the arm clear of everything (in-process: 0.36 m clear at the time-out),
+    # where the straight jump to the start passes through the support structure.
+    stamp, before = t1, len(c.events())
+    for u in [[25.0, 25.0, 25.0]] * 350:
         stamp = step(c, u, stamp)[0]
     assert np.max(np.abs(newest(c)[1] - START)) > 0.5
     assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 0.2}) == [(True, "")]
@@ -127,9 +130,10 @@ def test_reset_homes_events_are_the_simulators_and_payload_goes_through(
     assert np.max(np.abs(q - START)) <= TOL and np.max(np.abs(qd)) <= 0.01
     c.wait_for(lambda: "operator: homing did not hold the start posture within 0.2 s"
                in processes.log("adapter"), 10, "the adapter's warning")
-    # the jump to the start was no motion: no event latched, the next trial's are judged
+    # the jump to the start was no motion: not judged (no contact:support_structure), and the
+    # next trial's events are
     assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 30.0}) == [(True, "")]
-    stamp, before = t2, len(c.events())
+    stamp = t2
     for u in commands:
         stamp = step(c, u, stamp)[0]
         if len(c.events()) > before:
@@ -286,6 +290,8 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
                         "--check", "2", "--no-plots", "--json"],
                        env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+    # every end of this schedule homes: none needed the operator's stand-in
+    assert "]: operator: " not in r.stdout, r.stdout[-4000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
     assert info["finished"] is True and info["trials"] == 3 * len(payloads)
     assert all(c["agrees"] for c in info["checks"])

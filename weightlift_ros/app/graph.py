@@ -208,7 +208,7 @@ def start_nodes(graph: Graph, args: argparse.Namespace, settings: NodeSettings, 
             "-r", f"__node:={contract.BARE_ARM_NODE}"])
         graph.start("driver_adapter", node_argv("driver_adapter", [config, own(
             "driver_adapter", {"mode": settings.bare_mode,
-                               "operator_node": contract.BARE_ARM_NODE})], ns))
+                               contract.OPERATOR_NODE: contract.BARE_ARM_NODE})], ns))
     else:
         graph.start("simulator", node_argv(DRIVERS[args.driver], [
             config, own("simulator", settings.sim_params)], ns))

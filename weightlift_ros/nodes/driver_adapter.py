@@ -13,10 +13,11 @@ full driver contract, beside it on the same topics:
   before it moves off: its last command holds it there), when the arm does not get there
   within ``homing_timeout`` s of arm time, when no sample comes for ``sample_timeout`` s, or
   when the payload asked for is not the one mounted. Where the move itself fails (no way back,
-  or not there in time) and ``operator_node`` names a simulator standing in for the operator
-  (:mod:`weightlift_ros.nodes.operator`), that node puts the arm at the start, as a person
-  would by hand, and the reset homes from there: the answer is then a success, and the adapter
-  says so in a warning and its reset event (``operator_placements``).
+  or not there in time: a person would step in either way) and ``operator_node`` names a
+  simulator standing in for the operator (:mod:`weightlift_ros.nodes.stand_in`), that node puts
+  the arm at the start, as a person would by hand, and the reset homes again from there (its
+  answer that move's); a warning names why, and the reset event counts it
+  (``placed``, ``operator_placements``).
 - the events: every new sample after a reset is judged against the one before it with the
   simulator's own rule (``sim.geometry.step_event`` over the arena, ``sim.events`` names), the
   first event latched until the next reset. The adapter cannot take the torque off the arm: the
@@ -73,7 +74,7 @@ from weightlift_ros.model.units import (
 from weightlift_ros.nodes import dds_profile, descriptors, diagnostics, hot, qos, runner
 from weightlift_ros.nodes.defaults import Defaults, graph_world
 from weightlift_ros.nodes.errors import StartupError
-from weightlift_ros.nodes.operator import StandIn
+from weightlift_ros.nodes.stand_in import StandIn
 from weightlift_ros.rosio import cdr, contract, errors
 from weightlift_ros.sim.dynamics import step_inplace
 from weightlift_ros.sim.events import EVENT_NONE, event_name
@@ -134,7 +135,7 @@ class DriverAdapter(runner.HotNode):
                                    descriptors.string_descriptor(
                                        "the bare arm's mode (lockstep: t0 is re-published)", True,
                                        contract.MODES))
-            self.declare_parameter("operator_node", str(d["operator_node"]),
+            self.declare_parameter(contract.OPERATOR_NODE, str(d[contract.OPERATOR_NODE]),
                                    descriptors.string_descriptor(
                 "a simulator standing in for the operator: its payload_mass parameter mounts the "
                 "payload, its ~/place_at_start puts the arm at the start where homing cannot; "
@@ -193,6 +194,7 @@ class DriverAdapter(runner.HotNode):
         self._placing = False               # the stand-in places the arm: samples ignored
         self._placed_at = -1                # and then the ones older than its first there
         self._placements = 0
+        self._placed = threading.Event()    # a sample from the placed arm began its path
         self._homed = threading.Event()
 
         rel = contract.relative
@@ -217,7 +219,7 @@ class DriverAdapter(runner.HotNode):
             dds_thread=self.mode == "lockstep" and dds_profile.in_use(dds_profile.ADAPTER_PROFILE))
         self.create_service(Trigger, contract.private(contract.RESET_SERVICE), self._on_reset,
                             callback_group=MutuallyExclusiveCallbackGroup())
-        name = str(self.get_parameter("operator_node").value)
+        name = str(self.get_parameter(contract.OPERATOR_NODE).value)
         self.operator = StandIn(self, name, lambda: self.p("sample_timeout")) if name else None
         self.loop = hot.HotThread("driver_adapter sample loop", self._loop, self.hot,
                                   self.get_logger(), serve=self._serve)
@@ -305,9 +307,10 @@ class DriverAdapter(runner.HotNode):
         elif stamp <= self._last_stamp:
             return      # a re-published copy: judged once
         else:
-            if not self._path_started:      # no reset yet: the path from here
+            if not self._path_started:      # no reset yet, or placed: the path from here
                 self._path.restart(q, qd)
                 self._path_started = True
+                self._placed.set()
             self._path.add(q, qd)
             if self._have_prev and self._latched is None:
                 code = step_event(self._model, self._arena, self._last_q, q, self._scratch)
@@ -327,12 +330,14 @@ class DriverAdapter(runner.HotNode):
         why = self._mount_payload()
         move: HomingMove | None = None
         mounted = time.monotonic()
+        placed = False
         if not why:
             move, why = self._home_now()
             if move.ended and why and self.operator is not None:
                 # what no homing law can do on this arm, the operator does by hand
                 why = self._place(why)
                 if not why:
+                    placed = True
                     move, why = self._home_now()
         homed = time.monotonic()
         if why:
@@ -349,7 +354,7 @@ class DriverAdapter(runner.HotNode):
         homing = {"homing_steps": move.answered, "homing_arm_s": round((t0 - move.first) * 1e-9, 3),
                   "homing_wall_s": round(homed - mounted, 3),
                   "reset_wall_s": round(time.monotonic() - wall, 3),
-                  "operator_placements": self._placements}
+                  "placed": placed, "operator_placements": self._placements}
         self.get_logger().debug(f"homed: {homing}")
         self._event(status.reset_event(t0, self._resets, **homing), t0)
         res.success, res.message = True, contract.reset_answer(t0)
@@ -378,21 +383,24 @@ class DriverAdapter(runner.HotNode):
         assert self.operator is not None
         with self._lock:
             self._placing = True
-        t0, failed = self.operator.place_at_start()
-        with self._lock:
-            # the samples from t0 on begin the path afresh (a lockstep arm re-publishes t0)
-            self._placing, self._placed_at = False, t0
-            self._path_started, self._have_prev = False, False
+            self._placed.clear()
+        t0, failed = -1, "no answer"
+        try:
+            t0, failed = self.operator.place_at_start()
+        finally:
+            with self._lock:
+                self._placing = False
+                if not failed:
+                    # the samples from t0 on (a lockstep arm re-publishes t0; a realtime arm's
+                    # path begins at its first after the answer) begin the path afresh
+                    self._placed_at, self._path_started, self._have_prev = t0, False, False
         if failed:
             return f"{why}; and the operator's stand-in did not place the arm: {failed}"
         self._placements += 1
         self.get_logger().warn(f"operator: {why}; {self.operator.node} put the arm at the start "
                                f"({self._placements} so far)")
-        limit = time.monotonic() + self.p("sample_timeout")
-        while not self._path_started:
-            if time.monotonic() > limit:
-                return f"no /joint_states sample for {self.p('sample_timeout'):g} s after placing"
-            time.sleep(0.005)
+        if not self._placed.wait(self.p("sample_timeout")):
+            return f"no /joint_states sample for {self.p('sample_timeout'):g} s after placing"
         return ""
 
     def _spec(self) -> HomingSpec:
@@ -430,7 +438,7 @@ class DriverAdapter(runner.HotNode):
 
 def main(args: list[str] | None = None) -> int:
     # The hot thread must get the GIL within 0.2 ms of a sample, not CPython's 5 ms; the reset
-    # waits for the samples and for the payload node's answer on other executor threads.
+    # waits for the samples and for the operator stand-in's answers on other executor threads.
     sys.setswitchinterval(0.0002)
     # its writers' 10 ms heartbeat: a reset waits for its homing commands' acknowledgements,
     # which Fast DDS's periodic 3 s heartbeat otherwise brought (config/fastdds_adapter.xml)

@@ -71,7 +71,7 @@ def _declare(node: Node, d: Defaults) -> None:
     node.declare_parameter(contract.BARE, bool(d[contract.BARE]), descriptors.bool_descriptor(
         "offer only /joint_states and /effort_controller/commands, like a ros2_control arm: "
         "no ~/reset, /diagnostics, /clock, markers or description, no contact test; "
-        "payload_mass takes effect at once", True))
+        "payload_mass takes effect at once, ~/place_at_start stands in for an operator", True))
 
 
 def check(params: list[Parameter]) -> SetParametersResult:

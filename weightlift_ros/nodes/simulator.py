@@ -107,7 +107,7 @@ class ArmSimulator(ManagedHotNode):
             hot_subs.append(self.recorded_sub)
         self.hot = hot.HotSubscriptions(self, hot_subs, self.hot_group,
                                         dds_thread=self.mode == "lockstep")
-        # bare: its one service stands in for an operator's hands (nodes/operator.py)
+        # bare: its one service stands in for an operator's hands (nodes/stand_in.py)
         own(self.create_service(Trigger, contract.private(
             contract.RESET_SERVICE if full else contract.PLACE_AT_START_SERVICE), self._on_reset),
             self.destroy_service)

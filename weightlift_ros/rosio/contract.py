@@ -213,8 +213,10 @@ MODES = ("realtime", "lockstep")
 AUTOSTART = "autostart"
 BARE = "bare"
 BARE_ARM_NODE = "bare_arm"      # the bare simulator's node name beside its adapter
-# A bare simulator's one service: the stand-in for an operator's hands (nodes/operator.py)
+# A bare simulator's one service, the stand-in for an operator's hands (nodes/stand_in.py), and
+# the adapter's parameter naming the node that offers it
 PLACE_AT_START_SERVICE = "place_at_start"
+OPERATOR_NODE = "operator_node"
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------
