@@ -20,6 +20,7 @@ import pytest
 from test.ros_graph_client import GraphClient, run_graph_trial
 from test.support.driver import DT, newest, step
 from test.support.procs import Processes
+from weightlift_ros.app.graph_report import placements
 from weightlift_ros.model.world import World
 from weightlift_ros.rosio import contract
 
@@ -130,6 +131,8 @@ def test_reset_homes_events_are_the_simulators_and_payload_goes_through(
     assert np.max(np.abs(q - START)) <= TOL and np.max(np.abs(qd)) <= 0.01
     c.wait_for(lambda: "operator: homing did not hold the start posture within 0.2 s"
                in processes.log("adapter"), 10, "the adapter's warning")
+    # as weightlift graph counts it in its summary
+    assert placements(processes.log("adapter").splitlines()) == 1
     # the jump to the start was no motion: not judged (no contact:support_structure), and the
     # next trial's events are
     assert c.set_params(contract.DRIVER_NODE, {"homing_timeout": 30.0}) == [(True, "")]
@@ -293,6 +296,7 @@ def test_graph_bare_equals_in_process_from_the_homed_starts(ros_env: dict[str, s
     # every end of this schedule homes: none needed the operator's stand-in
     assert "]: operator: " not in r.stdout, r.stdout[-4000:]
     info = json.loads(r.stdout.strip().splitlines()[-1])
+    assert info["operator_placements"] == 0
     assert info["finished"] is True and info["trials"] == 3 * len(payloads)
     assert all(c["agrees"] for c in info["checks"])
     folder = RunFolder(out, 0)

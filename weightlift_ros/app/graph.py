@@ -38,6 +38,7 @@ from weightlift_ros.app.graph_report import (
     last_line,
     learned,
     pick_run,
+    placements,
     progress_line,
     skipped_line,
 )
@@ -253,11 +254,17 @@ def report(graph: Graph, args: argparse.Namespace, folder: RunFolder, session: S
                 ros_domain_id=int(graph.env["ROS_DOMAIN_ID"]), namespace=args.namespace)
     checks = check_bags(folder, args.arm, args.check)
     learner_lines = graph.children["learner"].lines if "learner" in graph.children else []
+    if "driver_adapter" in graph.children:
+        info["operator_placements"] = placements(graph.children["driver_adapter"].lines)
     word, code = ending(session.stopped[0] if session.stopped else None,
                         session.codes.get("learner"), info["finished"],
                         any(c["agrees"] is False for c in checks), session.died,
                         error_line(learner_lines))
     graph.say(last_line(word, session.wall, info))
+    if info.get("operator_placements"):
+        graph.say(f"graph: the operator's stand-in put the arm back at the start "
+                  f"{info['operator_placements']} times, where homing could not (a real arm: "
+                  f"a person; docs/real_arm.md)")
     for c in checks:
         graph.say(check_line(c))
     info["checks"] = [{k: c.get(k) for k in ("bag", "outcome", "cost", "agrees")} for c in checks]

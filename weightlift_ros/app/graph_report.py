@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from weightlift_ros.model.errors import ConfigError
+from weightlift_ros.rosio import contract
 from weightlift_ros.run.records import RunFolder
 
 RUN_RANGE = (0, 999)
@@ -93,6 +95,11 @@ def last_line(word: str, wall: float, info: dict[str, Any]) -> str:
                if info["best_cost_at_max_payload"] is not None else "")
             + (f" ({info['end_reason']})" if info["end_reason"] else "")
             + f"; bags in {info['bags']}")
+
+
+def placements(adapter_lines: Sequence[str]) -> int:
+    """How often the adapter's operator stand-in put the arm back (its warnings)."""
+    return sum(1 for line in adapter_lines if "]: operator: " in line and contract.PLACED in line)
 
 
 def check_line(check: dict[str, Any]) -> str:

@@ -397,7 +397,7 @@ class DriverAdapter(runner.HotNode):
         if failed:
             return f"{why}; and the operator's stand-in did not place the arm: {failed}"
         self._placements += 1
-        self.get_logger().warn(f"operator: {why}; {self.operator.node} put the arm at the start "
+        self.get_logger().warn(f"operator: {why}; {self.operator.node} {contract.PLACED} "
                                f"({self._placements} so far)")
         if not self._placed.wait(self.p("sample_timeout")):
             return f"no /joint_states sample for {self.p('sample_timeout'):g} s after placing"

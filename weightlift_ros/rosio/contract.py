@@ -217,6 +217,8 @@ BARE_ARM_NODE = "bare_arm"      # the bare simulator's node name beside its adap
 # the adapter's parameter naming the node that offers it
 PLACE_AT_START_SERVICE = "place_at_start"
 OPERATOR_NODE = "operator_node"
+# the adapter's warning at each placement ends so: weightlift graph counts them in its summary
+PLACED = "put the arm at the start"
 UNKNOWN_MODE = "unknown"
 
 # --- /diagnostics ---------------------------------------------------------------------------------
