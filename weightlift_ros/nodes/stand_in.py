@@ -8,9 +8,7 @@ rest, its clock going on (a bare simulator offers nothing else beyond ros2_contr
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
-from typing import Any
 
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -19,16 +17,19 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
+from weightlift_ros.nodes.clients import Caller
+from weightlift_ros.nodes.errors import CallError
 from weightlift_ros.rosio import contract
 from weightlift_ros.rosio.errors import ContractError
 
 
 class StandIn:
     """A simulator standing in for the operator (``node``); ``timeout()``: s to wait for its
-    answers (the adapter's ``sample_timeout``)."""
+    answers (the adapter's ``sample_timeout``, read at each call)."""
 
     def __init__(self, adapter: Node, node: str, timeout: Callable[[], float]) -> None:
         self.node = node
+        self._adapter = adapter
         self._timeout = timeout
         self._payload_cli = adapter.create_client(
             SetParameters, contract.parameter_service(node, "set_parameters"),
@@ -37,38 +38,36 @@ class StandIn:
             Trigger, contract.relative(contract.node_name(node, contract.PLACE_AT_START_SERVICE)),
             callback_group=MutuallyExclusiveCallbackGroup())
 
-    def _call(self, cli: Client, req: Any, what: str) -> tuple[Any, str]:
-        """The answer to ``req``, or None and why not. Waits on an event, not a spin: the caller
-        is a service callback on the adapter's executor."""
+    def _caller(self, cli: Client, what: str) -> Caller | str:
+        """A caller for ``cli`` (the adapter's service callback waits on the answer while its
+        executor's other threads take it), or why not: no such service."""
         if not cli.wait_for_service(timeout_sec=self._timeout()):
-            return None, f"{self.node}: no {what} service"
-        done = threading.Event()
-        fut = cli.call_async(req)
-        fut.add_done_callback(lambda _f: done.set())
-        if not done.wait(self._timeout()) or fut.result() is None:
-            return None, f"{self.node}: {what} did not answer"
-        return fut.result(), ""
+            return f"{self.node}: no {what} service"
+        return Caller(self._adapter, self._timeout())
 
     def mount(self, payload: float) -> str:
         """'' once the stand-in carries ``payload`` kg, else why not."""
+        caller = self._caller(self._payload_cli, "set_parameters")
+        if isinstance(caller, str):
+            return caller
         req = SetParameters.Request(parameters=[
             Parameter(contract.PAYLOAD_MASS, Parameter.Type.DOUBLE, payload).to_parameter_msg()])
-        res, why = self._call(self._payload_cli, req, "set_parameters")
-        if why:
-            return why
-        result = res.results[0]
+        try:
+            result = caller.call(self._payload_cli, req, f"{self.node} set_parameters").results[0]
+        except CallError as e:
+            return str(e)
         return "" if result.successful else (
             f"{self.node} rejected payload_mass {payload:g}: {result.reason}")
 
     def place_at_start(self) -> tuple[int, str]:
         """The arm put at its start at rest: the stamp of its first sample there, or -1 and why
         not."""
-        res, why = self._call(self._place_cli, Trigger.Request(), contract.PLACE_AT_START_SERVICE)
-        if why:
-            return -1, why
-        if not res.success:
-            return -1, f"{self.node}: {res.message}"
+        what = contract.PLACE_AT_START_SERVICE
+        caller = self._caller(self._place_cli, what)
+        if isinstance(caller, str):
+            return -1, caller
         try:
-            return contract.parse_reset_answer(res.message), ""
-        except ContractError as e:
-            return -1, f"{self.node}: {e}"
+            return contract.parse_reset_answer(caller.trigger(self._place_cli,
+                                                              f"{self.node} {what}")), ""
+        except (CallError, ContractError) as e:
+            return -1, str(e)
